@@ -1,0 +1,532 @@
+"""Configuration: YAML files loaded into frozen, typed dataclasses, with validation.
+
+Three kinds of file:
+
+* the top-level file (``config/tireforce.yaml``) names the vehicle file and the tuning file
+  by paths relative to itself;
+* the vehicle file holds Table 1 of the paper plus the drive layout;
+* the tuning file holds the estimator's sample rate, forgetting factors, row weights,
+  mode thresholds and covariance bounds.
+
+Every problem found is a :class:`ConfigProblem` naming the file, the key (dotted path), the
+value and the rule it breaks; :class:`ConfigError` carries all problems of a load, each
+printed as one line. Nothing here has a default for a physical value: a missing key is an
+error. The only optional key is ``cog_above_roll_axis_m`` (h'), derived when absent.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from tireforce.params import (
+    GRAVITY_MPS2,
+    DriveLayout,
+    EngineDrive,
+    ModeTuning,
+    RlsTuning,
+    TireforceConfig,
+    TuningParams,
+    VehicleParams,
+    WheelValues,
+)
+
+__all__ = [
+    "GRAVITY_MPS2",
+    "ConfigError",
+    "ConfigProblem",
+    "DriveLayout",
+    "EngineDrive",
+    "ModeTuning",
+    "RlsTuning",
+    "TireforceConfig",
+    "TuningParams",
+    "VehicleParams",
+    "WheelValues",
+    "check_file",
+    "load_config",
+    "load_tuning",
+    "load_vehicle",
+    "parse_tuning",
+    "parse_vehicle",
+    "read_yaml_mapping",
+]
+
+# --------------------------------------------------------------------------------------
+# Problems and errors
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ConfigProblem:
+    """One thing wrong with one key of one file."""
+
+    file: str
+    key: str
+    value: str
+    rule: str
+
+    def __str__(self) -> str:
+        return f"{self.file}: {self.key}: {self.value}: {self.rule}"
+
+
+class ConfigError(Exception):
+    """A configuration could not be loaded; ``problems`` lists every reason, one line each."""
+
+    def __init__(self, problems: list[ConfigProblem]) -> None:
+        self.problems = list(problems)
+        super().__init__("\n".join(str(p) for p in self.problems))
+
+
+# --------------------------------------------------------------------------------------
+# YAML reading
+# --------------------------------------------------------------------------------------
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """A safe loader that rejects duplicate keys (PyYAML silently keeps the last one)."""
+
+
+def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: dict[Any, Any] = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark
+            )
+        seen[key] = loader.construct_object(value_node, deep=True)
+    return seen
+
+
+# YAML 1.1 (PyYAML) reads 1.0e8 as a string; accept the YAML 1.2 float forms as numbers.
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+_StrictLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+    _construct_mapping,
+)
+
+
+def read_yaml_mapping(path: Path) -> dict[str, Any]:
+    """Read a YAML file that must hold a mapping; any failure is a :class:`ConfigError`."""
+    name = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError([ConfigProblem(name, "(file)", "missing", "file not found")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError([ConfigProblem(name, "(file)", "unreadable", str(exc))]) from None
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        where = "(file)"
+        mark = getattr(exc, "problem_mark", None)
+        if mark is not None:
+            where = f"line {mark.line + 1}, column {mark.column + 1}"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError([ConfigProblem(name, where, "not YAML", str(problem))]) from None
+    if not isinstance(data, dict):
+        shown = "empty file" if data is None else type(data).__name__
+        raise ConfigError(
+            [ConfigProblem(name, "(file)", shown, "must be a mapping of keys to values")]
+        )
+    return data
+
+
+class _Section:
+    """Typed access to one mapping of a file; records problems instead of raising."""
+
+    def __init__(self, file: str, data: Mapping[str, Any], prefix: str,
+                 problems: list[ConfigProblem]) -> None:
+        self.file = file
+        self.data = data
+        self.prefix = prefix
+        self.problems = problems
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.prefix}{name}"
+
+    def problem(self, name: str, value: object, rule: str) -> None:
+        self.problems.append(ConfigProblem(self.file, self.key(name), _show(value), rule))
+
+    def _get(self, name: str, required: bool = True) -> Any:
+        self.used.add(name)
+        if name not in self.data:
+            if required:
+                self.problems.append(
+                    ConfigProblem(self.file, self.key(name), "missing", "required key")
+                )
+            return None
+        return self.data[name]
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def number(self, name: str, rule: Callable[[float], bool] | None = None,
+               rule_text: str = "", required: bool = True) -> float:
+        """A finite real number; NaN is returned (and a problem recorded) when it is not."""
+        raw = self._get(name, required)
+        if raw is None:
+            if self.has(name):
+                self.problem(name, raw, "must be a number")
+            return math.nan
+        return self._check_number(name, raw, rule, rule_text)
+
+    def _check_number(self, name: str, raw: Any, rule: Callable[[float], bool] | None,
+                      rule_text: str) -> float:
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            self.problem(name, raw, "must be a number")
+            return math.nan
+        value = float(raw)
+        if not math.isfinite(value):
+            self.problem(name, raw, "must be finite")
+            return math.nan
+        if rule is not None and not rule(value):
+            self.problem(name, raw, rule_text)
+            return math.nan
+        return value
+
+    def numbers(self, name: str, length: int | None, rule: Callable[[float], bool],
+                rule_text: str) -> tuple[float, ...]:
+        raw = self._get(name)
+        if raw is None:
+            if self.has(name):
+                self.problem(name, raw, "must be a list of numbers")
+            return ()
+        if not isinstance(raw, list) or not raw:
+            self.problem(name, raw, "must be a non-empty list of numbers")
+            return ()
+        if length is not None and len(raw) != length:
+            self.problem(name, raw, f"must have exactly {length} entries")
+            return ()
+        values = []
+        for i, item in enumerate(raw):
+            values.append(self._check_number(f"{name}[{i}]", item, rule, rule_text))
+        return tuple(values)
+
+    def text(self, name: str, choices: tuple[str, ...] | None = None) -> str:
+        raw = self._get(name)
+        if raw is None:
+            if self.has(name):
+                self.problem(name, raw, "must be a string")
+            return ""
+        if not isinstance(raw, str):
+            self.problem(name, raw, "must be a string")
+            return ""
+        if choices is not None and raw not in choices:
+            self.problem(name, raw, "must be one of " + ", ".join(choices))
+            return ""
+        return raw
+
+    def section(self, name: str, required: bool = True) -> _Section | None:
+        raw = self._get(name, required)
+        if raw is None:
+            if self.has(name):
+                self.problem(name, raw, "must be a mapping")
+            return None
+        if not isinstance(raw, dict):
+            self.problem(name, raw, "must be a mapping")
+            return None
+        return _Section(self.file, raw, f"{self.key(name)}.", self.problems)
+
+    def finish(self) -> None:
+        """Record every key that was never asked for, with a suggestion for misspellings."""
+        known = sorted(self.used)
+        for name in self.data:
+            if name in self.used:
+                continue
+            close = difflib.get_close_matches(str(name), known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            self.problems.append(
+                ConfigProblem(self.file, self.key(str(name)), _show(self.data[name]),
+                              f"unknown key{hint}")
+            )
+
+
+def _show(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _positive(v: float) -> bool:
+    return v > 0.0
+
+
+def _non_negative(v: float) -> bool:
+    return v >= 0.0
+
+
+# --------------------------------------------------------------------------------------
+# Vehicle file
+# --------------------------------------------------------------------------------------
+
+DRIVE_LAYOUTS = ("front_wheel_drive",)
+TORQUE_SOURCES = ("measured", "engine")
+
+
+def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
+    """Validate a vehicle mapping; raises :class:`ConfigError` listing every problem."""
+    problems: list[ConfigProblem] = []
+    s = _Section(file, data, "", problems)
+    pos, nonneg = "must be > 0", "must be >= 0"
+
+    name = s.text("name")
+    m = s.number("mass_kg", _positive, pos)
+    iz = s.number("yaw_inertia_kgm2", _positive, pos)
+    wheelbase = s.number("wheelbase_m", _positive, pos)
+    lf = s.number("cog_to_front_axle_m", _positive, pos)
+    if math.isfinite(lf) and math.isfinite(wheelbase) and lf >= wheelbase:
+        s.problem("cog_to_front_axle_m", lf, f"must be < wheelbase_m ({wheelbase:g})")
+    s_f = s.number("track_front_m", _positive, pos)
+    s_r = s.number("track_rear_m", _positive, pos)
+    cda = s.number("drag_area_m2", _non_negative, nonneg)
+    rho = s.number("air_density_kgpm3", _positive, pos)
+    iw = s.number("wheel_inertia_kgm2", _positive, pos)
+    radius = _wheel_values(s, "rolling_radius_m")
+    e = s.number("rolling_resistance_offset_m", _non_negative, nonneg)
+    if math.isfinite(e) and radius is not None and e >= min(radius.fl, radius.fr):
+        s.problem("rolling_resistance_offset_m", e, "must be smaller than the rolling radius")
+    c_f = s.number("roll_stiffness_front_nmprad", _positive, pos)
+    c_r = s.number("roll_stiffness_rear_nmprad", _positive, pos)
+    h_f = s.number("roll_centre_height_front_m")
+    h_r = s.number("roll_centre_height_rear_m")
+    h = s.number("cog_height_m", _positive, pos)
+    n_st = s.number("steering_ratio", _positive, pos)
+
+    # h': height of the CoG above the roll axis, which joins the two roll centres.
+    axis_at_cog = math.nan
+    if math.isfinite(lf) and math.isfinite(wheelbase) and math.isfinite(h_f) and math.isfinite(h_r):
+        axis_at_cog = h_f + (h_r - h_f) * lf / wheelbase  # roll axis height under the CoG [m]
+    if s.has("cog_above_roll_axis_m"):
+        h_prime = s.number("cog_above_roll_axis_m", _positive,
+                           "must be > 0 (the CoG must be above the roll axis)", required=False)
+    else:
+        h_prime = h - axis_at_cog
+        if math.isfinite(h_prime) and h_prime <= 0.0:
+            s.problem("cog_height_m", h,
+                      f"must be above the roll axis (roll axis at the CoG: {axis_at_cog:.4g} m)")
+            h_prime = math.nan
+    for key, hc in (("roll_centre_height_front_m", h_f), ("roll_centre_height_rear_m", h_r)):
+        if math.isfinite(hc) and math.isfinite(h) and hc >= h:
+            s.problem(key, hc, f"must be below cog_height_m ({h:g})")
+    if all(math.isfinite(v) for v in (c_f, c_r, m, h_prime)):
+        gravity_moment = m * GRAVITY_MPS2 * h_prime  # m g h' [Nm/rad]
+        if c_f + c_r <= gravity_moment:
+            s.problem("roll_stiffness_front_nmprad", c_f,
+                      f"roll_stiffness_front + rear must exceed m*g*h' ({gravity_moment:.6g} "
+                      "Nm/rad), else the body has no static roll equilibrium")
+
+    drive = _drive(s)
+    s.finish()
+    if problems or radius is None or drive is None:
+        raise ConfigError(problems)
+    return VehicleParams(
+        name=name, mass_kg=m, yaw_inertia_kgm2=iz, cog_to_front_axle_m=lf,
+        wheelbase_m=wheelbase, track_front_m=s_f, track_rear_m=s_r, drag_area_m2=cda,
+        air_density_kgpm3=rho, wheel_inertia_kgm2=iw, rolling_radius_m=radius,
+        rolling_resistance_offset_m=e, roll_stiffness_front_nmprad=c_f,
+        roll_stiffness_rear_nmprad=c_r, roll_centre_height_front_m=h_f,
+        roll_centre_height_rear_m=h_r, cog_height_m=h, cog_above_roll_axis_m=h_prime,
+        steering_ratio=n_st, drive=drive,
+    )
+
+
+def _wheel_values(s: _Section, name: str) -> WheelValues | None:
+    """A positive value for all wheels, or a mapping with one per wheel (fl, fr, rl, rr)."""
+    if isinstance(s.data.get(name), dict):
+        sub = s.section(name)
+        if sub is None:
+            return None
+        values = [sub.number(w, _positive, "must be > 0") for w in ("fl", "fr", "rl", "rr")]
+        sub.finish()
+        if not all(math.isfinite(v) for v in values):
+            return None
+        return WheelValues(*values)
+    value = s.number(name, _positive, "must be > 0 (or a mapping fl/fr/rl/rr)")
+    if not math.isfinite(value):
+        return None
+    return WheelValues(value, value, value, value)
+
+
+def _drive(s: _Section) -> DriveLayout | None:
+    d = s.section("drive")
+    if d is None:
+        return None
+    layout = d.text("layout", DRIVE_LAYOUTS)
+    source = d.text("torque_source", TORQUE_SOURCES)
+    delay = d.number("torque_delay_s", lambda v: 0.0 <= v <= 1.0, "must be in [0, 1] s")
+    engine: EngineDrive | None = None
+    if source == "engine":
+        e = d.section("engine")
+        if e is not None:
+            ratios = e.numbers("gear_ratios", None, _positive, "must be > 0")
+            split = e.number("split_left", lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]")
+            e.finish()
+            if ratios and all(math.isfinite(r) for r in ratios) and math.isfinite(split):
+                engine = EngineDrive(gear_ratios=ratios, split_left=split)
+    elif source == "measured" and d.has("engine"):
+        d.section("engine", required=False)
+        d.problem("engine", d.data["engine"], "only allowed with torque_source: engine")
+    d.finish()
+    if not layout or not source or not math.isfinite(delay):
+        return None
+    if source == "engine" and engine is None:
+        return None
+    return DriveLayout(layout=layout, torque_source=source, torque_delay_s=delay, engine=engine)
+
+
+# --------------------------------------------------------------------------------------
+# Tuning file
+# --------------------------------------------------------------------------------------
+
+
+def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
+    """Validate a tuning mapping; raises :class:`ConfigError` listing every problem."""
+    problems: list[ConfigProblem] = []
+    s = _Section(file, data, "", problems)
+    rate = s.number("sample_rate_hz", lambda v: 1.0 <= v <= 10000.0, "must be in [1, 10000] Hz")
+    warmup = s.number("warmup_s", _non_negative, "must be >= 0")
+    wheel = _rls(s, "wheel_force_rls", 1, 1)
+    straight = _rls(s, "straight_rls", 1, 1)
+    combined = _rls(s, "combined_rls", 3, 3)
+    modes = _modes(s)
+    s.finish()
+    if problems or wheel is None or straight is None or combined is None or modes is None:
+        raise ConfigError(problems)
+    return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
+                        straight_rls=straight, combined_rls=combined, modes=modes)
+
+
+def _rls(s: _Section, name: str, rows: int, params: int) -> RlsTuning | None:
+    r = s.section(name)
+    if r is None:
+        return None
+    lam = r.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
+    weights = r.numbers("row_weights", rows, _positive, "must be > 0")
+    std0 = r.numbers("initial_std", params, _positive, "must be > 0")
+    tmin = r.number("covariance_trace_min", _positive, "must be > 0")
+    tmax = r.number("covariance_trace_max", _positive, "must be > 0")
+    if math.isfinite(tmin) and math.isfinite(tmax) and tmin >= tmax:
+        r.problem("covariance_trace_min", tmin, f"must be < covariance_trace_max ({tmax:g})")
+    if std0 and all(math.isfinite(v) for v in std0) and math.isfinite(tmax):
+        trace0 = sum(v * v for v in std0)
+        if trace0 > tmax:
+            r.problem("initial_std", list(std0),
+                      f"sum of squares ({trace0:g}) must be <= covariance_trace_max ({tmax:g})")
+        elif math.isfinite(tmin) and trace0 < tmin:
+            r.problem("initial_std", list(std0),
+                      f"sum of squares ({trace0:g}) must be >= covariance_trace_min ({tmin:g})")
+    r.finish()
+    values: list[float] = [lam, tmin, tmax, *weights, *std0]
+    if len(weights) != rows or len(std0) != params or not all(math.isfinite(v) for v in values):
+        return None
+    return RlsTuning(forgetting_factor=lam, row_weights=weights, initial_std=std0,
+                     covariance_trace_min=tmin, covariance_trace_max=tmax)
+
+
+def _modes(s: _Section) -> ModeTuning | None:
+    m = s.section("modes")
+    if m is None:
+        return None
+    nonneg = "must be >= 0"
+    values = (
+        m.number("steer_threshold_rad", _non_negative, nonneg),
+        m.number("ay_threshold_mps2", _non_negative, nonneg),
+        m.number("straight_hold_s", _non_negative, nonneg),
+        m.number("combined_hold_s", _non_negative, nonneg),
+        m.number("overlap_s", _non_negative, nonneg),
+    )
+    m.finish()
+    if not all(math.isfinite(v) for v in values):
+        return None
+    return ModeTuning(*values)
+
+
+# --------------------------------------------------------------------------------------
+# Top-level file and entry points
+# --------------------------------------------------------------------------------------
+
+
+def load_vehicle(path: Path) -> VehicleParams:
+    return parse_vehicle(read_yaml_mapping(path), str(path))
+
+
+def load_tuning(path: Path) -> TuningParams:
+    return parse_tuning(read_yaml_mapping(path), str(path))
+
+
+def load_config(path: Path) -> TireforceConfig:
+    """Load the top-level file and the files it names (paths relative to it)."""
+    path = Path(path)
+    data = read_yaml_mapping(path)
+    problems: list[ConfigProblem] = []
+    s = _Section(str(path), data, "", problems)
+    paths: dict[str, Path] = {}
+    for key in ("vehicle", "tuning"):
+        name = s.text(key)
+        if not name:
+            continue
+        target = (path.parent / name).resolve()
+        if not target.is_file():
+            s.problem(key, name, f"file not found (looked for {target})")
+            continue
+        paths[key] = target
+    s.finish()
+    loaded: dict[str, Any] = {}
+    for key, loader in (("vehicle", load_vehicle), ("tuning", load_tuning)):
+        if key not in paths:
+            continue
+        try:
+            loaded[key] = loader(paths[key])
+        except ConfigError as exc:
+            problems.extend(exc.problems)
+    if problems:
+        raise ConfigError(problems)
+    config = TireforceConfig(path=path, vehicle_path=paths["vehicle"],
+                             tuning_path=paths["tuning"], vehicle=loaded["vehicle"],
+                             tuning=loaded["tuning"])
+    check_combination(config)
+    return config
+
+
+def check_combination(config: TireforceConfig) -> None:
+    """Rules that need both the vehicle and the tuning file."""
+    dt = config.tuning.sample_time_s
+    delay = config.vehicle.drive.torque_delay_s
+    steps = delay / dt
+    if abs(steps - round(steps)) > 1e-6:
+        raise ConfigError([ConfigProblem(
+            str(config.vehicle_path), "drive.torque_delay_s", _show(delay),
+            f"must be a whole number of sample times ({dt:g} s at sample_rate_hz "
+            f"{config.tuning.sample_rate_hz:g} in {config.tuning_path})")])
+
+
+def check_file(path: Path) -> str:
+    """Validate one file of any kind, telling the kind by its keys; returns the kind."""
+    data = read_yaml_mapping(path)
+    if "vehicle" in data or "tuning" in data:
+        load_config(path)
+        return "top-level configuration"
+    if "mass_kg" in data:
+        parse_vehicle(data, str(path))
+        return "vehicle"
+    if "sample_rate_hz" in data:
+        parse_tuning(data, str(path))
+        return "tuning"
+    raise ConfigError([ConfigProblem(
+        str(path), "(file)", ", ".join(sorted(map(str, data))) or "no keys",
+        "not a tireforce file: a top-level file has 'vehicle' and 'tuning', a vehicle file "
+        "'mass_kg', a tuning file 'sample_rate_hz'")])

@@ -1,0 +1,264 @@
+"""The estimator: one fixed-step ``step(t, inputs, outputs)`` over the parts of the paper.
+
+Order within a step (Fig. 1 of the paper):
+
+1. timing: h = t - t_prev; derivatives need 0 < h <= 2.5 sample times, else they restart;
+2. input health: the caller's ``*_valid`` flags and a finiteness check of every value;
+3. roll correction of ay and vertical forces (eq. 1-3);
+4. front longitudinal forces from the wheel dynamics (eq. 4);
+5. mode decision and the planar RLS for FyF, FyR, FxR (eq. 5-16), and Fy1, Fy2 (eq. 8);
+6. outputs with validity bits, input health bits and standard deviations.
+
+An output group is valid only when every input it depends on is healthy at this step, its
+RLS was updated at this step and has warmed up. Otherwise the group holds its last value
+and its bit is clear. Friction braking (or a missing brake signal) invalidates eq. 4 and
+the planar balance (paper section 2.1). Pure computation: no clock, no I/O, no allocation
+in steady state (see ``tests/test_allocation.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from tireforce.estimator.inputs import EstimatorInputs
+from tireforce.estimator.outputs import (
+    FLAG_FY_WHEEL_APPROXIMATE,
+    HEALTH_AX,
+    HEALTH_AY,
+    HEALTH_BRAKE,
+    HEALTH_BRAKING,
+    HEALTH_STEERING,
+    HEALTH_TIMING,
+    HEALTH_TORQUE,
+    HEALTH_WHEEL_SPEED,
+    HEALTH_YAW_RATE,
+    VALID_FX_FRONT,
+    VALID_FX_REAR,
+    VALID_FY_AXLE,
+    VALID_FY_WHEEL,
+    VALID_FZ,
+    EstimatorOutputs,
+)
+from tireforce.estimator.planar import PlanarForces
+from tireforce.estimator.vertical import VerticalLoads
+from tireforce.estimator.wheel_forces import FrontWheelForces
+from tireforce.params import TuningParams, VehicleParams
+
+MAX_STEP_GAP = 2.5
+"""Largest time between steps, in sample times, over which derivatives are still taken."""
+
+_NAN = math.nan
+_isfinite = math.isfinite
+
+
+class Estimator:
+    """Tire force estimator of the paper for one vehicle and one tuning."""
+
+    __slots__ = (
+        "dt_s",
+        "inv_steering_ratio",
+        "max_gap_s",
+        "planar",
+        "rear_radius_l_m",
+        "rear_radius_r_m",
+        "rr_rear_l",
+        "rr_rear_r",
+        "steps",
+        "t_prev",
+        "timing_faults",
+        "tuning",
+        "vehicle",
+        "vertical",
+        "w_fl_prev",
+        "w_fr_prev",
+        "warmup_steps",
+        "wheels",
+        "yaw_prev",
+    )
+
+    def __init__(self, vehicle: VehicleParams, tuning: TuningParams) -> None:
+        self.vehicle = vehicle
+        self.tuning = tuning
+        self.dt_s = tuning.sample_time_s
+        self.max_gap_s = MAX_STEP_GAP * self.dt_s
+        delay_steps = round(vehicle.drive.torque_delay_s / self.dt_s)
+        if abs(delay_steps * self.dt_s - vehicle.drive.torque_delay_s) > 1e-6 * self.dt_s:
+            raise ValueError("torque_delay_s must be a whole number of sample times")
+        self.vertical = VerticalLoads(vehicle)
+        self.wheels = FrontWheelForces(vehicle, tuning.wheel_force_rls, delay_steps)
+        self.planar = PlanarForces(vehicle, tuning)
+        self.inv_steering_ratio = 1.0 / vehicle.steering_ratio
+        self.rear_radius_l_m = vehicle.rolling_radius_m.rl
+        self.rear_radius_r_m = vehicle.rolling_radius_m.rr
+        e_half_track = vehicle.rolling_resistance_offset_m * 0.5 * vehicle.track_rear_m
+        self.rr_rear_l = e_half_track / vehicle.rolling_radius_m.rl  # e (s_r/2) / Re3
+        self.rr_rear_r = e_half_track / vehicle.rolling_radius_m.rr  # e (s_r/2) / Re4
+        self.warmup_steps = round(tuning.warmup_s * tuning.sample_rate_hz)
+        self.steps = 0
+        self.timing_faults = 0
+        self.t_prev = _NAN
+        self.w_fl_prev = _NAN
+        self.w_fr_prev = _NAN
+        self.yaw_prev = _NAN
+
+    @staticmethod
+    def _input_faults(inp: EstimatorInputs, yaw: float, ax: float, ay: float, steer: float,
+                      wheel_sum: float, torque: float) -> int:
+        """Health bits of the inputs that are flagged invalid or are not finite."""
+        health = 0
+        if not (inp.yaw_rate_valid and _isfinite(yaw)):
+            health |= HEALTH_YAW_RATE
+        if not (inp.ax_valid and _isfinite(ax)):
+            health |= HEALTH_AX
+        if not (inp.ay_valid and _isfinite(ay)):
+            health |= HEALTH_AY
+        if not (inp.steering_valid and _isfinite(steer)):
+            health |= HEALTH_STEERING
+        if not (inp.wheel_speed_valid and _isfinite(wheel_sum)):
+            health |= HEALTH_WHEEL_SPEED
+        if not (inp.torque_valid and _isfinite(torque)):
+            health |= HEALTH_TORQUE
+        return health
+
+    @property
+    def rls_resets(self) -> int:
+        """Resets of any RLS after a non-finite or indefinite result, since the start."""
+        p = self.planar
+        return self.wheels.rls_fl.resets + self.wheels.rls_fr.resets + p.combined.resets + (
+            p.straight.resets)
+
+    @property
+    def rls_nonfinite_inputs(self) -> int:
+        """Rows any RLS skipped for a non-finite value, since the start."""
+        p = self.planar
+        return (self.wheels.rls_fl.nonfinite_inputs + self.wheels.rls_fr.nonfinite_inputs
+                + p.combined.nonfinite_inputs + p.straight.nonfinite_inputs)
+
+    def step(self, t_s: float, inp: EstimatorInputs, out: EstimatorOutputs) -> None:
+        """Run one step at time ``t_s`` [s] on ``inp``; fill ``out`` in place."""
+        self.steps += 1
+        # 1. Timing: derivatives over h = t - t_prev.
+        h = t_s - self.t_prev  # NaN on the first step
+        self.t_prev = t_s
+        timing_ok = 0.0 < h <= self.max_gap_s
+        health = 0
+        if not timing_ok:
+            health |= HEALTH_TIMING
+            if self.steps > 1:
+                self.timing_faults += 1
+
+        # 2. Input health: one check on the common path, the details only when it fails.
+        yaw = inp.yaw_rate_radps
+        ax = inp.ax_mps2
+        ay_meas = inp.ay_mps2
+        steer = inp.steering_wheel_angle_rad
+        w_fl = inp.wheel_speed_fl_radps
+        w_fr = inp.wheel_speed_fr_radps
+        w_rl = inp.wheel_speed_rl_radps
+        w_rr = inp.wheel_speed_rr_radps
+        engine = self.wheels.engine
+        torque = inp.engine_torque_nm if engine else inp.torque_fl_nm + inp.torque_fr_nm
+        if not (inp.yaw_rate_valid and inp.ax_valid and inp.ay_valid and inp.steering_valid
+                and inp.wheel_speed_valid and inp.torque_valid
+                and _isfinite(yaw + ax + ay_meas + steer + w_fl + w_fr + w_rl + w_rr + torque)):
+            health |= self._input_faults(inp, yaw, ax, ay_meas, steer,
+                                         w_fl + w_fr + w_rl + w_rr, torque)
+        torque_ok = not health & HEALTH_TORQUE
+        if not inp.brake_valid:
+            health |= HEALTH_BRAKE
+        elif inp.brake_active:
+            health |= HEALTH_BRAKING
+
+        # Derivatives: first-order backward differences (NaN when not available).
+        wheels_ok = not health & HEALTH_WHEEL_SPEED
+        if timing_ok and wheels_ok:
+            dw_fl = (w_fl - self.w_fl_prev) / h  # d(omega_1)/dt
+            dw_fr = (w_fr - self.w_fr_prev) / h  # d(omega_2)/dt
+        else:
+            dw_fl = dw_fr = _NAN
+        if wheels_ok:
+            self.w_fl_prev = w_fl
+            self.w_fr_prev = w_fr
+        else:
+            self.w_fl_prev = self.w_fr_prev = _NAN
+        yaw_ok = not health & HEALTH_YAW_RATE
+        yaw_accel = (yaw - self.yaw_prev) / h if timing_ok and yaw_ok else _NAN  # dr/dt
+        self.yaw_prev = yaw if yaw_ok else _NAN
+
+        valid = 0
+        # 3. Roll correction and vertical forces (eq. 1-3).
+        vert = self.vertical
+        fz_ok = not health & (HEALTH_AX | HEALTH_AY)
+        if fz_ok:
+            ay = vert.correct_ay(ay_meas)
+            vert.update(ax, ay)
+            out.ay_corrected_mps2 = ay
+            out.roll_angle_rad = vert.roll_gain_radpmps2 * ay  # phi = K ay
+            valid |= VALID_FZ
+        else:
+            ay = out.ay_corrected_mps2
+        fz1 = vert.fz1
+        fz2 = vert.fz2
+        out.fz_fl_n = fz1
+        out.fz_fr_n = fz2
+        out.fz_rl_n = vert.fz3
+        out.fz_rr_n = vert.fz4
+
+        # 4. Front longitudinal forces (eq. 4).
+        not_braking = not health & (HEALTH_BRAKE | HEALTH_BRAKING)
+        wheels = self.wheels
+        wheels.wheel_torques(inp.torque_fl_nm, inp.torque_fr_nm, inp.engine_torque_nm, inp.gear,
+                             torque_ok)
+        fx_ok = False
+        if fz_ok and not_braking and _isfinite(dw_fl + dw_fr):
+            fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2)
+        rls_fl = wheels.rls_fl
+        rls_fr = wheels.rls_fr
+        fx1 = rls_fl.theta
+        fx2 = rls_fr.theta
+        out.fx_fl_n = fx1
+        out.fx_fr_n = fx2
+        out.std_fx_fl_n = rls_fl.std()
+        out.std_fx_fr_n = rls_fr.std()
+        warm = self.warmup_steps
+        if fx_ok and rls_fl.n >= warm and rls_fr.n >= warm:
+            valid |= VALID_FX_FRONT
+
+        # 5. Planar forces (eq. 5-16) and the mode.
+        planar = self.planar
+        steer_ok = not health & HEALTH_STEERING
+        if steer_ok and fz_ok:
+            planar.decide_mode(t_s, steer, ay)
+        delta = steer * self.inv_steering_ratio  # road-wheel angle
+        vx = 0.5 * (w_rl * self.rear_radius_l_m + w_rr * self.rear_radius_r_m)  # rear axle
+        # Rear rolling-resistance yaw moment (Fx4 - Fx3) s_r / 2, Fx_i = -Fz_i e / Re_i.
+        m_rr = (vert.fz3 * self.rr_rear_l - vert.fz4 * self.rr_rear_r) if vx > 0.0 else (
+            (vert.fz4 * self.rr_rear_r - vert.fz3 * self.rr_rear_l) if vx < 0.0 else 0.0)
+        if fx_ok and steer_ok and _isfinite(yaw_accel):
+            planar.update(t_s, ax, ay, yaw_accel, delta, vx, fx1, fx2, fz1, fz2, m_rr)
+            if planar.valid:
+                valid |= VALID_FY_AXLE | VALID_FX_REAR
+        fyf = planar.fyf
+        out.fy_front_n = fyf
+        out.fy_rear_n = planar.fyr
+        out.fx_rear_n = planar.fxr
+        out.std_fy_front_n = planar.std_fyf
+        out.std_fy_rear_n = planar.std_fyr
+        out.std_fx_rear_n = planar.std_fxr
+        out.mode = planar.mode
+
+        # Individual front lateral forces, eq. 8 (approximate).
+        fz_front = fz1 + fz2
+        if valid & VALID_FY_AXLE and fz_ok and fz_front > 0.0:
+            out.fy_fl_n = fyf * fz1 / fz_front  # eq. 8: Fy1 = FyF Fz1 / (Fz1 + Fz2)
+            out.fy_fr_n = fyf * fz2 / fz_front  # eq. 8: Fy2 = FyF Fz2 / (Fz1 + Fz2)
+            valid |= VALID_FY_WHEEL | FLAG_FY_WHEEL_APPROXIMATE
+
+        # 6. Status.
+        out.t_s = t_s
+        out.valid = valid
+        out.input_health = health
+        out.road_wheel_angle_rad = delta
+        out.speed_mps = vx
+        out.steps = self.steps
+        out.timing_faults = self.timing_faults

@@ -1,0 +1,67 @@
+"""The estimator's inputs: one object, made once, filled in place before every step.
+
+SI units, ISO 8855 axes (x forward, y left, z up, yaw positive counter-clockwise). Whoever
+fills it (the CAN decoder, a replay, a test) also sets the ``*_valid`` flags: False when the
+signal is missing, timed out or reported faulty by its sender. The estimator checks every
+value for finiteness on its own.
+"""
+
+from __future__ import annotations
+
+
+class EstimatorInputs:
+    __slots__ = (
+        "ax_mps2",
+        "ax_valid",
+        "ay_mps2",
+        "ay_valid",
+        "brake_active",
+        "brake_valid",
+        "engine_torque_nm",
+        "gear",
+        "steering_valid",
+        "steering_wheel_angle_rad",
+        "torque_fl_nm",
+        "torque_fr_nm",
+        "torque_valid",
+        "wheel_speed_fl_radps",
+        "wheel_speed_fr_radps",
+        "wheel_speed_rl_radps",
+        "wheel_speed_rr_radps",
+        "wheel_speed_valid",
+        "yaw_rate_radps",
+        "yaw_rate_valid",
+    )
+
+    def __init__(self) -> None:
+        self.yaw_rate_radps = 0.0
+        """Yaw rate r [rad/s], positive counter-clockwise seen from above."""
+        self.ax_mps2 = 0.0
+        """Longitudinal acceleration from the body-fixed accelerometer [m/s^2]."""
+        self.ay_mps2 = 0.0
+        """Lateral acceleration from the body-fixed accelerometer [m/s^2], positive left;
+        it includes the gravity component of body roll, which the estimator removes."""
+        self.steering_wheel_angle_rad = 0.0
+        """Steering-wheel angle [rad], positive left (counter-clockwise)."""
+        self.wheel_speed_fl_radps = 0.0
+        """Wheel angular speeds [rad/s], positive rolling forward."""
+        self.wheel_speed_fr_radps = 0.0
+        self.wheel_speed_rl_radps = 0.0
+        self.wheel_speed_rr_radps = 0.0
+        self.torque_fl_nm = 0.0
+        """Drive torque at the front left wheel [Nm] (torque source ``measured``)."""
+        self.torque_fr_nm = 0.0
+        self.engine_torque_nm = 0.0
+        """Engine torque [Nm] (torque source ``engine``)."""
+        self.gear = 1
+        """Engaged gear, 1-based index into the vehicle's ``gear_ratios``; 0 = neutral."""
+        self.brake_active = False
+        """Friction brakes applied: eq. 4 and the planar balance do not hold then."""
+        self.yaw_rate_valid = True
+        self.ax_valid = True
+        self.ay_valid = True
+        self.steering_valid = True
+        self.wheel_speed_valid = True
+        self.torque_valid = True
+        """The torque signals of the configured source (measured, or engine torque and gear)."""
+        self.brake_valid = True

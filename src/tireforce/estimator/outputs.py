@@ -1,0 +1,125 @@
+"""The estimator's outputs: one object, made once, filled in place by every step.
+
+Forces in N, ISO 8855 axes; the front wheels' Fx, Fy in the wheel frame (rotated by the
+road-wheel angle). Every group of outputs has a validity bit in ``valid``; every input a
+health bit in ``input_health`` (set = that input was missing, invalid or non-finite at this
+step). An output whose bit is clear holds its last value: it is not to be used.
+"""
+
+from __future__ import annotations
+
+# Modes of the planar estimator (``mode``).
+MODE_STRAIGHT = 0
+"""Straight driving: only Y1 is used, FyF = FyR = 0 by assumption, FxR estimated alone."""
+MODE_COMBINED = 1
+"""Combined longitudinal and lateral: all three rows of eq. 12-15."""
+MODE_TO_COMBINED = 2
+"""Overlap after a switch to combined: both estimators run, the output blends towards it."""
+MODE_TO_STRAIGHT = 3
+"""Overlap after a switch to straight driving."""
+MODE_NAMES = ("straight", "combined", "to_combined", "to_straight")
+
+# Validity bits (``valid``): set = the group is valid at this step.
+VALID_FX_FRONT = 1 << 0
+"""Fx1, Fx2 (eq. 4)."""
+VALID_FY_AXLE = 1 << 1
+"""FyF, FyR (eq. 12-15)."""
+VALID_FX_REAR = 1 << 2
+"""FxR (eq. 12-15)."""
+VALID_FZ = 1 << 3
+"""Fz1..Fz4 (eq. 1-3)."""
+VALID_FY_WHEEL = 1 << 4
+"""Fy1, Fy2 from eq. 8: approximate by construction (see FLAG_FY_WHEEL_APPROXIMATE)."""
+FLAG_FY_WHEEL_APPROXIMATE = 1 << 7
+"""Always set with VALID_FY_WHEEL: eq. 8 overestimates the left/right difference."""
+VALID_ALL = VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FZ | VALID_FY_WHEEL
+
+# Input health bits (``input_health``): set = bad at this step.
+HEALTH_YAW_RATE = 1 << 0
+HEALTH_AX = 1 << 1
+HEALTH_AY = 1 << 2
+HEALTH_STEERING = 1 << 3
+HEALTH_WHEEL_SPEED = 1 << 4
+HEALTH_TORQUE = 1 << 5
+HEALTH_BRAKE = 1 << 6
+"""Brake signal missing or invalid (treated as braking: the affected outputs are invalid)."""
+HEALTH_BRAKING = 1 << 7
+"""Friction brakes applied: not a fault, but eq. 4 and the planar balance do not hold."""
+HEALTH_TIMING = 1 << 8
+"""The time since the previous step was not in (0, 2.5] sample times: no derivatives."""
+
+
+class EstimatorOutputs:
+    __slots__ = (
+        "ay_corrected_mps2",
+        "fx_fl_n",
+        "fx_fr_n",
+        "fx_rear_n",
+        "fy_fl_n",
+        "fy_fr_n",
+        "fy_front_n",
+        "fy_rear_n",
+        "fz_fl_n",
+        "fz_fr_n",
+        "fz_rl_n",
+        "fz_rr_n",
+        "input_health",
+        "mode",
+        "road_wheel_angle_rad",
+        "roll_angle_rad",
+        "speed_mps",
+        "std_fx_fl_n",
+        "std_fx_fr_n",
+        "std_fx_rear_n",
+        "std_fy_front_n",
+        "std_fy_rear_n",
+        "steps",
+        "t_s",
+        "timing_faults",
+        "valid",
+    )
+
+    def __init__(self) -> None:
+        self.t_s = 0.0
+        """Time of the step that filled these outputs [s]."""
+        self.fx_fl_n = 0.0
+        """Fx1, front left longitudinal force (eq. 4)."""
+        self.fx_fr_n = 0.0
+        """Fx2, front right longitudinal force (eq. 4)."""
+        self.fy_front_n = 0.0
+        """FyF = Fy1 + Fy2, front axle lateral force."""
+        self.fy_rear_n = 0.0
+        """FyR = Fy3 + Fy4, rear axle lateral force."""
+        self.fx_rear_n = 0.0
+        """FxR = Fx3 + Fx4, rear axle longitudinal force (collects the model's errors)."""
+        self.fz_fl_n = 0.0
+        """Fz1..Fz4, vertical forces (eq. 1-3, steady-state load transfer)."""
+        self.fz_fr_n = 0.0
+        self.fz_rl_n = 0.0
+        self.fz_rr_n = 0.0
+        self.fy_fl_n = 0.0
+        """Fy1, Fy2 from eq. 8 (approximate)."""
+        self.fy_fr_n = 0.0
+        self.std_fx_fl_n = 0.0
+        """Standard deviations of the RLS estimates [N]."""
+        self.std_fx_fr_n = 0.0
+        self.std_fy_front_n = 0.0
+        self.std_fy_rear_n = 0.0
+        self.std_fx_rear_n = 0.0
+        self.mode = MODE_STRAIGHT
+        self.valid = 0
+        """Validity bits VALID_*, plus FLAG_FY_WHEEL_APPROXIMATE."""
+        self.input_health = 0
+        """Input health bits HEALTH_* (set = bad)."""
+        self.ay_corrected_mps2 = 0.0
+        """Lateral acceleration with the steady-state roll angle's gravity removed."""
+        self.roll_angle_rad = 0.0
+        """Steady-state roll angle, positive = right side down (ISO 8855, about +x)."""
+        self.road_wheel_angle_rad = 0.0
+        """delta = steering-wheel angle / steering ratio."""
+        self.speed_mps = 0.0
+        """vx from the non-driven (rear) wheel speeds, used for drag (eq. 16)."""
+        self.steps = 0
+        """Steps run since the estimator was made."""
+        self.timing_faults = 0
+        """Steps whose time since the previous step was out of range."""

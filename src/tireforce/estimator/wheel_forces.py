@@ -1,0 +1,137 @@
+"""Front longitudinal tire forces Fx1, Fx2 from the wheel dynamics (eq. 4).
+
+    Iw d(omega_i)/dt = T_i - Fx_i Re_i - Fz_i e        (i = 1, 2)
+
+is the regression ``y = phi theta`` with ``y = T_i - Iw d(omega_i)/dt - Fz_i e``,
+``phi = Re_i`` and ``theta = Fx_i``, estimated by one scalar RLS per wheel. ``d(omega)/dt`` is
+the first-order backward difference of the wheel speed. The drive torque is the measured
+torque of that wheel, or the engine torque x the total ratio of the engaged gear x the
+configured left/right split; it passes a fixed-size ring buffer that delays it by the
+configured torque delay (a whole number of steps) so that it lines up with the other signals.
+"""
+
+from __future__ import annotations
+
+import math
+
+from tireforce.estimator.rls import ScalarRls
+from tireforce.params import RlsTuning, VehicleParams
+
+_NAN = math.nan
+
+
+class TorqueDelay:
+    """Ring buffer delaying the two front wheel torques by ``steps`` pushes.
+
+    Invalid samples are stored as NaN, so validity is delayed together with the value.
+    """
+
+    __slots__ = ("index", "left", "right", "steps")
+
+    def __init__(self, steps: int) -> None:
+        if steps < 0:
+            raise ValueError("delay steps must be >= 0")
+        self.steps = steps
+        self.left = [_NAN] * (steps + 1)
+        self.right = [_NAN] * (steps + 1)
+        self.index = 0
+
+    def push(self, left_nm: float, right_nm: float) -> None:
+        """Store the newest sample; :attr:`out_left` / :attr:`out_right` then give the one
+        ``steps`` pushes old (NaN until that many pushes have been made)."""
+        i = self.index + 1
+        if i > self.steps:
+            i = 0
+        self.index = i
+        self.left[i] = left_nm
+        self.right[i] = right_nm
+
+    @property
+    def out_left(self) -> float:
+        j = self.index - self.steps
+        return self.left[j]  # negative index wraps around the ring
+
+    @property
+    def out_right(self) -> float:
+        j = self.index - self.steps
+        return self.right[j]
+
+
+class FrontWheelForces:
+    """Two scalar RLS (eq. 4) with the torque delay; fills ``fx1``/``fx2`` and their std."""
+
+    __slots__ = (
+        "delay",
+        "engine",
+        "gear_ratios",
+        "inertia_kgm2",
+        "offset_m",
+        "radius_fl_m",
+        "radius_fr_m",
+        "rls_fl",
+        "rls_fr",
+        "split_left",
+        "split_right",
+        "updated",
+    )
+
+    def __init__(self, v: VehicleParams, tuning: RlsTuning, delay_steps: int) -> None:
+        def make() -> ScalarRls:
+            return ScalarRls(tuning.forgetting_factor, tuning.row_weights[0], 0.0,
+                             tuning.initial_std[0], tuning.covariance_trace_min,
+                             tuning.covariance_trace_max)
+
+        self.rls_fl = make()
+        self.rls_fr = make()
+        self.delay = TorqueDelay(delay_steps)
+        self.inertia_kgm2 = v.wheel_inertia_kgm2
+        self.radius_fl_m = v.rolling_radius_m.fl
+        self.radius_fr_m = v.rolling_radius_m.fr
+        self.offset_m = v.rolling_resistance_offset_m
+        eng = v.drive.engine
+        self.engine = eng is not None
+        self.gear_ratios = eng.gear_ratios if eng is not None else ()
+        self.split_left = eng.split_left if eng is not None else 0.5
+        self.split_right = eng.split_right if eng is not None else 0.5
+        self.updated = False
+
+    def wheel_torques(self, torque_fl_nm: float, torque_fr_nm: float, engine_torque_nm: float,
+                      gear: int, valid: bool) -> None:
+        """Push this step's wheel torques (from the configured source) into the delay."""
+        if not valid:
+            self.delay.push(_NAN, _NAN)
+        elif self.engine:
+            if gear == 0:  # neutral: no drive torque reaches the wheels
+                self.delay.push(0.0, 0.0)
+            elif 0 < gear <= len(self.gear_ratios):
+                axle_nm = engine_torque_nm * self.gear_ratios[gear - 1]  # T_axle = T_eng i_g
+                self.delay.push(axle_nm * self.split_left, axle_nm * self.split_right)
+            else:  # a gear the vehicle file does not know
+                self.delay.push(_NAN, _NAN)
+        else:
+            self.delay.push(torque_fl_nm, torque_fr_nm)
+
+    def update(self, w_fl_radps: float, w_fr_radps: float, dw_fl_radps2: float,
+               dw_fr_radps2: float, fz1_n: float, fz2_n: float) -> bool:
+        """One RLS step per wheel with the delayed torque; False if the torque is invalid.
+
+        The rolling-resistance moment Fz e opposes the rotation: its sign is that of the
+        wheel speed, and it is zero at standstill.
+        """
+        delay = self.delay
+        j = delay.index - delay.steps  # the sample pushed ``steps`` pushes ago
+        t1 = delay.left[j]
+        t2 = delay.right[j]
+        if not (math.isfinite(t1) and math.isfinite(t2)):
+            self.updated = False
+            return False
+        iw = self.inertia_kgm2
+        e = self.offset_m
+        rr1 = fz1_n * e if w_fl_radps > 0.0 else (-fz1_n * e if w_fl_radps < 0.0 else 0.0)
+        rr2 = fz2_n * e if w_fr_radps > 0.0 else (-fz2_n * e if w_fr_radps < 0.0 else 0.0)
+        y1 = t1 - iw * dw_fl_radps2 - rr1  # eq. 4: Fx1 Re1 = T1 - Iw dw1/dt - Fz1 e
+        y2 = t2 - iw * dw_fr_radps2 - rr2  # eq. 4: Fx2 Re2 = T2 - Iw dw2/dt - Fz2 e
+        ok1 = self.rls_fl.update(y1, self.radius_fl_m)
+        ok2 = self.rls_fr.update(y2, self.radius_fr_m)
+        self.updated = ok1 and ok2
+        return self.updated

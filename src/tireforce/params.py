@@ -1,0 +1,149 @@
+"""Vehicle and tuning parameters: frozen, typed dataclasses, SI units, ISO 8855 axes.
+
+Standard library only, so that the estimator core can take them without pulling in the
+YAML loader; :mod:`tireforce.config` reads and validates them from files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+GRAVITY_MPS2 = 9.80665
+"""Standard gravity [m/s^2] (ISO 80000-3)."""
+
+
+@dataclass(frozen=True)
+class WheelValues:
+    """One value per wheel: fl = 1 (front left), fr = 2, rl = 3, rr = 4."""
+
+    fl: float
+    fr: float
+    rl: float
+    rr: float
+
+
+@dataclass(frozen=True)
+class EngineDrive:
+    """Combustion-engine torque source: wheel torque = engine torque x ratio x split."""
+
+    gear_ratios: tuple[float, ...]
+    """Total ratio engine -> front wheels (gearbox x final drive) per gear, gear 1 first."""
+    split_left: float
+    """Share of the axle torque that goes to the front left wheel (0.5 = open differential)."""
+
+    @property
+    def split_right(self) -> float:
+        return 1.0 - self.split_left
+
+
+@dataclass(frozen=True)
+class DriveLayout:
+    layout: str
+    """Only ``front_wheel_drive`` (the paper's case): wheels 1 and 2 driven."""
+    torque_source: str
+    """``measured``: a torque per front wheel (torque hub or e-motor); ``engine``: engine torque."""
+    torque_delay_s: float
+    """How much the torque signal leads the other signals; the estimator delays it by this."""
+    engine: EngineDrive | None
+    """Present exactly when ``torque_source`` is ``engine``."""
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Table 1 of the paper, SI units, ISO 8855 axes."""
+
+    name: str
+    mass_kg: float
+    yaw_inertia_kgm2: float
+    cog_to_front_axle_m: float
+    """lf: CoG to front axle."""
+    wheelbase_m: float
+    """L."""
+    track_front_m: float
+    """s_f."""
+    track_rear_m: float
+    """s_r."""
+    drag_area_m2: float
+    """CdA: drag coefficient times frontal area."""
+    air_density_kgpm3: float
+    wheel_inertia_kgm2: float
+    """Iw, of one front wheel with its share of the driveline."""
+    rolling_radius_m: WheelValues
+    """Re per wheel (effective rolling radius)."""
+    rolling_resistance_offset_m: float
+    """e: offset of the normal force ahead of the wheel centre (rolling resistance arm)."""
+    roll_stiffness_front_nmprad: float
+    roll_stiffness_rear_nmprad: float
+    roll_centre_height_front_m: float
+    roll_centre_height_rear_m: float
+    cog_height_m: float
+    """h."""
+    cog_above_roll_axis_m: float
+    """h': given, or derived as h minus the roll axis height under the CoG."""
+    steering_ratio: float
+    """n_st: steering-wheel angle / road-wheel angle."""
+    drive: DriveLayout
+
+    @property
+    def cog_to_rear_axle_m(self) -> float:
+        """lr = L - lf."""
+        return self.wheelbase_m - self.cog_to_front_axle_m
+
+
+@dataclass(frozen=True)
+class RlsTuning:
+    """Tuning of one recursive-least-squares estimator."""
+
+    forgetting_factor: float
+    """lambda in (0, 1]; the effective memory is about 1 / (1 - lambda) samples."""
+    row_weights: tuple[float, ...]
+    """Weight of each measurement row, 1 / sigma^2 of that row's noise."""
+    initial_std: tuple[float, ...]
+    """Initial standard deviation of each parameter: P0 = diag(initial_std^2)."""
+    covariance_trace_min: float
+    """Lower bound of trace(P): P is scaled up to it (keeps the estimator alert)."""
+    covariance_trace_max: float
+    """Upper bound of trace(P): P is scaled down to it (no wind-up without excitation)."""
+
+
+@dataclass(frozen=True)
+class ModeTuning:
+    """Switching between the straight-driving and the combined estimator."""
+
+    steer_threshold_rad: float
+    """|steering-wheel angle| above this counts as steering."""
+    ay_threshold_mps2: float
+    """|roll-corrected ay| above this counts as lateral excitation (banked roads)."""
+    straight_hold_s: float
+    """Excitation absent this long -> switch to straight driving."""
+    combined_hold_s: float
+    """Excitation present this long -> switch to combined."""
+    overlap_s: float
+    """Both estimators run this long after a switch; the output blends linearly."""
+
+
+@dataclass(frozen=True)
+class TuningParams:
+    sample_rate_hz: float
+    warmup_s: float
+    """An RLS estimate is flagged valid only after this long of updates since its start."""
+    wheel_force_rls: RlsTuning
+    straight_rls: RlsTuning
+    combined_rls: RlsTuning
+    modes: ModeTuning
+
+    @property
+    def sample_time_s(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+
+@dataclass(frozen=True)
+class TireforceConfig:
+    """The top-level configuration: what the CLI's ``--config`` names."""
+
+    path: Path
+    vehicle_path: Path
+    tuning_path: Path
+    vehicle: VehicleParams
+    tuning: TuningParams

@@ -1,0 +1,77 @@
+"""Shared fixtures: the shipped configuration and small hand-checkable vehicles."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tireforce.config import (
+    TireforceConfig,
+    TuningParams,
+    VehicleParams,
+    load_config,
+    parse_tuning,
+    parse_vehicle,
+    read_yaml_mapping,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = REPO / "config" / "tireforce.yaml"
+
+# A round-numbered vehicle for hand-worked cases (not a real car).
+HAND_VEHICLE: dict[str, Any] = {
+    "name": "hand-worked",
+    "mass_kg": 1000.0,
+    "yaw_inertia_kgm2": 1500.0,
+    "wheelbase_m": 2.5,
+    "cog_to_front_axle_m": 1.0,
+    "track_front_m": 1.5,
+    "track_rear_m": 1.5,
+    "drag_area_m2": 0.5,
+    "air_density_kgpm3": 1.2,
+    "wheel_inertia_kgm2": 1.0,
+    "rolling_radius_m": 0.3,
+    "rolling_resistance_offset_m": 0.003,
+    "roll_stiffness_front_nmprad": 30000.0,
+    "roll_stiffness_rear_nmprad": 20000.0,
+    "roll_centre_height_front_m": 0.1,
+    "roll_centre_height_rear_m": 0.1,
+    "cog_height_m": 0.5,
+    "steering_ratio": 10.0,
+    "drive": {"layout": "front_wheel_drive", "torque_source": "measured",
+              "torque_delay_s": 0.0},
+}
+
+
+def hand_vehicle(**changes: Any) -> VehicleParams:
+    data = copy.deepcopy(HAND_VEHICLE)
+    for key, value in changes.items():
+        if key == "drive":
+            data["drive"].update(value)
+        else:
+            data[key] = value
+    return parse_vehicle(data, "hand_vehicle")
+
+
+def shipped_tuning_data() -> dict[str, Any]:
+    return read_yaml_mapping(REPO / "config" / "tuning" / "default.yaml")
+
+
+def tuning(**changes: Any) -> TuningParams:
+    """The shipped tuning with top-level keys or ``section__key`` entries replaced."""
+    data = shipped_tuning_data()
+    for key, value in changes.items():
+        if "__" in key:
+            section, sub = key.split("__", 1)
+            data[section][sub] = value
+        else:
+            data[key] = value
+    return parse_tuning(data, "tuning")
+
+
+@pytest.fixture(scope="session")
+def config() -> TireforceConfig:
+    return load_config(CONFIG)

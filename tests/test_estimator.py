@@ -1,0 +1,230 @@
+"""The whole step: convergence to known forces, validity, input health, faults."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from conftest import hand_vehicle, tuning
+from tireforce.config import GRAVITY_MPS2, TireforceConfig, TuningParams, VehicleParams
+from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
+from tireforce.estimator.outputs import (
+    FLAG_FY_WHEEL_APPROXIMATE,
+    HEALTH_BRAKE,
+    HEALTH_BRAKING,
+    HEALTH_TIMING,
+    HEALTH_TORQUE,
+    HEALTH_YAW_RATE,
+    MODE_COMBINED,
+    MODE_STRAIGHT,
+    VALID_ALL,
+    VALID_FX_FRONT,
+    VALID_FX_REAR,
+    VALID_FY_AXLE,
+    VALID_FY_WHEEL,
+    VALID_FZ,
+)
+from tireforce.synthetic import (
+    TRUTH_COLUMNS,
+    SyntheticRun,
+    demo_drive,
+    steady_circle,
+    straight_acceleration,
+    synthesize,
+)
+
+
+def replay(v: VehicleParams, tu: TuningParams, syn: SyntheticRun,
+           last: int | None = None) -> tuple[Estimator, EstimatorOutputs]:
+    est, inp, out = Estimator(v, tu), EstimatorInputs(), EstimatorOutputs()
+    n = len(syn.t_s) if last is None else last + 1
+    for k in range(n):
+        syn.fill(k, inp)
+        est.step(float(syn.t_s[k]), inp, out)
+    return est, out
+
+
+def assert_within(out: EstimatorOutputs, syn: SyntheticRun, k: int, rel: float,
+                  floor_n: float) -> None:
+    """Every force within ``rel`` of the truth, or of ``floor_n`` for small forces."""
+    for column in TRUTH_COLUMNS:
+        truth = float(syn.truth[column][k])
+        got = getattr(out, column + "_n")
+        assert abs(got - truth) <= rel * max(abs(truth), floor_n), (column, got, truth)
+
+
+def test_steady_state_cornering_converges(config: TireforceConfig) -> None:
+    """Steady circle R = 100 m at 0.6 g, 30/70 drive split: every force to 0.5 %
+    (in fact to 1e-6 relative: the synthetic car follows the estimator's model)."""
+    syn = synthesize(config.vehicle, config.tuning.sample_rate_hz, steady_circle())
+    _, out = replay(config.vehicle, config.tuning, syn)
+    assert out.mode == MODE_COMBINED
+    assert out.valid == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
+    assert_within(out, syn, len(syn.t_s) - 1, 0.005, 0.0)
+    assert_within(out, syn, len(syn.t_s) - 1, 1e-6, 1.0)
+    assert out.fy_front_n + out.fy_rear_n == pytest.approx(
+        config.vehicle.mass_kg * 0.6 * GRAVITY_MPS2, rel=0.01)
+
+
+def test_straight_acceleration_converges(config: TireforceConfig) -> None:
+    """1.5 m/s^2 from 15 m/s: the drag grows with v^2, so the forces ramp and the RLS with
+    forgetting lags by ~ lambda / (1 - lambda) samples. Within 0.5 % of each force, or of
+    0.1 m g for the small ones (FxR, the rear rolling resistance of ~ -100 N)."""
+    syn = synthesize(config.vehicle, config.tuning.sample_rate_hz, straight_acceleration())
+    _, out = replay(config.vehicle, config.tuning, syn)
+    assert out.mode == MODE_STRAIGHT
+    assert out.valid & (VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FZ) == (
+        VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FZ)
+    assert_within(out, syn, len(syn.t_s) - 1, 0.005, 0.1 * config.vehicle.mass_kg * 9.81)
+
+
+def test_torque_delay_lines_the_torque_up() -> None:
+    v = hand_vehicle(drive={"torque_delay_s": 0.07})
+    syn = synthesize(v, 100.0, steady_circle())
+    _, out = replay(v, tuning(), syn)
+    assert_within(out, syn, len(syn.t_s) - 1, 1e-6, 1.0)
+    # In a transient, with almost no forgetting memory (Fx = y / Re each step), only the
+    # configured delay gives the true Fx; the undelayed torque is 0.07 s early.
+    tu = tuning(wheel_force_rls__forgetting_factor=0.01)
+    syn_d = synthesize(v, 100.0, demo_drive())
+    k = 350  # the acceleration fades out between 3 and 4 s
+    _, good = replay(v, tu, syn_d, last=k)
+    _, bad = replay(hand_vehicle(), tu, syn_d, last=k)
+    truth = float(syn_d.truth["fx_fr"][k])
+    assert abs(good.fx_fr_n - truth) < 1e-3 * abs(truth)  # 1 % memory of the last step
+    assert abs(bad.fx_fr_n - truth) > 10.0
+
+
+def test_engine_torque_source() -> None:
+    v = hand_vehicle(drive={"torque_source": "engine",
+                            "engine": {"gear_ratios": [12.0], "split_left": 0.5}})
+    syn = synthesize(v, 100.0, steady_circle(split_left=0.5))
+    _, out = replay(v, tuning(), syn)
+    assert_within(out, syn, len(syn.t_s) - 1, 1e-6, 1.0)
+
+
+def test_first_step_and_warm_up(config: TireforceConfig) -> None:
+    syn = synthesize(config.vehicle, 100.0, steady_circle())
+    est, inp, out = Estimator(config.vehicle, config.tuning), EstimatorInputs(), EstimatorOutputs()
+    syn.fill(0, inp)
+    est.step(0.0, inp, out)
+    assert out.input_health == HEALTH_TIMING  # no previous step: no derivatives
+    assert out.valid == VALID_FZ
+    warm = round(config.tuning.warmup_s * 100)
+    for k in range(1, warm):
+        syn.fill(k, inp)
+        est.step(float(syn.t_s[k]), inp, out)
+        assert not out.valid & VALID_FX_FRONT
+    for k in range(warm, warm + 5):
+        syn.fill(k, inp)
+        est.step(float(syn.t_s[k]), inp, out)
+    assert out.valid & VALID_FX_FRONT
+    assert est.timing_faults == 0
+
+
+class Drive:
+    """A steady-circle run that a test can disturb step by step."""
+
+    def __init__(self, config: TireforceConfig) -> None:
+        self.syn = synthesize(config.vehicle, 100.0, steady_circle(duration_s=20.0))
+        self.est = Estimator(config.vehicle, config.tuning)
+        self.inp = EstimatorInputs()
+        self.out = EstimatorOutputs()
+        self.k = 0
+
+    def steps(self, n: int, t_offset: float = 0.0, **override: object) -> list[tuple[int, int]]:
+        seen = []
+        for _ in range(n):
+            self.syn.fill(self.k, self.inp)
+            for name, value in override.items():
+                setattr(self.inp, name, value)
+            self.est.step(float(self.syn.t_s[self.k]) + t_offset, self.inp, self.out)
+            seen.append((self.out.valid, self.out.input_health))
+            self.k += 1
+        return seen
+
+
+def test_missing_torque_invalidates_what_depends_on_it(config: TireforceConfig) -> None:
+    d = Drive(config)
+    d.steps(300)
+    held = d.out.fx_fl_n
+    seen = d.steps(50, torque_valid=False)
+    for valid, health in seen:
+        assert health & HEALTH_TORQUE
+        assert not valid & (VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FY_WHEEL)
+        assert valid & VALID_FZ
+    assert d.out.fx_fl_n == held  # held, flagged invalid
+    seen = d.steps(5)
+    assert seen[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE  # recovers by itself
+    assert seen[-1][1] == 0
+
+
+def test_nan_yaw_rate_does_not_poison_the_state(config: TireforceConfig) -> None:
+    clean = Drive(config)
+    clean.steps(900)
+    d = Drive(config)
+    d.steps(300)
+    seen = d.steps(100, yaw_rate_radps=math.nan)
+    assert all(h & HEALTH_YAW_RATE and not v & VALID_FY_AXLE for v, h in seen)
+    assert d.est.rls_resets == 0
+    d.steps(500)
+    assert d.out.fy_front_n == pytest.approx(clean.out.fy_front_n, rel=1e-6)
+    assert d.out.fy_rear_n == pytest.approx(clean.out.fy_rear_n, rel=1e-6)
+    assert d.out.valid == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
+
+
+def test_inf_torque_is_an_unhealthy_input() -> None:
+    v = hand_vehicle()
+    est, inp, out = Estimator(v, tuning()), EstimatorInputs(), EstimatorOutputs()
+    inp.torque_fl_nm = math.inf
+    for k in range(50):
+        est.step(k * 0.01, inp, out)
+    assert out.input_health & HEALTH_TORQUE
+    assert not out.valid & VALID_FX_FRONT
+    assert all(math.isfinite(getattr(out, c + "_n")) for c in TRUTH_COLUMNS)
+
+
+def test_braking_invalidates_eq4_and_the_planar_balance(config: TireforceConfig) -> None:
+    d = Drive(config)
+    d.steps(300)
+    for valid, health in d.steps(20, brake_active=True):
+        assert health & HEALTH_BRAKING
+        assert not valid & (VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR)
+        assert valid & VALID_FZ
+    for valid, health in d.steps(20, brake_valid=False):
+        assert health & HEALTH_BRAKE
+        assert not valid & VALID_FX_FRONT
+    assert d.steps(3)[-1][0] & VALID_FX_FRONT
+
+
+def test_time_jumps_are_counted_and_skip_derivatives(config: TireforceConfig) -> None:
+    d = Drive(config)
+    d.steps(300)
+    seen = d.steps(1, t_offset=3600.0)  # an hour forward
+    assert seen[0][1] & HEALTH_TIMING
+    assert not seen[0][0] & VALID_FX_FRONT
+    assert d.steps(1, t_offset=3600.0)[0][1] == 0  # regular again from the new time base
+    seen = d.steps(1)  # back by an hour
+    assert seen[0][1] & HEALTH_TIMING
+    assert d.est.timing_faults == 2
+    assert d.steps(3)[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
+    assert all(math.isfinite(getattr(d.out, c + "_n")) for c in TRUTH_COLUMNS)
+
+
+def test_a_missed_step_is_not_a_fault(config: TireforceConfig) -> None:
+    d = Drive(config)
+    d.steps(300)
+    d.k += 1  # one step skipped: h = 2 dt, still differentiable
+    seen = d.steps(1)
+    assert seen[0] == (VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE, 0)
+
+
+def test_outputs_of_invalid_groups_hold_finite_values() -> None:
+    v = hand_vehicle()
+    est, inp, out = Estimator(v, tuning()), EstimatorInputs(), EstimatorOutputs()
+    inp.ax_valid = False
+    for k in range(10):
+        est.step(k * 0.01, inp, out)
+    assert out.valid == 0
+    assert all(math.isfinite(getattr(out, c + "_n")) for c in TRUTH_COLUMNS)
