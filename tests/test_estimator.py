@@ -155,9 +155,12 @@ def test_missing_torque_invalidates_what_depends_on_it(config: TireforceConfig) 
         assert not valid & (VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FY_WHEEL)
         assert valid & VALID_FZ
     assert d.out.fx_fl_n == held  # held, flagged invalid
-    seen = d.steps(5)
-    assert seen[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE  # recovers by itself
-    assert seen[-1][1] == 0
+    # Recovers by itself after warmup_s of consecutive updates, not before (stale state).
+    warm = round(config.tuning.warmup_s * 100)
+    seen = d.steps(warm + 1)
+    assert all(h == 0 for _, h in seen)
+    assert all(not v & VALID_FX_FRONT for v, _ in seen[:warm - 1])
+    assert seen[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
 
 
 def test_nan_yaw_rate_does_not_poison_the_state(config: TireforceConfig) -> None:
@@ -195,7 +198,7 @@ def test_braking_invalidates_eq4_and_the_planar_balance(config: TireforceConfig)
     for valid, health in d.steps(20, brake_valid=False):
         assert health & HEALTH_BRAKE
         assert not valid & VALID_FX_FRONT
-    assert d.steps(3)[-1][0] & VALID_FX_FRONT
+    assert d.steps(25)[-1][0] & VALID_FX_FRONT
 
 
 def test_time_jumps_are_counted_and_skip_derivatives(config: TireforceConfig) -> None:
@@ -208,7 +211,7 @@ def test_time_jumps_are_counted_and_skip_derivatives(config: TireforceConfig) ->
     seen = d.steps(1)  # back by an hour
     assert seen[0][1] & HEALTH_TIMING
     assert d.est.timing_faults == 2
-    assert d.steps(3)[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
+    assert d.steps(25)[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
     assert all(math.isfinite(getattr(d.out, c + "_n")) for c in TRUTH_COLUMNS)
 
 
@@ -228,3 +231,58 @@ def test_outputs_of_invalid_groups_hold_finite_values() -> None:
         est.step(k * 0.01, inp, out)
     assert out.valid == 0
     assert all(math.isfinite(getattr(out, c + "_n")) for c in TRUTH_COLUMNS)
+
+
+@pytest.mark.parametrize(("name", "value", "bit"), [
+    ("wheel_speed_fl_radps", 1e4, "HEALTH_WHEEL_SPEED"),
+    ("ax_mps2", 50.0 * 9.81, "HEALTH_AX"),
+    ("ay_mps2", -1e305, "HEALTH_AY"),
+    ("steering_wheel_angle_rad", 40.0, "HEALTH_STEERING"),
+    ("yaw_rate_radps", 20.0, "HEALTH_YAW_RATE"),
+    ("torque_fr_nm", 1e6, "HEALTH_TORQUE"),
+])
+def test_implausible_values_are_unhealthy_and_do_not_poison(
+        config: TireforceConfig, name: str, value: float, bit: str) -> None:
+    from tireforce.estimator import outputs as o
+
+    clean = Drive(config)
+    clean.steps(700)
+    d = Drive(config)
+    d.steps(300)
+    for valid, health in d.steps(50, **{name: value}):
+        assert health & getattr(o, bit)
+        if bit in ("HEALTH_AX", "HEALTH_AY"):
+            assert not valid & VALID_FZ
+        assert not valid & VALID_FY_AXLE
+    assert all(math.isfinite(getattr(d.out, c + "_n")) for c in TRUTH_COLUMNS)
+    d.steps(350)
+    assert d.out.fy_front_n == pytest.approx(clean.out.fy_front_n, rel=1e-6)
+    assert d.out.fx_fl_n == pytest.approx(clean.out.fx_fl_n, rel=1e-6)
+    assert d.out.valid == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
+
+
+def test_unknown_gear_is_an_unhealthy_torque() -> None:
+    v = hand_vehicle(drive={"torque_source": "engine",
+                            "engine": {"gear_ratios": [12.0, 8.0], "split_left": 0.5}})
+    est, inp, out = Estimator(v, tuning()), EstimatorInputs(), EstimatorOutputs()
+    inp.gear = 3
+    for k in range(5):
+        est.step(k * 0.01, inp, out)
+    assert out.input_health & HEALTH_TORQUE
+    inp.gear = 0  # neutral is a valid gear: no torque
+    est.step(0.05, inp, out)
+    assert not out.input_health & HEALTH_TORQUE
+
+
+def test_status_outputs_hold_when_their_inputs_fail() -> None:
+    v = hand_vehicle()
+    est, inp, out = Estimator(v, tuning()), EstimatorInputs(), EstimatorOutputs()
+    inp.steering_wheel_angle_rad = 0.1
+    for w in ("fl", "fr", "rl", "rr"):
+        setattr(inp, f"wheel_speed_{w}_radps", 50.0)
+    est.step(0.0, inp, out)
+    inp.steering_wheel_angle_rad = math.nan
+    inp.wheel_speed_rl_radps = math.inf
+    est.step(0.01, inp, out)
+    assert out.road_wheel_angle_rad == pytest.approx(0.01)
+    assert out.speed_mps == pytest.approx(50.0 * 0.3)

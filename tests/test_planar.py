@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from conftest import hand_vehicle, tuning
@@ -24,9 +25,9 @@ def test_rows_hand_worked_without_steering() -> None:
     # ay = 4: Y2 = 4000 N = FyF + FyR
     # dr/dt = 0.2: Y3 = 1500 * 0.2 = 300 Nm = 1.0 FyF - 1.5 FyR -> FyR = 1480 N, FyF = 2520 N
     p = PlanarForces(hand_vehicle(), tuning())
-    p.mode = MODE_COMBINED
-    for k in range(300):
-        p.update(k * 0.01, 0.5, 4.0, 0.2, 0.0, 20.0, 200.0, 200.0, 3000.0, 3000.0, 0.0)
+    for k in range(300):  # ay = 4 keeps it in combined mode (no steering)
+        p.update(k * 0.01, 0.5, 4.0, 0.2, 0.0, 0.0, 20.0, 200.0, 200.0, 3000.0, 3000.0, 0.0)
+    assert p.mode == MODE_COMBINED
     assert abs(p.fyf - 2520.0) < 1e-6
     assert abs(p.fyr - 1480.0) < 1e-6
     assert abs(p.fxr - 220.0) < 1e-6
@@ -44,9 +45,10 @@ def test_rows_hand_worked_with_steering_and_torque_vectoring() -> None:
     yaw_acc = (fyf * lf * cd + k * fyf * hs * sd - fyr * lr + 200.0 * hs * cd
                + 400.0 * lf * sd) / iz  # eq. 7 with Fy1 - Fy2 = k FyF
     p = PlanarForces(hand_vehicle(), tuning())
-    p.mode = MODE_COMBINED
     for i in range(300):
-        p.update(i * 0.01, ax, ay, yaw_acc, d, 25.0, 100.0, 300.0, 2000.0, 4000.0, 0.0)
+        p.update(i * 0.01, ax, ay, yaw_acc, 10.0 * d, d, 25.0, 100.0, 300.0, 2000.0, 4000.0,
+                 0.0)
+    assert p.mode == MODE_COMBINED
     assert abs(p.fyf - fyf) < 1e-6
     assert abs(p.fyr - fyr) < 1e-6
     assert abs(p.fxr - fxr) < 1e-6
@@ -82,11 +84,14 @@ def test_mode_sequence_with_hold_and_overlap_times() -> None:
     dt = 0.01
     first = {m: modes.index(m) * dt for m in (MODE_TO_COMBINED, MODE_COMBINED,
                                               MODE_TO_STRAIGHT)}
-    # Steering passes the threshold shortly after 2 s; +0.05 s hold; +0.3 s overlap.
+    # Steering passes the threshold shortly after 2 s; +0.05 s hold; then the restarted
+    # combined RLS warms up for 0.2 s.
     assert 2.0 < first[MODE_TO_COMBINED] < 2.3
-    assert abs(first[MODE_COMBINED] - first[MODE_TO_COMBINED] - 0.3) < 0.015
-    # Back to straight 2 s after the excitation ends (a little before 6 s).
+    assert abs(first[MODE_COMBINED] - first[MODE_TO_COMBINED] - 0.2) < 0.015
+    # Back to straight 2 s after the excitation ends (a little before 6 s), over 0.3 s.
     assert 7.5 < first[MODE_TO_STRAIGHT] < 8.1
+    straight_again = modes.index(MODE_STRAIGHT, modes.index(MODE_TO_STRAIGHT))
+    assert abs((straight_again - modes.index(MODE_TO_STRAIGHT)) * dt - 0.3) < 0.015
     assert modes[-1] == MODE_STRAIGHT
     assert all(f == 0.0 for f, m in zip(fyf, modes, strict=True) if m == MODE_STRAIGHT)
 
@@ -121,3 +126,69 @@ def test_lateral_acceleration_keeps_combined_mode_on_a_banked_road() -> None:
     for k in range(500, 1000):
         est.step(k * 0.01, inp, out)
     assert out.mode == MODE_STRAIGHT
+
+
+def test_excitation_during_the_blend_turns_it_back() -> None:
+    """Combined -> (quiet 2 s) -> blend to straight -> excited again halfway: the weight
+    of the combined estimator goes back up, no restart, no step in the output."""
+    p = PlanarForces(hand_vehicle(), tuning())
+    args = (0.0, 0.0, 0.0, 20.0, 200.0, 200.0, 3000.0, 3000.0, 0.0)  # yaw acc .. M_rr
+
+    def step(k: int, steer: float, ay: float) -> None:
+        p.update(k * 0.01, 0.5, ay, args[0], steer, 0.05 if steer else 0.0, *args[3:])
+
+    k = 0
+    for k in range(100):
+        step(k, 0.5, 4.0)
+    assert p.mode == MODE_COMBINED
+    fyf_combined = p.fyf
+    assert fyf_combined > 1000.0
+    # ay below the threshold (0.3), no steering: after 2 s the blend starts.
+    while p.mode != MODE_TO_STRAIGHT:
+        k += 1
+        step(k, 0.0, 0.1)
+    outputs, modes = [p.fyf], []
+    for _ in range(15):  # halfway through the 0.3 s blend
+        k += 1
+        step(k, 0.0, 0.1)
+        outputs.append(p.fyf)
+        modes.append(p.mode)
+    restarts_before = p.combined.n
+    for _ in range(40):
+        k += 1
+        step(k, 0.5, 0.1)
+        outputs.append(p.fyf)
+        modes.append(p.mode)
+    assert MODE_STRAIGHT not in modes
+    assert modes[-1] == MODE_COMBINED
+    assert p.combined.n > restarts_before  # not restarted: it kept counting
+    jumps = [abs(b - a) for a, b in itertools.pairwise(outputs)]
+    assert max(jumps) < 0.1 * abs(fyf_combined)
+
+
+def test_braking_through_a_turn_in_does_not_skip_the_warm_up() -> None:
+    """The reviewer's case: braking while the steering turns in, then releasing. The mode
+    decision waits for updating steps; the restarted combined RLS must warm up before its
+    lateral forces are flagged valid."""
+    from tireforce.estimator.outputs import HEALTH_BRAKING, VALID_FY_AXLE
+
+    v = hand_vehicle()
+    tu = tuning()
+    man = corner_then_straight(0.5)
+    syn = synthesize(v, tu.sample_rate_hz, man)
+    est, inp, out = Estimator(v, tu), EstimatorInputs(), EstimatorOutputs()
+    brake_until = 2.6  # steering crosses its threshold at about 2.1 s, during the braking
+    first_valid_after = None
+    for k, t in enumerate(syn.t_s):
+        syn.fill(k, inp)
+        inp.brake_active = 1.5 <= t < brake_until
+        est.step(float(t), inp, out)
+        if inp.brake_active:
+            assert out.input_health & HEALTH_BRAKING
+            assert not out.valid & VALID_FY_AXLE
+        elif t >= brake_until and first_valid_after is None and out.valid & VALID_FY_AXLE:
+            first_valid_after = float(t)
+    assert first_valid_after is not None
+    warm = tu.warmup_s
+    # 0.05 s hold + warm-up from the first updated step after the brake is released
+    assert first_valid_after >= brake_until + warm - 0.011

@@ -182,3 +182,27 @@ def test_rls3_agrees_with_padasip_over_a_long_run() -> None:
         ref.adapt(float(yk), hk)
     got = np.array([ours.t0, ours.t1, ours.t2])
     assert np.max(np.abs(got - ref.w)) / np.max(np.abs(ref.w)) <= 1e-9
+
+
+def test_rls3_std_matches_the_spread_with_three_rows_per_step() -> None:
+    """Three rows per step with their own noise levels and weights 1 / sigma^2."""
+    rng = np.random.default_rng(5)
+    lam = 0.95
+    sigmas = (100.0, 100.0, 500.0)
+    theta = np.array([3000.0, 2000.0, -100.0])
+    rows_h = np.array([[-0.05, 0.0, 1.0], [1.0, 1.0, 0.05], [1.1, -1.6, 0.0]])
+    estimates, stds = [], []
+    for _ in range(300):
+        r = Rls3(lam, (0.0, 0.0, 0.0), (1e4, 1e4, 1e4), 1e-9, 1e12, rows_per_step=3)
+        for _ in range(200):
+            h = rows_h + 0.05 * rng.standard_normal((3, 3))
+            y = h @ theta + np.array(sigmas) * rng.standard_normal(3)
+            for i in range(3):
+                r.update_row(float(y[i]), float(h[i, 0]), float(h[i, 1]), float(h[i, 2]),
+                             1.0 / sigmas[i] ** 2, i == 0)
+        estimates.append((r.t0, r.t1, r.t2))
+        s = r.cov_scale()
+        stds.append((math.sqrt(s * r.p00), math.sqrt(s * r.p11), math.sqrt(s * r.p22)))
+    spread = np.std(np.array(estimates), axis=0)
+    ratio = np.median(np.array(stds), axis=0) / spread
+    assert np.all((ratio > 0.85) & (ratio < 1.15)), ratio

@@ -47,6 +47,21 @@ from tireforce.params import TuningParams, VehicleParams
 MAX_STEP_GAP = 2.5
 """Largest time between steps, in sample times, over which derivatives are still taken."""
 
+# Plausibility: a finite value beyond these is no measurement of a car on its tyres and is
+# treated like a missing input (health bit set), so it cannot poison an RLS.
+MAX_ACCEL_MPS2 = 30.0
+"""|ax|, |ay| [m/s^2]: about 3 g, twice what tyres can give."""
+MAX_YAW_RATE_RADPS = 5.0
+"""|r| [rad/s]: about 290 deg/s, beyond a spinning car's."""
+MAX_STEERING_WHEEL_RAD = 4.0 * math.pi
+"""|steering-wheel angle| [rad]: two turns, beyond the lock of passenger cars (about 1.5)."""
+MAX_WHEEL_SPEED_RADPS = 500.0
+"""|omega| [rad/s]: 540 km/h on a 0.3 m wheel."""
+MAX_WHEEL_TORQUE_NM = 20000.0
+"""|T| per wheel [Nm], measured source."""
+MAX_ENGINE_TORQUE_NM = 3000.0
+"""|T_engine| [Nm], engine source."""
+
 _NAN = math.nan
 _isfinite = math.isfinite
 
@@ -56,6 +71,8 @@ class Estimator:
 
     __slots__ = (
         "dt_s",
+        "fx_run",
+        "gears",
         "inv_steering_ratio",
         "max_gap_s",
         "planar",
@@ -66,6 +83,7 @@ class Estimator:
         "steps",
         "t_prev",
         "timing_faults",
+        "torque_limit",
         "tuning",
         "vehicle",
         "vertical",
@@ -94,6 +112,10 @@ class Estimator:
         self.rr_rear_l = e_half_track / vehicle.rolling_radius_m.rl  # e (s_r/2) / Re3
         self.rr_rear_r = e_half_track / vehicle.rolling_radius_m.rr  # e (s_r/2) / Re4
         self.warmup_steps = round(tuning.warmup_s * tuning.sample_rate_hz)
+        self.torque_limit = (MAX_ENGINE_TORQUE_NM if vehicle.drive.torque_source == "engine"
+                             else MAX_WHEEL_TORQUE_NM)
+        self.gears = len(vehicle.drive.engine.gear_ratios) if vehicle.drive.engine else 0
+        self.fx_run = 0  # consecutive steps with Fx1, Fx2 updated, up to warmup_steps
         self.steps = 0
         self.timing_faults = 0
         self.t_prev = _NAN
@@ -101,22 +123,27 @@ class Estimator:
         self.w_fr_prev = _NAN
         self.yaw_prev = _NAN
 
-    @staticmethod
-    def _input_faults(inp: EstimatorInputs, yaw: float, ax: float, ay: float, steer: float,
-                      wheel_sum: float, torque: float) -> int:
-        """Health bits of the inputs that are flagged invalid or are not finite."""
+    def _input_faults(self, inp: EstimatorInputs, yaw: float, ax: float, ay: float,
+                      steer: float, t_a: float, t_b: float) -> int:
+        """Health bits of the inputs that are flagged invalid, not finite or implausible
+        (a comparison with NaN is False, so the range checks also catch NaN and inf)."""
         health = 0
-        if not (inp.yaw_rate_valid and _isfinite(yaw)):
+        if not (inp.yaw_rate_valid and -MAX_YAW_RATE_RADPS <= yaw <= MAX_YAW_RATE_RADPS):
             health |= HEALTH_YAW_RATE
-        if not (inp.ax_valid and _isfinite(ax)):
+        if not (inp.ax_valid and -MAX_ACCEL_MPS2 <= ax <= MAX_ACCEL_MPS2):
             health |= HEALTH_AX
-        if not (inp.ay_valid and _isfinite(ay)):
+        if not (inp.ay_valid and -MAX_ACCEL_MPS2 <= ay <= MAX_ACCEL_MPS2):
             health |= HEALTH_AY
-        if not (inp.steering_valid and _isfinite(steer)):
+        if not (inp.steering_valid and -MAX_STEERING_WHEEL_RAD <= steer <= MAX_STEERING_WHEEL_RAD):
             health |= HEALTH_STEERING
-        if not (inp.wheel_speed_valid and _isfinite(wheel_sum)):
+        lim = MAX_WHEEL_SPEED_RADPS
+        if not (inp.wheel_speed_valid and -lim <= inp.wheel_speed_fl_radps <= lim
+                and -lim <= inp.wheel_speed_fr_radps <= lim
+                and -lim <= inp.wheel_speed_rl_radps <= lim
+                and -lim <= inp.wheel_speed_rr_radps <= lim):
             health |= HEALTH_WHEEL_SPEED
-        if not (inp.torque_valid and _isfinite(torque)):
+        lim_t = self.torque_limit
+        if not (inp.torque_valid and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t):
             health |= HEALTH_TORQUE
         return health
 
@@ -156,13 +183,24 @@ class Estimator:
         w_fr = inp.wheel_speed_fr_radps
         w_rl = inp.wheel_speed_rl_radps
         w_rr = inp.wheel_speed_rr_radps
-        engine = self.wheels.engine
-        torque = inp.engine_torque_nm if engine else inp.torque_fl_nm + inp.torque_fr_nm
+        if self.wheels.engine:  # an engaged gear the vehicle does not have: no torque
+            t_a = inp.engine_torque_nm if 0 <= inp.gear <= self.gears else _NAN
+            t_b = 0.0
+        else:
+            t_a = inp.torque_fl_nm
+            t_b = inp.torque_fr_nm
+        lim_t = self.torque_limit
+        lim_w = MAX_WHEEL_SPEED_RADPS
+        lim_a = MAX_ACCEL_MPS2
         if not (inp.yaw_rate_valid and inp.ax_valid and inp.ay_valid and inp.steering_valid
                 and inp.wheel_speed_valid and inp.torque_valid
-                and _isfinite(yaw + ax + ay_meas + steer + w_fl + w_fr + w_rl + w_rr + torque)):
-            health |= self._input_faults(inp, yaw, ax, ay_meas, steer,
-                                         w_fl + w_fr + w_rl + w_rr, torque)
+                and -MAX_YAW_RATE_RADPS <= yaw <= MAX_YAW_RATE_RADPS
+                and -lim_a <= ax <= lim_a and -lim_a <= ay_meas <= lim_a
+                and -MAX_STEERING_WHEEL_RAD <= steer <= MAX_STEERING_WHEEL_RAD
+                and -lim_w <= w_fl <= lim_w and -lim_w <= w_fr <= lim_w
+                and -lim_w <= w_rl <= lim_w and -lim_w <= w_rr <= lim_w
+                and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t):
+            health |= self._input_faults(inp, yaw, ax, ay_meas, steer, t_a, t_b)
         torque_ok = not health & HEALTH_TORQUE
         if not inp.brake_valid:
             health |= HEALTH_BRAKE
@@ -220,24 +258,32 @@ class Estimator:
         out.fx_fr_n = fx2
         out.std_fx_fl_n = rls_fl.std()
         out.std_fx_fr_n = rls_fr.std()
-        warm = self.warmup_steps
-        if fx_ok and rls_fl.n >= warm and rls_fr.n >= warm:
+        # Valid after warmup_s of consecutive updates: a gap leaves a stale estimate.
+        if not fx_ok:
+            self.fx_run = 0
+        elif self.fx_run < self.warmup_steps:
+            self.fx_run += 1
+        if fx_ok and self.fx_run >= self.warmup_steps:
             valid |= VALID_FX_FRONT
 
         # 5. Planar forces (eq. 5-16) and the mode.
         planar = self.planar
         steer_ok = not health & HEALTH_STEERING
-        if steer_ok and fz_ok:
-            planar.decide_mode(t_s, steer, ay)
-        delta = steer * self.inv_steering_ratio  # road-wheel angle
-        vx = 0.5 * (w_rl * self.rear_radius_l_m + w_rr * self.rear_radius_r_m)  # rear axle
-        # Rear rolling-resistance yaw moment (Fx4 - Fx3) s_r / 2, Fx_i = -Fz_i e / Re_i.
-        m_rr = (vert.fz3 * self.rr_rear_l - vert.fz4 * self.rr_rear_r) if vx > 0.0 else (
-            (vert.fz4 * self.rr_rear_r - vert.fz3 * self.rr_rear_l) if vx < 0.0 else 0.0)
+        if steer_ok:
+            out.road_wheel_angle_rad = steer * self.inv_steering_ratio  # delta
+        if wheels_ok:  # rear axle speed, for drag
+            out.speed_mps = 0.5 * (w_rl * self.rear_radius_l_m + w_rr * self.rear_radius_r_m)
         if fx_ok and steer_ok and _isfinite(yaw_accel):
-            planar.update(t_s, ax, ay, yaw_accel, delta, vx, fx1, fx2, fz1, fz2, m_rr)
+            delta = out.road_wheel_angle_rad
+            vx = out.speed_mps
+            # Rear rolling-resistance yaw moment (Fx4 - Fx3) s_r / 2, Fx_i = -Fz_i e / Re_i.
+            m_rr = (vert.fz3 * self.rr_rear_l - vert.fz4 * self.rr_rear_r) if vx > 0.0 else (
+                (vert.fz4 * self.rr_rear_r - vert.fz3 * self.rr_rear_l) if vx < 0.0 else 0.0)
+            planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2, m_rr)
             if planar.valid:
                 valid |= VALID_FY_AXLE | VALID_FX_REAR
+        else:
+            planar.skip()
         fyf = planar.fyf
         out.fy_front_n = fyf
         out.fy_rear_n = planar.fyr
@@ -258,7 +304,5 @@ class Estimator:
         out.t_s = t_s
         out.valid = valid
         out.input_health = health
-        out.road_wheel_angle_rad = delta
-        out.speed_mps = vx
         out.steps = self.steps
         out.timing_faults = self.timing_faults

@@ -14,18 +14,24 @@ part, the rear wheels' rolling resistance -Fz_i e / Re_i (from the estimated Fz3
 moved to the left of Y3 as ``M_rr = (Fx4 - Fx3)_rr s_r / 2``; the rest (rear inertia,
 braking) stays neglected. Without it a steady circle at 0.6 g is biased by about 0.2 %.
 
-Modes (paper section 2.1):
+Modes (paper section 2.1). Everything here advances only on steps that update (the caller
+calls :meth:`skip` on the others), so a gap in the inputs neither completes a switch nor
+leaves a stale estimate flagged valid:
 
 * straight driving: only Y1, with FyF = FyR = 0, i.e. a scalar RLS for FxR. It runs in every
   mode (fed ``Y1 + sin d FyF`` with the current FyF estimate) so it is ready at a switch.
-* combined: the three rows, a 3-parameter RLS. It is frozen in straight driving and
-  restarted at the switch to combined from theta = [0, 0, FxR] (the car was going straight:
-  the lateral forces are near zero) with P = P0.
+* combined: the three rows, a 3-parameter RLS, frozen in straight driving.
 * "excited" = |steering-wheel angle| > steer_threshold or |roll-corrected ay| > ay_threshold
   (the second keeps combined mode on a banked road, where the car turns without steering).
   Excited for combined_hold_s -> combined; not excited for straight_hold_s -> straight.
-* at a switch both run for overlap_s and the output blends linearly from the old estimate to
-  the new one (no discontinuity); no new switch is decided during the blend.
+* output = w * combined + (1 - w) * straight, with the combined estimator's weight w:
+  - to combined from straight driving, the combined RLS restarts from the straight output
+    theta = [0, 0, FxR] (continuous by construction) with P = P0, and w = 1 at once: a blend
+    from FyF = 0 would only add lag at every turn-in. The lateral outputs are flagged invalid
+    until the restarted RLS has warmed up (mode "to_combined");
+  - to straight driving, w falls linearly to 0 over overlap_s (mode "to_straight"), both
+    estimators running, so the output has no step from the combined estimate to FyF = 0;
+  - excitation during that blend turns w back up at the same rate, without a restart.
 """
 
 from __future__ import annotations
@@ -47,11 +53,10 @@ class PlanarForces:
 
     __slots__ = (
         "ay_threshold_mps2",
-        "blend_start_s",
+        "blend_rate",
         "combined",
         "combined_hold_s",
-        "combined_steps",
-        "combined_valid",
+        "combined_run",
         "drag_coef_kgpm",
         "excited_since_s",
         "fxr",
@@ -62,7 +67,6 @@ class PlanarForces:
         "lr_m",
         "mass_kg",
         "mode",
-        "overlap_s",
         "quiet_since_s",
         "std_fxr",
         "std_fyf",
@@ -70,14 +74,15 @@ class PlanarForces:
         "steer_threshold_rad",
         "straight",
         "straight_hold_s",
+        "straight_run",
         "straight_std_fyf",
         "straight_std_fyr",
-        "straight_valid",
+        "target_combined",
         "w1",
         "w2",
         "w3",
-        "w_straight",
         "warmup_steps",
+        "weight",
         "yaw_inertia_kgm2",
     )
 
@@ -86,11 +91,10 @@ class PlanarForces:
         s = t.straight_rls
         self.combined = Rls3(c.forgetting_factor, (0.0, 0.0, 0.0),
                              (c.initial_std[0], c.initial_std[1], c.initial_std[2]),
-                             c.covariance_trace_min, c.covariance_trace_max)
+                             c.covariance_trace_min, c.covariance_trace_max, rows_per_step=3)
         self.straight = ScalarRls(s.forgetting_factor, s.row_weights[0], 0.0, s.initial_std[0],
                                   s.covariance_trace_min, s.covariance_trace_max)
         self.w1, self.w2, self.w3 = c.row_weights
-        self.w_straight = s.row_weights[0]
         self.mass_kg = v.mass_kg
         self.yaw_inertia_kgm2 = v.yaw_inertia_kgm2
         self.lf_m = v.cog_to_front_axle_m
@@ -102,7 +106,8 @@ class PlanarForces:
         self.ay_threshold_mps2 = m.ay_threshold_mps2
         self.straight_hold_s = m.straight_hold_s
         self.combined_hold_s = m.combined_hold_s
-        self.overlap_s = m.overlap_s
+        overlap_steps = round(m.overlap_s * t.sample_rate_hz)
+        self.blend_rate = 1.0 / overlap_steps if overlap_steps > 0 else 1.0  # of w, per step
         self.warmup_steps = round(t.warmup_s * t.sample_rate_hz)
         # In straight driving |m ay| < m ay_threshold, shared by the axles as lr/L : lf/L:
         # half of that bound is the standard deviation reported for the assumed FyF = FyR = 0.
@@ -110,55 +115,44 @@ class PlanarForces:
         self.straight_std_fyf = 0.5 * bound * v.cog_to_rear_axle_m
         self.straight_std_fyr = 0.5 * bound * v.cog_to_front_axle_m
         self.mode = MODE_STRAIGHT
-        self.blend_start_s = 0.0
+        self.target_combined = False
+        self.weight = 0.0  # w: weight of the combined estimator in the output
         self.excited_since_s = math.nan
         self.quiet_since_s = math.nan
+        self.straight_run = 0  # consecutive updated steps, up to warmup_steps
+        self.combined_run = 0
         self.fyf = self.fyr = self.fxr = 0.0
         self.std_fyf = self.straight_std_fyf
         self.std_fyr = self.straight_std_fyr
         self.std_fxr = self.straight.std()
-        self.combined_valid = False
-        self.straight_valid = False
-        self.combined_steps = 0
 
-    def decide_mode(self, t_s: float, steer_rad: float, ay_mps2: float) -> None:
-        """Mode switching from the steering-wheel angle and the roll-corrected ay."""
-        excited = abs(steer_rad) > self.steer_threshold_rad or abs(ay_mps2) > self.ay_threshold_mps2
-        if excited:
-            self.quiet_since_s = math.nan
-            if self.excited_since_s != self.excited_since_s:  # NaN: excitation starts now
-                self.excited_since_s = t_s
-        else:
-            self.excited_since_s = math.nan
-            if self.quiet_since_s != self.quiet_since_s:
-                self.quiet_since_s = t_s
-        mode = self.mode
-        if mode == MODE_STRAIGHT:
-            if excited and t_s - self.excited_since_s >= self.combined_hold_s:
-                self.combined.restart(0.0, 0.0, self.straight.theta)
-                self.mode = MODE_TO_COMBINED
-                self.blend_start_s = t_s
-        elif mode == MODE_COMBINED and not excited and (
-                t_s - self.quiet_since_s >= self.straight_hold_s):
-            self.mode = MODE_TO_STRAIGHT
-            self.blend_start_s = t_s
+    def skip(self) -> None:
+        """This step could not update (an input missing, braking, a time jump): the warm-up
+        and the hold timers start again; estimates and the blend hold."""
+        self.straight_run = 0
+        self.combined_run = 0
+        self.excited_since_s = math.nan
+        self.quiet_since_s = math.nan
 
     def update(self, t_s: float, ax_mps2: float, ay_mps2: float, yaw_accel_radps2: float,
-               delta_rad: float, speed_mps: float, fx1_n: float, fx2_n: float, fz1_n: float,
-               fz2_n: float, rear_rr_moment_nm: float) -> None:
-        """One step of the RLS that the mode runs, then the (blended) output."""
+               steer_rad: float, delta_rad: float, speed_mps: float, fx1_n: float,
+               fx2_n: float, fz1_n: float, fz2_n: float, rear_rr_moment_nm: float) -> None:
+        """Mode decision, one step of the RLS that run, then the (blended) output."""
+        self._decide(t_s, steer_rad, ay_mps2)
         sd = math.sin(delta_rad)
         cd = math.cos(delta_rad)
         fx_sum = fx1_n + fx2_n
         m = self.mass_kg
         drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16: 0.5 rho CdA vx|vx|
         y1 = m * ax_mps2 + drag - fx_sum * cd  # eq. 13
-        mode = self.mode
+        warm = self.warmup_steps
         # Straight estimator, always: Y1 = FxR - sin d FyF, with FyF taken from the output.
-        straight = self.straight
-        straight.update(y1 + sd * self.fyf, 1.0)
-        self.straight_valid = straight.n >= self.warmup_steps  # n restarts at a fault reset
-        if mode != MODE_STRAIGHT:
+        if self.straight.update(y1 + sd * self.fyf, 1.0):
+            if self.straight_run < warm:
+                self.straight_run += 1
+        else:
+            self.straight_run = 0
+        if self.target_combined or self.weight > 0.0:
             lf = self.lf_m
             hs = self.half_track_f_m
             fz_front = fz1_n + fz2_n
@@ -171,19 +165,46 @@ class PlanarForces:
                   and rls.update_row(y2, cd, 1.0, 0.0, self.w2, False)  # H2 = [cos d, 1, 0]
                   and rls.update_row(y3, lf * cd + k * hs * sd, -self.lr_m, 0.0, self.w3,
                                      False))  # H3 = [lf cos d + k s_f/2 sin d, -lr, 0]
-            # Warm-up counts every combined step since the start or the last fault reset (a
-            # planned restart at a switch keeps it: it starts from a good prior).
             if not ok:
-                self.combined_steps = 0
-            elif self.combined_steps < self.warmup_steps:
-                self.combined_steps += 1
-            self.combined_valid = self.combined_steps >= self.warmup_steps
-        self._output(t_s)
+                self.combined_run = 0
+            elif self.combined_run < warm:
+                self.combined_run += 1
+        self._output()
 
-    def _output(self, t_s: float) -> None:
-        mode = self.mode
+    def _decide(self, t_s: float, steer_rad: float, ay_mps2: float) -> None:
+        """Hold timers, the target estimator and the blend weight (once per updated step)."""
+        excited = abs(steer_rad) > self.steer_threshold_rad or abs(ay_mps2) > self.ay_threshold_mps2
+        if excited:
+            self.quiet_since_s = math.nan
+            if self.excited_since_s != self.excited_since_s:  # NaN: excitation starts now
+                self.excited_since_s = t_s
+            if not self.target_combined and t_s - self.excited_since_s >= self.combined_hold_s:
+                self.target_combined = True
+                if self.weight == 0.0:  # from straight driving: restart from its output
+                    self.combined.restart(0.0, 0.0, self.straight.theta)
+                    self.combined_run = 0
+                    self.weight = 1.0
+        else:
+            self.excited_since_s = math.nan
+            if self.quiet_since_s != self.quiet_since_s:
+                self.quiet_since_s = t_s
+            if self.target_combined and t_s - self.quiet_since_s >= self.straight_hold_s:
+                self.target_combined = False
+        w = self.weight
+        if self.target_combined:
+            w = w + self.blend_rate if w < 1.0 else 1.0  # back up after a reversed blend
+            self.weight = w if w < 1.0 else 1.0
+            warm = self.combined_run >= self.warmup_steps
+            self.mode = MODE_COMBINED if self.weight == 1.0 and warm else MODE_TO_COMBINED
+        else:
+            w = w - self.blend_rate
+            self.weight = w if w > 0.0 else 0.0
+            self.mode = MODE_TO_STRAIGHT if self.weight > 0.0 else MODE_STRAIGHT
+
+    def _output(self) -> None:
+        a = self.weight  # of the combined estimator; straight driving has FyF = FyR = 0
         st = self.straight
-        if mode == MODE_STRAIGHT:
+        if a == 0.0:
             self.fyf = 0.0
             self.fyr = 0.0
             self.fxr = st.theta
@@ -193,7 +214,7 @@ class PlanarForces:
             return
         c = self.combined
         scale = c.cov_scale()  # cov(theta) = scale * P
-        if mode == MODE_COMBINED:
+        if a == 1.0:
             self.fyf = c.t0
             self.fyr = c.t1
             self.fxr = c.t2
@@ -201,15 +222,9 @@ class PlanarForces:
             self.std_fyr = math.sqrt(scale * c.p11)
             self.std_fxr = math.sqrt(scale * c.p22)
             return
-        # Overlap: alpha goes 0 -> 1 over overlap_s; weight alpha on the estimator switched to.
-        alpha = (t_s - self.blend_start_s) / self.overlap_s if self.overlap_s > 0.0 else 1.0
-        if alpha >= 1.0:
-            alpha = 1.0
-            self.mode = MODE_COMBINED if mode == MODE_TO_COMBINED else MODE_STRAIGHT
-        a = alpha if mode == MODE_TO_COMBINED else 1.0 - alpha  # weight of the combined one
         b = 1.0 - a
-        self.fyf = a * c.t0  # straight driving: FyF = 0
-        self.fyr = a * c.t1  # straight driving: FyR = 0
+        self.fyf = a * c.t0
+        self.fyr = a * c.t1
         self.fxr = a * c.t2 + b * st.theta
         self.std_fyf = a * math.sqrt(scale * c.p00) + b * self.straight_std_fyf
         self.std_fyr = a * math.sqrt(scale * c.p11) + b * self.straight_std_fyr
@@ -217,11 +232,9 @@ class PlanarForces:
 
     @property
     def valid(self) -> bool:
-        """The estimators contributing to the output are warmed up."""
-        mode = self.mode
-        if mode == MODE_STRAIGHT:
-            return self.straight_valid
-        if mode == MODE_COMBINED:
-            return self.combined_valid
-        return self.straight_valid and self.combined_valid
-
+        """Every estimator with weight in the output has run warmup_s of consecutive steps."""
+        warm = self.warmup_steps
+        a = self.weight
+        if a < 1.0 and self.straight_run < warm:
+            return False
+        return not (a > 0.0 and self.combined_run < warm)

@@ -19,11 +19,15 @@ estimate equals batch least squares exactly while the bound is not active.
 Faults: a non-finite y or h skips the update (``nonfinite_inputs``); a non-finite or
 indefinite result restores theta0, P0 (``resets``), so one bad sample never poisons the state.
 
-Uncertainty: ``s2`` is an exponentially weighted mean of ``w eps^2 lambda / (lambda + w h'Ph)``
-(eps the a-priori residual), an unbiased sample of the variance of the weighted residual;
-with row weights 1 / sigma^2 it is near 1 for a well-tuned filter. The parameter covariance is
-then ``s2 * P * (1 + lambda^n) / (1 + lambda)``: for exponentially weighted least squares
-with stationary regressors, cov = s2 P (sum lambda^2j)(sum lambda^j)^-1 (exact for lambda = 1).
+Uncertainty: the parameter covariance is ``s2 * P * f`` with ``f = (1 + lambda^n) / (1 + lambda)``:
+for exponentially weighted least squares with stationary regressors,
+cov = sigma^2 P (sum lambda^2j) (sum lambda^j)^-1 (exact for lambda = 1). ``s2`` estimates
+sigma^2 relative to the row weights: the a-priori residual eps of a row has variance
+sigma^2 (1 / w + h' P h f), so ``w eps^2 / (1 + q f)`` with ``q = w h' P h`` is an unbiased
+sample; ``s2`` is their mean over the first 1 / (1 - lambda) steps, then their exponentially
+weighted mean with the filter's own memory. With row weights 1 / sigma_row^2 it is near 1
+for a well-tuned filter. One s2 is shared by the rows: if one row's weight is wrong, the
+stds of the parameters it informs are off (calibration: issue 8).
 
 Everything is hand-unrolled on floats held in ``__slots__``: an update allocates nothing
 that outlives an expression.
@@ -107,7 +111,9 @@ class ScalarRls:
             self.bound_hits += 1
         n = self.n + 1
         alpha = 1.0 / n if n * (1.0 - lam) < 1.0 else 1.0 - lam  # mean, then EWMA
-        self.s2 += alpha * (w * eps * eps * lam / denom - self.s2)  # s2 <- E[w eps^2 lam/den]
+        # Var(eps) = sigma^2 / w (1 + q f), q = w phi P phi, f = (1 + lam^n) / (1 + lam)
+        f = (1.0 + self.lam_n) / (1.0 + lam)
+        self.s2 += alpha * (w * eps * eps / (1.0 + (denom - lam) * f) - self.s2)
         self.theta = theta
         self.p = p
         self.n = n
@@ -127,12 +133,12 @@ class Rls3:
 
     __slots__ = (
         "bound_hits",
+        "inv_1p_lam",
         "lam",
         "lam_n",
-        "mean_steps",
+        "mean_rows",
         "n",
         "nonfinite_inputs",
-        "one_minus_lam",
         "p0",
         "p00",
         "p01",
@@ -141,6 +147,8 @@ class Rls3:
         "p12",
         "p22",
         "resets",
+        "row_alpha",
+        "rows",
         "s2",
         "t0",
         "t1",
@@ -152,12 +160,15 @@ class Rls3:
 
     def __init__(self, lam: float, theta0: tuple[float, float, float],
                  std0: tuple[float, float, float], trace_min: float,
-                 trace_max: float) -> None:
+                 trace_max: float, rows_per_step: int = 1) -> None:
         if not 0.0 < lam <= 1.0:
             raise ValueError(f"forgetting factor {lam} outside (0, 1]")
         self.lam = lam
-        self.one_minus_lam = 1.0 - lam
-        self.mean_steps = 1.0 / (1.0 - lam) if lam < 1.0 else math.inf  # then the EWMA
+        self.inv_1p_lam = 1.0 / (1.0 + lam)
+        # The residual variance: a plain mean over the first 1 / (1 - lambda) steps' rows,
+        # then an EWMA giving each of a step's rows_per_step rows (1 - lambda) / rows_per_step.
+        self.mean_rows = rows_per_step / (1.0 - lam) if lam < 1.0 else math.inf
+        self.row_alpha = (1.0 - lam) / rows_per_step
         self.theta0 = theta0
         self.p0 = (std0[0] * std0[0], std0[1] * std0[1], std0[2] * std0[2])
         self.trace_min = trace_min
@@ -169,6 +180,7 @@ class Rls3:
         self.p00 = self.p01 = self.p02 = self.p11 = self.p12 = self.p22 = 0.0
         self.s2 = 1.0
         self.n = 0
+        self.rows = 0
         self.lam_n = 1.0
         self.restart(theta0[0], theta0[1], theta0[2])
 
@@ -181,6 +193,7 @@ class Rls3:
         self.p01 = self.p02 = self.p12 = 0.0
         self.s2 = 1.0
         self.n = 0
+        self.rows = 0
         self.lam_n = 1.0
 
     def update_row(self, y: float, h0: float, h1: float, h2: float, w: float,
@@ -248,10 +261,15 @@ class Rls3:
         if first:  # a new time step
             self.n += 1
             self.lam_n *= lam
-        # s2 <- mean, then EWMA with weight 1 - lambda, of w eps^2 lambda / denom (= ge eps lam)
-        n = self.n
-        alpha = 1.0 / n if n < self.mean_steps else self.one_minus_lam
-        self.s2 += alpha * (ge * eps * lam - self.s2)
+        # s2 <- mean over the rows, then EWMA with weight (1 - lambda) per step shared by its
+        # rows, of w eps^2 / (1 + q f): Var(eps) = sigma^2 / w (1 + q f), q = w h' P h,
+        # f = (1 + lambda^n) / (1 + lambda). (w eps^2 = ge eps denom.)
+        sample = ge * eps * denom / (1.0 + (denom - lam) * (1.0 + self.lam_n) * self.inv_1p_lam)
+        if self.rows < self.mean_rows:
+            self.rows += 1
+            self.s2 += (sample - self.s2) / self.rows
+        else:
+            self.s2 += self.row_alpha * (sample - self.s2)
         return True
 
     def cov_scale(self) -> float:
