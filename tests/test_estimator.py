@@ -10,6 +10,7 @@ from conftest import hand_vehicle, tuning
 from tireforce.config import GRAVITY_MPS2, TireforceConfig, TuningParams, VehicleParams
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
 from tireforce.estimator.outputs import (
+    FLAG_DEGRADED_NO_TORQUE,
     FLAG_FY_WHEEL_APPROXIMATE,
     HEALTH_BRAKE,
     HEALTH_BRAKING,
@@ -22,7 +23,6 @@ from tireforce.estimator.outputs import (
     VALID_FX_FRONT,
     VALID_FX_REAR,
     VALID_FY_AXLE,
-    VALID_FY_WHEEL,
     VALID_FZ,
 )
 from tireforce.synthetic import (
@@ -148,19 +148,41 @@ class Drive:
 def test_missing_torque_invalidates_what_depends_on_it(config: TireforceConfig) -> None:
     d = Drive(config)
     d.steps(300)
-    held = d.out.fx_fl_n
     seen = d.steps(50, torque_valid=False)
     for valid, health in seen:
         assert health & HEALTH_TORQUE
-        assert not valid & (VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FY_WHEEL)
+        assert not valid & (VALID_FX_FRONT | VALID_FX_REAR)
         assert valid & VALID_FZ
-    assert d.out.fx_fl_n == held  # held, flagged invalid
+        # the axle lateral forces go on in the degraded mode, flagged as such
+        assert valid & VALID_FY_AXLE and valid & FLAG_DEGRADED_NO_TORQUE
     # Recovers by itself after warmup_s of consecutive updates, not before (stale state).
     warm = round(config.tuning.warmup_s * 100)
     seen = d.steps(warm + 1)
     assert all(h == 0 for _, h in seen)
     assert all(not v & VALID_FX_FRONT for v, _ in seen[:warm - 1])
     assert seen[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
+
+
+def test_degraded_mode_without_torque_estimates_the_axle_lateral_forces(
+        config: TireforceConfig) -> None:
+    """No torque signal at all (a car like the RAV4 in ../shared/real): FyF, FyR from the
+    degraded mode; with an open differential (even split) they are right to 0.5 %."""
+    syn = synthesize(config.vehicle, 100.0, steady_circle(split_left=0.5))
+    est, inp, out = Estimator(config.vehicle, config.tuning), EstimatorInputs(), EstimatorOutputs()
+    for k in range(len(syn.t_s)):
+        syn.fill(k, inp)
+        inp.torque_valid = False
+        est.step(float(syn.t_s[k]), inp, out)
+    k = len(syn.t_s) - 1
+    assert out.valid & FLAG_DEGRADED_NO_TORQUE and out.valid & VALID_FY_AXLE
+    assert not out.valid & (VALID_FX_FRONT | VALID_FX_REAR)
+    for column in ("fy_front", "fy_rear", "fy_fl", "fy_fr"):
+        truth = float(syn.truth[column][k])
+        assert getattr(out, column + "_n") == pytest.approx(truth, rel=0.005), column
+    # the assumed drive force is published (flagged invalid), not silently zero
+    assert out.fx_fl_n == pytest.approx(out.fx_fr_n)
+    assert out.fx_fl_n + out.fx_fr_n == pytest.approx(
+        float(syn.truth["fx_fl"][k] + syn.truth["fx_fr"][k]), rel=0.05)
 
 
 def test_nan_yaw_rate_does_not_poison_the_state(config: TireforceConfig) -> None:
@@ -253,7 +275,10 @@ def test_implausible_values_are_unhealthy_and_do_not_poison(
         assert health & getattr(o, bit)
         if bit in ("HEALTH_AX", "HEALTH_AY"):
             assert not valid & VALID_FZ
-        assert not valid & VALID_FY_AXLE
+        if bit == "HEALTH_TORQUE":  # the degraded mode carries on
+            assert not valid & VALID_FX_FRONT and valid & FLAG_DEGRADED_NO_TORQUE
+        else:
+            assert not valid & VALID_FY_AXLE
     assert all(math.isfinite(getattr(d.out, c + "_n")) for c in TRUTH_COLUMNS)
     d.steps(350)
     assert d.out.fy_front_n == pytest.approx(clean.out.fy_front_n, rel=1e-6)

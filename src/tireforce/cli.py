@@ -15,6 +15,8 @@ from tireforce import __version__
 from tireforce.config import ConfigError, check_file, load_config
 from tireforce.demo import FORCES, run_demo
 from tireforce.estimator.outputs import VALID_ALL
+from tireforce.logs.frames import LogError
+from tireforce.replay import format_summary, load_estimates_db, load_replay_profile, replay_log
 from tireforce.synthetic import MANOEUVRES
 
 log = logging.getLogger("tireforce")
@@ -45,6 +47,21 @@ def _parser() -> argparse.ArgumentParser:
                       help="built-in manoeuvre (default: demo)")
     demo.add_argument("--every", type=float, default=1.0, metavar="S",
                       help="print a row every S seconds (default: 1)")
+
+    replay = sub.add_parser(
+        "replay", help="replay candump/ASC/BLF logs through the estimator",
+        description="Replay logs of a drive: frames -> estimator -> estimate frames and a CSV. "
+                    "Several logs are processed one after the other, each with a fresh "
+                    "estimator.")
+    replay.add_argument("logs", type=Path, nargs="+", metavar="LOG",
+                        help="candump -L text (.log, .log.gz), .asc or .blf")
+    replay.add_argument("--config", type=Path, required=True, help="top-level configuration")
+    replay.add_argument("--csv", type=Path, metavar="OUT.csv",
+                        help="one row per step; with several logs OUT.<log name>.csv each")
+    replay.add_argument("--out-log", type=Path, metavar="OUT.log",
+                        help="the estimate frames as a candump -L log (likewise per log)")
+    replay.add_argument("--realtime", action="store_true",
+                        help="pace the replay with the log's timing")
 
     check = sub.add_parser("check-config",
                            help="validate configuration files (top-level, vehicle or tuning)")
@@ -87,6 +104,43 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _per_log(path: Path | None, log_path: Path, several: bool) -> Path | None:
+    if path is None or not several:
+        return path
+    name = log_path.name.split(".")[0]
+    return path.with_name(f"{path.stem}.{name}{path.suffix}")
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    profile = load_replay_profile(config)
+    estimates_db = load_estimates_db(config)
+    several = len(args.logs) > 1
+    status = EXIT_OK
+    for log_path in args.logs:
+        csv_path = _per_log(args.csv, log_path, several)
+        out_log = _per_log(args.out_log, log_path, several)
+        try:
+            if csv_path is not None:
+                with csv_path.open("w", newline="", encoding="utf-8") as csv_file:
+                    result = replay_log(config, profile, estimates_db, log_path, csv_file,
+                                        out_log, args.realtime, progress=True)
+            else:
+                result = replay_log(config, profile, estimates_db, log_path, None, out_log,
+                                    args.realtime, progress=True)
+        except LogError as exc:
+            print(f"tireforce replay: {exc}", file=sys.stderr)
+            status = EXIT_CONFIG
+            continue
+        except OSError as exc:
+            print(f"tireforce replay: {exc}", file=sys.stderr)
+            status = EXIT_FAILURE
+            continue
+        for line in format_summary(result):
+            print(line)
+    return status
+
+
 def _cmd_check_config(args: argparse.Namespace) -> int:
     status = EXIT_OK
     for path in args.files:
@@ -108,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "demo":
             return _cmd_demo(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
         return _cmd_check_config(args)
     except ConfigError as exc:
         for problem in exc.problems:

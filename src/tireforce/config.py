@@ -145,7 +145,7 @@ def read_yaml_mapping(path: Path) -> dict[str, Any]:
     return data
 
 
-class _Section:
+class Section:
     """Typed access to one mapping of a file; records problems instead of raising."""
 
     def __init__(self, file: str, data: Mapping[str, Any], prefix: str,
@@ -162,7 +162,7 @@ class _Section:
     def problem(self, name: str, value: object, rule: str) -> None:
         self.problems.append(ConfigProblem(self.file, self.key(name), _show(value), rule))
 
-    def _get(self, name: str, required: bool = True) -> Any:
+    def get(self, name: str, required: bool = True) -> Any:
         self.used.add(name)
         if name not in self.data:
             if required:
@@ -178,7 +178,7 @@ class _Section:
     def number(self, name: str, rule: Callable[[float], bool] | None = None,
                rule_text: str = "", required: bool = True) -> float:
         """A finite real number; NaN is returned (and a problem recorded) when it is not."""
-        raw = self._get(name, required)
+        raw = self.get(name, required)
         if raw is None:
             if self.has(name):
                 self.problem(name, raw, "must be a number")
@@ -201,7 +201,7 @@ class _Section:
 
     def numbers(self, name: str, length: int | None, rule: Callable[[float], bool],
                 rule_text: str) -> tuple[float, ...]:
-        raw = self._get(name)
+        raw = self.get(name)
         if raw is None:
             if self.has(name):
                 self.problem(name, raw, "must be a list of numbers")
@@ -218,7 +218,7 @@ class _Section:
         return tuple(values)
 
     def text(self, name: str, choices: tuple[str, ...] | None = None) -> str:
-        raw = self._get(name)
+        raw = self.get(name)
         if raw is None:
             if self.has(name):
                 self.problem(name, raw, "must be a string")
@@ -231,8 +231,8 @@ class _Section:
             return ""
         return raw
 
-    def section(self, name: str, required: bool = True) -> _Section | None:
-        raw = self._get(name, required)
+    def section(self, name: str, required: bool = True) -> Section | None:
+        raw = self.get(name, required)
         if raw is None:
             if self.has(name):
                 self.problem(name, raw, "must be a mapping")
@@ -240,7 +240,7 @@ class _Section:
         if not isinstance(raw, dict):
             self.problem(name, raw, "must be a mapping")
             return None
-        return _Section(self.file, raw, f"{self.key(name)}.", self.problems)
+        return Section(self.file, raw, f"{self.key(name)}.", self.problems)
 
     def finish(self) -> None:
         """Record every key that was never asked for, with a suggestion for misspellings."""
@@ -280,7 +280,7 @@ TORQUE_SOURCES = ("measured", "engine")
 def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
     """Validate a vehicle mapping; raises :class:`ConfigError` listing every problem."""
     problems: list[ConfigProblem] = []
-    s = _Section(file, data, "", problems)
+    s = Section(file, data, "", problems)
     pos, nonneg = "must be > 0", "must be >= 0"
 
     name = s.text("name")
@@ -344,7 +344,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
     )
 
 
-def _wheel_values(s: _Section, name: str) -> WheelValues | None:
+def _wheel_values(s: Section, name: str) -> WheelValues | None:
     """A positive value for all wheels, or a mapping with one per wheel (fl, fr, rl, rr)."""
     if isinstance(s.data.get(name), dict):
         sub = s.section(name)
@@ -361,7 +361,7 @@ def _wheel_values(s: _Section, name: str) -> WheelValues | None:
     return WheelValues(value, value, value, value)
 
 
-def _drive(s: _Section) -> DriveLayout | None:
+def _drive(s: Section) -> DriveLayout | None:
     d = s.section("drive")
     if d is None:
         return None
@@ -396,7 +396,7 @@ def _drive(s: _Section) -> DriveLayout | None:
 def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     """Validate a tuning mapping; raises :class:`ConfigError` listing every problem."""
     problems: list[ConfigProblem] = []
-    s = _Section(file, data, "", problems)
+    s = Section(file, data, "", problems)
     rate = s.number("sample_rate_hz", lambda v: 1.0 <= v <= 10000.0, "must be in [1, 10000] Hz")
     warmup = s.number("warmup_s", _non_negative, "must be >= 0")
     wheel = _rls(s, "wheel_force_rls", 1, 1)
@@ -410,7 +410,7 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
                         straight_rls=straight, combined_rls=combined, modes=modes)
 
 
-def _rls(s: _Section, name: str, rows: int, params: int) -> RlsTuning | None:
+def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
     r = s.section(name)
     if r is None:
         return None
@@ -437,7 +437,7 @@ def _rls(s: _Section, name: str, rows: int, params: int) -> RlsTuning | None:
                      covariance_trace_min=tmin, covariance_trace_max=tmax)
 
 
-def _modes(s: _Section) -> ModeTuning | None:
+def _modes(s: Section) -> ModeTuning | None:
     m = s.section("modes")
     if m is None:
         return None
@@ -473,9 +473,12 @@ def load_config(path: Path) -> TireforceConfig:
     path = Path(path)
     data = read_yaml_mapping(path)
     problems: list[ConfigProblem] = []
-    s = _Section(str(path), data, "", problems)
+    s = Section(str(path), data, "", problems)
     paths: dict[str, Path] = {}
-    for key in ("vehicle", "tuning"):
+    for key in ("vehicle", "tuning", "profile", "estimates_dbc"):
+        if key in ("profile", "estimates_dbc") and not s.has(key):
+            s.used.add(key)
+            continue
         name = s.text(key)
         if not name:
             continue
@@ -497,7 +500,8 @@ def load_config(path: Path) -> TireforceConfig:
         raise ConfigError(problems)
     config = TireforceConfig(path=path, vehicle_path=paths["vehicle"],
                              tuning_path=paths["tuning"], vehicle=loaded["vehicle"],
-                             tuning=loaded["tuning"])
+                             tuning=loaded["tuning"], profile_path=paths.get("profile"),
+                             estimates_dbc_path=paths.get("estimates_dbc"))
     check_combination(config)
     return config
 
@@ -518,8 +522,17 @@ def check_file(path: Path) -> str:
     """Validate one file of any kind, telling the kind by its keys; returns the kind."""
     data = read_yaml_mapping(path)
     if "vehicle" in data or "tuning" in data:
-        load_config(path)
+        config = load_config(path)
+        if config.profile_path is not None:
+            from tireforce.can.profile import load_profile  # noqa: PLC0415 (imports this module)
+
+            load_profile(config.profile_path, config.vehicle)
         return "top-level configuration"
+    if "inputs" in data and "dbc" in data:
+        raise ConfigError([ConfigProblem(
+            str(path), "(file)", "signal profile",
+            "a profile is checked through the top-level file that names it (it needs the "
+            "vehicle's rolling radii)")])
     if "mass_kg" in data:
         parse_vehicle(data, str(path))
         return "vehicle"

@@ -147,3 +147,7 @@ class TireforceConfig:
     tuning_path: Path
     vehicle: VehicleParams
     tuning: TuningParams
+    profile_path: Path | None = None
+    """The signal profile (CAN layer), when the file names one."""
+    estimates_dbc_path: Path | None = None
+    """The DBC of the estimate frames tireforce sends, when the file names one."""

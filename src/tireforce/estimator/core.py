@@ -22,6 +22,7 @@ import math
 
 from tireforce.estimator.inputs import EstimatorInputs
 from tireforce.estimator.outputs import (
+    FLAG_DEGRADED_NO_TORQUE,
     FLAG_FY_WHEEL_APPROXIMATE,
     HEALTH_AX,
     HEALTH_AY,
@@ -73,6 +74,7 @@ class Estimator:
         "dt_s",
         "fx_run",
         "gears",
+        "inv_half_track_r",
         "inv_steering_ratio",
         "max_gap_s",
         "planar",
@@ -111,6 +113,7 @@ class Estimator:
         e_half_track = vehicle.rolling_resistance_offset_m * 0.5 * vehicle.track_rear_m
         self.rr_rear_l = e_half_track / vehicle.rolling_radius_m.rl  # e (s_r/2) / Re3
         self.rr_rear_r = e_half_track / vehicle.rolling_radius_m.rr  # e (s_r/2) / Re4
+        self.inv_half_track_r = 2.0 / vehicle.track_rear_m
         self.warmup_steps = round(tuning.warmup_s * tuning.sample_rate_hz)
         self.torque_limit = (MAX_ENGINE_TORQUE_NM if vehicle.drive.torque_source == "engine"
                              else MAX_WHEEL_TORQUE_NM)
@@ -273,15 +276,35 @@ class Estimator:
             out.road_wheel_angle_rad = steer * self.inv_steering_ratio  # delta
         if wheels_ok:  # rear axle speed, for drag
             out.speed_mps = 0.5 * (w_rl * self.rear_radius_l_m + w_rr * self.rear_radius_r_m)
-        if fx_ok and steer_ok and _isfinite(yaw_accel):
+        # Without a healthy torque signal (a car with none on the bus, or a dropout), the
+        # degraded mode keeps the axle lateral forces: the front drive force from the
+        # longitudinal balance with free-rolling rear wheels and an even left/right split.
+        degraded = not fx_ok and not torque_ok and fz_ok and not_braking and wheels_ok and (
+            timing_ok)
+        if (fx_ok or degraded) and steer_ok and _isfinite(yaw_accel):
             delta = out.road_wheel_angle_rad
             vx = out.speed_mps
             # Rear rolling-resistance yaw moment (Fx4 - Fx3) s_r / 2, Fx_i = -Fz_i e / Re_i.
             m_rr = (vert.fz3 * self.rr_rear_l - vert.fz4 * self.rr_rear_r) if vx > 0.0 else (
                 (vert.fz4 * self.rr_rear_r - vert.fz3 * self.rr_rear_l) if vx < 0.0 else 0.0)
+            if degraded:
+                # FxR assumed = rear rolling resistance -(Fz3/Re3 + Fz4/Re4) e (by direction)
+                fxr_rr = -(vert.fz3 * self.rr_rear_l + vert.fz4 * self.rr_rear_r) * (
+                    self.inv_half_track_r)
+                if vx < 0.0:
+                    fxr_rr = -fxr_rr
+                elif vx == 0.0:
+                    fxr_rr = 0.0
+                fx_front = planar.front_force_from_balance(ax, delta, vx, fxr_rr)
+                fx1 = fx2 = 0.5 * fx_front
+                out.fx_fl_n = fx1
+                out.fx_fr_n = fx2
             planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2, m_rr)
             if planar.valid:
-                valid |= VALID_FY_AXLE | VALID_FX_REAR
+                if degraded:
+                    valid |= VALID_FY_AXLE | FLAG_DEGRADED_NO_TORQUE
+                else:
+                    valid |= VALID_FY_AXLE | VALID_FX_REAR
         else:
             planar.skip()
         fyf = planar.fyf

@@ -30,6 +30,10 @@ VALID_FZ = 1 << 3
 """Fz1..Fz4 (eq. 1-3)."""
 VALID_FY_WHEEL = 1 << 4
 """Fy1, Fy2 from eq. 8: approximate by construction (see FLAG_FY_WHEEL_APPROXIMATE)."""
+FLAG_DEGRADED_NO_TORQUE = 1 << 6
+"""With VALID_FY_AXLE: no healthy torque signal, so FyF, FyR come from the degraded mode (front
+drive force from the longitudinal balance, free-rolling rear wheels, even split); Fx1, Fx2
+and FxR are then assumed, not estimated, and flagged invalid."""
 FLAG_FY_WHEEL_APPROXIMATE = 1 << 7
 """Always set with VALID_FY_WHEEL: eq. 8 overestimates the left/right difference."""
 VALID_ALL = VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FZ | VALID_FY_WHEEL
@@ -47,6 +51,9 @@ HEALTH_BRAKING = 1 << 7
 """Friction brakes applied: not a fault, but eq. 4 and the planar balance do not hold."""
 HEALTH_TIMING = 1 << 8
 """The time since the previous step was not in (0, 2.5] sample times: no derivatives."""
+HEALTH_FRAME_REJECTED = 1 << 9
+"""Set by the CAN layer: an input frame was rejected (checksum, counter, length, range)
+since the previous step."""
 
 
 class EstimatorOutputs:

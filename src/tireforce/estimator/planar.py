@@ -126,6 +126,14 @@ class PlanarForces:
         self.std_fyr = self.straight_std_fyr
         self.std_fxr = self.straight.std()
 
+    def front_force_from_balance(self, ax_mps2: float, delta_rad: float, speed_mps: float,
+                                 fxr_n: float) -> float:
+        """Degraded mode (no torque): Fx1 + Fx2 from eq. 5 with FxR assumed and the current
+        FyF: (m ax + F_drag - FxR + FyF sin d) / cos d."""
+        drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16
+        return (self.mass_kg * ax_mps2 + drag - fxr_n + self.fyf * math.sin(delta_rad)) / (
+            math.cos(delta_rad))
+
     def skip(self) -> None:
         """This step could not update (an input missing, braking, a time jump): the warm-up
         and the hold timers start again; estimates and the blend hold."""

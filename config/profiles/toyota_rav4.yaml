@@ -1,0 +1,42 @@
+# Signal profile of a 2017 Toyota RAV4 (opendbc's toyota_new_mc_pt, in tests/data/toyota_rav4
+# with its SOURCES.md). This car has no wheel or engine torque on the bus: the estimator runs
+# in its degraded mode (FyF, FyR with an assumed drive force; Fx1, Fx2, FxR invalid).
+dbc: ../../tests/data/toyota_rav4/toyota_new_mc_pt_generated.dbc
+# strict mode rejects overlapping signals in one unrelated HUD message (see SOURCES.md)
+dbc_strict: false
+# can0 is the powertrain bus of the recording; can1 (radar) reuses ID 0x224 for another message
+log_channel: can0
+
+# No frame checks: KINEMATICS, STEER_ANGLE_SENSOR, WHEEL_SPEEDS and BRAKE_MODULE carry no
+# counter or checksum in this DBC (Toyota's checksummed messages carry none of the inputs).
+
+# Axes, found on the real log (tests/test_rav4.py checks them): the KINEMATICS frame is
+# ISO 8855 turned 180 deg about z, so ACCEL_X and ACCEL_Y change sign and YAW_RATE does not
+# (high-passed ay = -0.98 v r, correlation -0.80; ACCEL_X opposes d(v)/dt); STEER_ANGLE is
+# positive left. KINEMATICS' DBC ranges [0|65535] are raw, not physical: explicit ranges.
+# Timeouts: the 83 Hz messages' longest gap in the recording is 29 ms; 5 periods = 60 ms.
+inputs:
+  yaw_rate_radps: {signal: KINEMATICS.YAW_RATE, unit: deg/s, sign: 1, timeout_s: 0.06,
+                   range: [-125, 124.8]}
+  ax_mps2: {signal: KINEMATICS.ACCEL_X, unit: m/s^2, sign: -1, timeout_s: 0.06,
+            range: [-18.375, 18.34]}
+  ay_mps2: {signal: KINEMATICS.ACCEL_Y, unit: m/s^2, sign: -1, timeout_s: 0.06,
+            range: [-18.375, 18.34]}
+  steering_wheel_angle_rad: {signal: STEER_ANGLE_SENSOR.STEER_ANGLE, unit: deg, sign: 1,
+                             timeout_s: 0.06}
+  # The wheel speed signals have an offset of -67.67 km/h in the DBC; values below 0 are
+  # not physical for this forward drive.
+  wheel_speed_fl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FL, unit: km/h, sign: 1,
+                         timeout_s: 0.06, fault: WHEEL_SPEEDS.WHEEL_SPEED_FL_FAULT,
+                         range: [0, 260]}
+  wheel_speed_fr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FR, unit: km/h, sign: 1,
+                         timeout_s: 0.06, fault: WHEEL_SPEEDS.WHEEL_SPEED_FR_FAULT,
+                         range: [0, 260]}
+  wheel_speed_rl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RL, unit: km/h, sign: 1,
+                         timeout_s: 0.06, fault: WHEEL_SPEEDS.WHEEL_SPEED_RL_FAULT,
+                         range: [0, 260]}
+  wheel_speed_rr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RR, unit: km/h, sign: 1,
+                         timeout_s: 0.06, fault: WHEEL_SPEEDS.WHEEL_SPEED_RR_FAULT,
+                         range: [0, 260]}
+  # BRAKE_MODULE comes at ~41 Hz: timeout 5 periods.
+  brake_active: {signal: BRAKE_MODULE.BRAKE_PRESSED, unit: bool, sign: 1, timeout_s: 0.12}

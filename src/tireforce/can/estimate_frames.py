@@ -1,0 +1,178 @@
+"""Estimator outputs -> the estimate frames of ``dbc/tireforce_estimates.dbc``.
+
+Compiled at start-up from the DBC (cantools' model): every signal of an estimate message
+must be a byte-aligned little-endian integer of 8, 16 or 32 bits, so each message is one
+``struct.Struct.pack_into`` into a buffer made once; the per-field quantising is generated
+as straight-line Python from the DBC at start-up. Values are quantised with the DBC's
+scale and offset and saturated at the signal's range (never wrapped); a saturated message
+sets its bit in TF_STATUS.SATURATED. A non-finite value is sent as 0 and counts as
+saturated. TF_STATUS goes last with the step's counter and its CRC-8 (SAE J1850).
+cantools is the test oracle (``tests/test_can_codec.py``).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import Any
+
+from tireforce.can.checksums import crc8_sae_j1850
+from tireforce.can.signals import LayoutError
+from tireforce.estimator.outputs import EstimatorOutputs
+
+SOURCES: dict[str, dict[str, str]] = {
+    "TF_FX_FRONT": {"FX_FL": "fx_fl_n", "FX_FR": "fx_fr_n", "STD_FX_FL": "std_fx_fl_n",
+                    "STD_FX_FR": "std_fx_fr_n"},
+    "TF_AXLE": {"FY_FRONT": "fy_front_n", "FY_REAR": "fy_rear_n", "FX_REAR": "fx_rear_n",
+                "STD_FX_REAR": "std_fx_rear_n"},
+    "TF_AXLE_STD": {"STD_FY_FRONT": "std_fy_front_n", "STD_FY_REAR": "std_fy_rear_n"},
+    "TF_FZ": {"FZ_FL": "fz_fl_n", "FZ_FR": "fz_fr_n", "FZ_RL": "fz_rl_n", "FZ_RR": "fz_rr_n"},
+    "TF_FY_WHEEL": {"FY_FL": "fy_fl_n", "FY_FR": "fy_fr_n"},
+    "TF_STATUS": {"MODE": "mode", "VALID": "valid", "INPUT_HEALTH": "input_health",
+                  "SATURATED": ":saturated", "COUNTER": ":counter", "CHECKSUM": ":checksum"},
+}
+"""Message -> signal -> the :class:`EstimatorOutputs` attribute it carries (':' = computed)."""
+
+_CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
+          (32, False): "I", (32, True): "i"}
+
+
+class _Field:
+    __slots__ = ("attr", "hi", "lo", "offset", "scale")
+
+    def __init__(self, attr: str, scale: float, offset: float, lo: int, hi: int) -> None:
+        self.attr = attr
+        self.scale = scale
+        self.offset = offset
+        self.lo = lo
+        self.hi = hi
+
+
+class _Message:
+    __slots__ = ("arbitration_id", "buf", "fields", "name", "saturated_bit", "struct", "values")
+
+    def __init__(self, name: str, arbitration_id: int, fmt: str, length: int,
+                 fields: list[_Field], bit: int) -> None:
+        self.name = name
+        self.arbitration_id = arbitration_id
+        self.struct = struct.Struct(fmt)
+        self.buf = bytearray(length)
+        self.fields = fields
+        self.values = [0] * len(fields)
+        self.saturated_bit = bit
+
+
+class EstimateEncoder:
+    """``encode(outputs)`` fills :attr:`frames`: (arbitration ID, data buffer) per message,
+    the same buffers every step (copy them to keep them)."""
+
+    def __init__(self, database: Any) -> None:
+        self.messages: list[_Message] = []
+        names = [n for n in SOURCES if n != "TF_STATUS"] + ["TF_STATUS"]
+        for bit, name in enumerate(names):
+            try:
+                msg = database.get_message_by_name(name)
+            except KeyError:
+                raise LayoutError(f"the estimates DBC has no message {name}") from None
+            self.messages.append(self._compile(msg, SOURCES[name], bit))
+        self.status = self.messages[-1]
+        self.frames: list[tuple[int, bytearray]] = [(m.arbitration_id, m.buf)
+                                                    for m in self.messages]
+        self.counter = 0
+        self.saturated_total = 0
+        self.saturated = 0
+        """SATURATED bits of the last step."""
+        last = self.status.fields[-1]
+        checksum = database.get_message_by_name("TF_STATUS").get_signal_by_name("CHECKSUM")
+        if last.attr != ":checksum" or checksum.start != 8 * (len(self.status.buf) - 1):
+            raise LayoutError("TF_STATUS.CHECKSUM must be the last byte of TF_STATUS")
+        self._encode = self._generate()
+
+    @staticmethod
+    def _compile(msg: Any, sources: dict[str, str], bit: int) -> _Message:
+        by_byte: dict[int, Any] = {}
+        for sig in msg.signals:
+            where = f"{msg.name}.{sig.name}"
+            if sig.name not in sources:
+                raise LayoutError(f"{where}: no output is mapped to it")
+            code = _CODES.get((sig.length, bool(sig.is_signed)))
+            if sig.byte_order != "little_endian" or sig.start % 8 or code is None:
+                raise LayoutError(f"{where}: not a byte-aligned little-endian 8/16/32-bit int")
+            by_byte[sig.start // 8] = sig
+        fmt = "<"
+        fields: list[_Field] = []
+        pos = 0
+        for start in sorted(by_byte):
+            sig = by_byte[start]
+            if start < pos:
+                raise LayoutError(f"{msg.name}.{sig.name}: overlaps the signal before it")
+            fmt += "x" * (start - pos) + _CODES[(sig.length, bool(sig.is_signed))]
+            pos = start + sig.length // 8
+            scale, offset = float(sig.scale), float(sig.offset)
+            lo = -(1 << (sig.length - 1)) if sig.is_signed else 0
+            hi = (1 << (sig.length - 1)) - 1 if sig.is_signed else (1 << sig.length) - 1
+            if sig.minimum is not None:
+                lo = max(lo, math.ceil((sig.minimum - offset) / scale - 1e-9))
+            if sig.maximum is not None:
+                hi = min(hi, math.floor((sig.maximum - offset) / scale + 1e-9))
+            fields.append(_Field(sources[sig.name], scale, offset, lo, hi))
+        fmt += "x" * (msg.length - pos)
+        return _Message(msg.name, msg.frame_id, fmt, msg.length, fields, bit)
+
+    def _generate(self) -> Any:
+        """Python source for all messages, compiled once: straight-line code per field (no
+        loop, no getattr by name), one ``pack_into`` per message. Returns the function
+        ``encode(out, counter) -> saturated bits``."""
+        lines = ["def encode(out, counter):", "    saturated = 0"]
+        namespace: dict[str, Any] = {}
+        for m, msg in enumerate(self.messages):
+            namespace[f"pack{m}"] = msg.struct.pack_into
+            namespace[f"buf{m}"] = msg.buf
+            lines.append(f"    sat = 0  # {msg.name}")
+            names = []
+            for i, f in enumerate(msg.fields):
+                r = f"r{m}_{i}"
+                names.append(r)
+                if f.attr == ":saturated":
+                    lines.append(f"    {r} = saturated")
+                    continue
+                if f.attr == ":counter":
+                    lines.append(f"    {r} = counter")
+                    continue
+                if f.attr == ":checksum":
+                    lines.append(f"    {r} = 0")
+                    continue
+                quantise = (f"round(x * {1.0 / f.scale!r})" if f.offset == 0.0
+                            else f"round((x - {f.offset!r}) / {f.scale!r})")
+                lines += [
+                    f"    x = out.{f.attr}",
+                    "    if x - x == 0:  # finite",
+                    f"        {r} = {quantise}",
+                    f"        if {r} < {f.lo}:",
+                    f"            {r} = {f.lo}",
+                    "            sat = 1",
+                    f"        elif {r} > {f.hi}:",
+                    f"            {r} = {f.hi}",
+                    "            sat = 1",
+                    "    else:",
+                    f"        {r} = 0",
+                    "        sat = 1",
+                ]
+            lines.append(f"    pack{m}(buf{m}, 0, {', '.join(names)})")
+            lines.append(f"    saturated |= sat << {msg.saturated_bit}")
+        lines.append("    return saturated")
+        source = "\n".join(lines) + "\n"
+        exec(compile(source, "<tireforce estimate encoder>", "exec"), namespace)  # noqa: S102
+        self.source = source
+        return namespace["encode"]
+
+    def encode(self, out: EstimatorOutputs) -> list[tuple[int, bytearray]]:
+        """Fill the frames of one step; returns them (the same buffers every step)."""
+        saturated: int = self._encode(out, self.counter)
+        buf = self.status.buf
+        buf[-1] = crc8_sae_j1850(buf, len(buf) - 1)  # CHECKSUM is the last byte
+        self.counter = (self.counter + 1) & 0xFF
+        self.saturated = saturated
+        if saturated:
+            self.saturated_total += 1
+        return self.frames

@@ -1,0 +1,285 @@
+"""Input frames -> the latest value of each estimator input, with its age and validity.
+
+:class:`InputDecoder` is compiled from a :class:`~tireforce.can.profile.Profile` at start-up.
+``feed`` takes one frame: IDs the profile does not use are dropped before any decoding; a
+frame of the wrong length, with a bad checksum, a repeated rolling counter or a value
+outside its signal's range is not used at all; each cause is counted per message. Nothing
+raises. ``fill`` copies the latest values into :class:`EstimatorInputs` and sets each
+validity flag: the input's last frame is younger than its timeout and its validity/fault
+signal said valid.
+
+Rolling counters: a repeated value means a stuck sender and the frame is dropped; a jump
+means frames were lost on the way and is counted (``counter_jumps``), the frame is used.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from tireforce.can.checksums import ALGORITHMS
+from tireforce.can.profile import GROUPS, TORQUE_INPUTS, InputMapping, Profile
+from tireforce.can.signals import SignalLayout
+from tireforce.estimator.inputs import EstimatorInputs
+from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
+from tireforce.params import VehicleParams
+
+# Causes a frame is not used, as counted.
+USED = "used"
+UNKNOWN_ID = "unknown_id"
+OTHER_CHANNEL = "other_channel"
+REMOTE = "remote_frame"
+ERROR_FRAME = "error_frame"
+WRONG_TYPE = "wrong_frame_type"
+LENGTH = "wrong_length"
+CHECKSUM = "bad_checksum"
+COUNTER = "repeated_counter"
+RANGE = "out_of_range"
+FLAGGED = "flagged_invalid"
+"""Used, but its validity/fault signal marks the values invalid."""
+
+
+class _Slot:
+    """One input: how to get it out of its frame, and its latest value."""
+
+    __slots__ = ("big", "factor", "flag_big", "flag_mask", "flag_ok", "flag_shift", "hi",
+                 "length", "lo", "mask", "name", "offset", "ok", "phys_offset", "scale",
+                 "shift", "signed", "t", "timeout", "value")
+
+    def __init__(self, m: InputMapping) -> None:
+        lay = m.layout
+        self.name = m.name
+        self.big = lay.big_endian
+        self.shift = lay.shift
+        self.mask = lay.mask
+        self.length = lay.length
+        self.signed = lay.signed
+        self.scale = lay.scale
+        self.phys_offset = lay.offset
+        self.lo = m.range_lo
+        self.hi = m.range_hi
+        self.offset = m.offset
+        self.factor = m.factor
+        self.timeout = m.timeout_s
+        self.flag_big = m.flag.big_endian if m.flag else False
+        self.flag_shift = m.flag.shift if m.flag else 0
+        self.flag_mask = m.flag.mask if m.flag else 0
+        self.flag_ok = m.flag_ok_value  # None: fault signal, 0 = ok
+        self.value = math.nan
+        self.t = -math.inf
+        self.ok = False
+
+
+class _Message:
+    __slots__ = ("algorithm", "checksum_byte", "counter", "counter_jumps", "counts",
+                 "extended", "flagged", "last_counter", "length", "name", "needs_big",
+                 "needs_little", "slots", "source", "used")
+
+    def __init__(self, name: str, length: int, extended: bool) -> None:
+        self.name = name
+        self.length = length
+        self.extended = extended
+        self.slots: list[_Slot] = []
+        self.counter: SignalLayout | None = None
+        self.last_counter = -1
+        self.counter_jumps = 0
+        self.checksum_byte = -1
+        self.algorithm: Callable[[int, bytes | bytearray, int], int] | None = None
+        self.needs_big = False
+        self.needs_little = False
+        self.counts: Counter[str] = Counter()
+        self.used = 0
+        self.flagged = 0
+        self.source = ""
+
+
+class InputDecoder:
+    """Frames in, latest input values out (see the module docstring)."""
+
+    def __init__(self, profile: Profile, vehicle: VehicleParams) -> None:
+        self.profile = profile
+        self.channel = profile.log_channel
+        self.messages: dict[int, _Message] = {}
+        self.slots: dict[str, _Slot] = {}
+        db = profile.database
+        for mapping in profile.inputs.values():
+            msg = db.get_message_by_name(mapping.layout.message)
+            dec = self.messages.get(msg.frame_id)
+            if dec is None:
+                dec = _Message(msg.name, msg.length, bool(msg.is_extended_frame))
+                self.messages[msg.frame_id] = dec
+            slot = _Slot(mapping)
+            dec.slots.append(slot)
+            self.slots[mapping.name] = slot
+        for dec in self.messages.values():
+            checks = profile.checks.get(dec.name)
+            if checks is not None:
+                dec.counter = checks.counter
+                if checks.checksum is not None:
+                    lay = checks.checksum
+                    byte = lay.shift // 8
+                    dec.checksum_byte = dec.length - 1 - byte if lay.big_endian else byte
+                    dec.algorithm = ALGORITHMS[checks.checksum_algorithm]
+            layouts = [s.big for s in dec.slots] + [s.flag_big for s in dec.slots if s.flag_mask]
+            if dec.counter is not None:
+                layouts.append(dec.counter.big_endian)
+            dec.needs_big = any(layouts)
+            dec.needs_little = not all(layouts)
+        source = vehicle.drive.torque_source
+        groups = dict(GROUPS)
+        groups["torque_valid"] = TORQUE_INPUTS[source]
+        self.groups: list[tuple[str, list[_Slot] | None]] = []
+        for flag, names in groups.items():
+            have = [self.slots[n] for n in names if n in self.slots]
+            self.groups.append((flag, have if len(have) == len(names) else None))
+        self.unknown: dict[int, int] = {}
+        self.other_channel = 0
+        self.rejected_since_fill = 0
+        self.handlers = {fid: self._generate(dec) for fid, dec in self.messages.items()}
+
+    def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
+             channel: str = "") -> str:
+        """Take one frame; returns USED or the cause it was not used."""
+        handler = self.handlers.get(arbitration_id)
+        if handler is None:
+            unknown = self.unknown
+            unknown[arbitration_id] = unknown.get(arbitration_id, 0) + 1
+            return UNKNOWN_ID
+        if self.channel is not None and channel != self.channel:
+            self.other_channel += 1
+            return OTHER_CHANNEL
+        result: str = handler(t_s, arbitration_id, flags, data)
+        return result
+
+    def _reject(self, dec: _Message, cause: str) -> str:
+        dec.counts[cause] += 1
+        self.rejected_since_fill += 1
+        return cause
+
+    def _generate(self, dec: _Message) -> Callable[..., str]:
+        """Straight-line Python for one message, compiled at start-up: the checks, one
+        ``int.from_bytes`` per byte order, shift/mask/scale per signal with the profile's
+        conversion folded in, the range checks, then the stores."""
+        ns: dict[str, Any] = {"dec": dec, "reject": self._reject, "check": self._check,
+                              "from_bytes": int.from_bytes, "USED": USED, "FLAGGED": FLAGGED,
+                              "RANGE": RANGE, "COUNTER": COUNTER, "CHECKSUM": CHECKSUM,
+                              "WRONG_TYPE": WRONG_TYPE}
+        expected = FLAG_EXTENDED if dec.extended else 0
+        code = [
+            "def feed(t, arbitration_id, flags, data):",
+            f"    if flags != {expected} or len(data) != {dec.length}:",
+            "        return reject(dec, check(dec, arbitration_id, flags, data) or WRONG_TYPE)",
+        ]
+        if dec.algorithm is not None:
+            ns["algorithm"] = dec.algorithm
+            i = dec.checksum_byte
+            code += [f"    if algorithm(arbitration_id, data, {i}) != data[{i}]:",
+                     "        return reject(dec, CHECKSUM)"]
+        if dec.needs_big:
+            code.append("    big = from_bytes(data, 'big')")
+        if dec.needs_little:
+            code.append("    little = from_bytes(data, 'little')")
+
+        def extract(var: str, word: str, shift: int, mask: int, signed: bool, length: int) -> None:
+            code.append(f"    {var} = ({word} >> {shift}) & {mask}" if shift
+                        else f"    {var} = {word} & {mask}")
+            if signed:
+                code.extend([f"    if {var} >> {length - 1}:", f"        {var} -= {mask + 1}"])
+
+        if dec.counter is not None:
+            c = dec.counter
+            extract("c", "big" if c.big_endian else "little", c.shift, c.mask, False, c.length)
+            code += ["    last = dec.last_counter",
+                     "    if c == last:",
+                     "        return reject(dec, COUNTER)",
+                     f"    if last >= 0 and c != (last + 1) & {c.mask}:",
+                     "        dec.counter_jumps += 1",
+                     "    dec.last_counter = c"]
+        for i, sl in enumerate(dec.slots):
+            ns[f"s{i}"] = sl
+            extract(f"v{i}", "big" if sl.big else "little", sl.shift, sl.mask, sl.signed,
+                    sl.length)
+            code.append(f"    p{i} = v{i} * {sl.scale!r} + {sl.phys_offset!r}  # DBC physical")
+            if math.isfinite(sl.lo) or math.isfinite(sl.hi):
+                code += [f"    if not {sl.lo!r} <= p{i} <= {sl.hi!r}:",
+                         "        return reject(dec, RANGE)"]
+        oks = []
+        for i, sl in enumerate(dec.slots):
+            if sl.flag_mask:
+                extract(f"f{i}", "big" if sl.flag_big else "little", sl.flag_shift,
+                        sl.flag_mask, False, 1)
+                code.append(f"    ok{i} = f{i} == {0 if sl.flag_ok is None else sl.flag_ok}")
+                oks.append(f"ok{i}")
+            else:
+                code.append(f"    ok{i} = True")
+            code += [f"    s{i}.value = (p{i} - {sl.offset!r}) * {sl.factor!r}  # SI, ISO 8855",
+                     f"    s{i}.t = t", f"    s{i}.ok = ok{i}"]
+        if oks:
+            code += [f"    if not ({' and '.join(oks)}):", "        dec.flagged += 1",
+                     "        return USED"]
+        code += ["    dec.used += 1", "    return USED"]
+        source = "\n".join(code) + "\n"
+        exec(compile(source, f"<tireforce decoder {dec.name}>", "exec"), ns)  # noqa: S102
+        dec.source = source
+        handler: Callable[..., str] = ns["feed"]
+        return handler
+
+    @staticmethod
+    def _check(dec: _Message, arbitration_id: int, flags: int,
+               data: bytes | bytearray) -> str | None:
+        if flags & FLAG_REMOTE:
+            return REMOTE
+        if flags & FLAG_ERROR:
+            return ERROR_FRAME
+        if bool(flags & FLAG_EXTENDED) != dec.extended or (flags & FLAG_FD and dec.length <= 8):
+            return WRONG_TYPE
+        if len(data) != dec.length:
+            return LENGTH
+        if dec.algorithm is not None and (
+                dec.algorithm(arbitration_id, data, dec.checksum_byte)
+                != data[dec.checksum_byte]):
+            return CHECKSUM
+        return None
+
+    def fill(self, t_s: float, inp: EstimatorInputs) -> int:
+        """Latest values into ``inp`` with validity flags for time ``t_s``; returns how many
+        frames were rejected since the last fill."""
+        for s in self.slots.values():
+            if s.name == "brake_active":
+                inp.brake_active = s.value != 0.0 and s.value == s.value
+            elif s.name == "gear":
+                inp.gear = round(s.value) if s.value == s.value else -1
+            else:
+                setattr(inp, s.name, s.value)
+        for flag, slots in self.groups:
+            ok = slots is not None
+            if slots is not None:
+                for s in slots:
+                    if not (s.ok and t_s - s.t <= s.timeout):
+                        ok = False
+                        break
+            setattr(inp, flag, ok)
+        rejected = self.rejected_since_fill
+        self.rejected_since_fill = 0
+        return rejected
+
+    def summary(self) -> dict[str, dict[str, int]]:
+        """Frames per message name and cause, plus the unused IDs (hex) and their counts."""
+        out: dict[str, dict[str, int]] = {}
+        for dec in self.messages.values():
+            counts = dict(dec.counts)
+            if dec.used:
+                counts[USED] = dec.used
+            if dec.flagged:
+                counts[FLAGGED] = dec.flagged
+            if dec.counter_jumps:
+                counts["counter_jumps"] = dec.counter_jumps
+            out[dec.name] = counts
+        if self.unknown:
+            out["(not in the profile)"] = {f"0x{k:X}": v for k, v in sorted(self.unknown.items())}
+        if self.other_channel:
+            out["(other channel)"] = {OTHER_CHANNEL: self.other_channel}
+        return out
+

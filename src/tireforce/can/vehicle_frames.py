@@ -1,0 +1,74 @@
+"""Estimator inputs -> the vehicle's own sensor frames, as its ECUs would send them.
+
+The inverse of a profile: each mapped input is converted back to its DBC signal's unit and
+axis convention, the frame is encoded with cantools (the reference; not a hot path), its
+rolling counter advanced and its checksum computed. Used to turn synthetic or simulated
+drives into logs and bus traffic that the real pipeline then decodes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from tireforce.can.checksums import ALGORITHMS
+from tireforce.can.profile import Profile
+from tireforce.estimator.inputs import EstimatorInputs
+
+
+class VehicleFrameEncoder:
+    """``encode(inputs)`` -> [(arbitration_id, data)] for every message the profile maps."""
+
+    def __init__(self, profile: Profile) -> None:
+        self.profile = profile
+        db = profile.database
+        self.messages: list[tuple[Any, list[Any]]] = []
+        by_name: dict[str, list[Any]] = {}
+        for m in profile.inputs.values():
+            by_name.setdefault(m.layout.message, []).append(m)
+        for name, mappings in by_name.items():
+            self.messages.append((db.get_message_by_name(name), mappings))
+        self.counters: dict[str, int] = dict.fromkeys(by_name, 0)
+
+    def encode(self, inp: EstimatorInputs) -> list[tuple[int, bytes]]:
+        frames = []
+        for msg, mappings in self.messages:
+            values: dict[str, float] = {s.name: 0 for s in msg.signals}
+            flags: dict[str, tuple[int | None, bool]] = {}
+            for m in mappings:
+                x = getattr(inp, m.name)
+                if m.name == "brake_active":
+                    x = 1.0 if x else 0.0
+                values[m.layout.name] = float(x) / m.factor + m.offset  # SI -> signal unit
+                if m.flag is not None:  # a flag shared by inputs is bad if any of them is
+                    before = flags.get(m.flag.name, (m.flag_ok_value, True))[1]
+                    flags[m.flag.name] = (m.flag_ok_value, before and _input_valid(inp, m.name))
+            for flag_name, (ok_value, valid) in flags.items():
+                if ok_value is None:  # a fault signal: 0 = no fault
+                    values[flag_name] = 0 if valid else 1
+                else:
+                    values[flag_name] = ok_value if valid else (0 if ok_value else 1)
+            checks = self.profile.checks.get(msg.name)
+            if checks is not None and checks.counter is not None:
+                values[checks.counter.name] = self.counters[msg.name]
+                self.counters[msg.name] = (self.counters[msg.name] + 1) & checks.counter.mask
+            data = bytearray(msg.encode(values, scaling=True, strict=False))
+            if checks is not None and checks.checksum is not None:
+                lay = checks.checksum
+                byte = lay.shift // 8
+                index = msg.length - 1 - byte if lay.big_endian else byte
+                data[index] = ALGORITHMS[checks.checksum_algorithm](msg.frame_id, data, index)
+            frames.append((msg.frame_id, bytes(data)))
+        return frames
+
+
+def _input_valid(inp: EstimatorInputs, name: str) -> bool:
+    if name.startswith("wheel_speed"):
+        return inp.wheel_speed_valid
+    if name.startswith("torque") or name in ("engine_torque_nm", "gear"):
+        return inp.torque_valid
+    if name == "brake_active":
+        return inp.brake_valid
+    flag = {"yaw_rate_radps": "yaw_rate_valid", "ax_mps2": "ax_valid", "ay_mps2": "ay_valid",
+            "steering_wheel_angle_rad": "steering_valid"}[name]
+    valid: bool = getattr(inp, flag)
+    return valid

@@ -1,0 +1,108 @@
+"""The one pipeline: frames -> decoded inputs -> estimator step -> estimates -> frames.
+
+Replay, the live daemon and the tests drive the same :class:`Pipeline`; they differ only in
+where frames come from and where time comes from. :class:`StepClock` turns frame timestamps
+into fixed steps (the log's time for a replay, the monotonic clock for a bus): step k runs
+at t0 + k dt with every frame whose timestamp is <= that time already fed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from tireforce.can.estimate_frames import EstimateEncoder
+from tireforce.can.input_frames import InputDecoder
+from tireforce.can.profile import Profile
+from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
+from tireforce.estimator.outputs import HEALTH_FRAME_REJECTED
+from tireforce.params import TireforceConfig
+
+StepSink = Callable[[EstimatorOutputs, list[tuple[int, bytearray]]], None]
+"""Called after every step with the outputs and the estimate frames (buffers reused)."""
+
+MAX_FRAME_GAP_S = 1.0
+"""A forward jump of the frame time larger than this is not filled with steps: the clock
+jumps (counted), so an hour-long gap in a log does not become 360,000 steps."""
+
+
+class Pipeline:
+    """Decoder, estimator and encoder of one vehicle; ``feed`` frames, ``step`` at times."""
+
+    def __init__(self, config: TireforceConfig, profile: Profile, estimates_db: object) -> None:
+        self.config = config
+        self.decoder = InputDecoder(profile, config.vehicle)
+        self.estimator = Estimator(config.vehicle, config.tuning)
+        self.encoder = EstimateEncoder(estimates_db)
+        self.inputs = EstimatorInputs()
+        self.outputs = EstimatorOutputs()
+        self.steps = 0
+        self.invalid_steps = 0
+        """Steps after which not every output group was valid."""
+
+    def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
+             channel: str = "") -> str:
+        return self.decoder.feed(t_s, arbitration_id, flags, data, channel)
+
+    def step(self, t_s: float) -> list[tuple[int, bytearray]]:
+        rejected = self.decoder.fill(t_s, self.inputs)
+        out = self.outputs
+        self.estimator.step(t_s, self.inputs, out)
+        if rejected:
+            out.input_health |= HEALTH_FRAME_REJECTED
+        self.steps += 1
+        if out.valid & 0x1F != 0x1F:
+            self.invalid_steps += 1
+        return self.encoder.encode(out)
+
+
+@dataclass
+class ClockStats:
+    out_of_order: int = 0
+    """Frames older than the frame before them (fed anyway: the latest value wins)."""
+    time_jumps: int = 0
+    """Forward jumps over MAX_FRAME_GAP_S: the clock moved on without the missing steps."""
+    skipped_steps: int = 0
+
+
+class StepClock:
+    """Fixed steps from frame timestamps. Before feeding a frame of time t, run
+    ``advance(t)`` whenever ``t > next_t`` (cheap to test inline); it runs every step due
+    before t. Frames older than the one before them are the caller's to count
+    (``out_of_order``) and need no call. ``finish(t)`` runs the steps up to t."""
+
+    def __init__(self, dt_s: float, run_step: Callable[[float], None]) -> None:
+        self.dt_s = dt_s
+        self.run_step = run_step
+        self.t0 = math.nan
+        self.k = 0
+        self.next_t = -math.inf
+        """Time of the next step (-inf before the first frame)."""
+        self.stats = ClockStats()
+
+    def advance(self, t_s: float) -> None:
+        if self.t0 != self.t0:  # first frame: the first step is at its time
+            self.t0 = t_s
+            self.next_t = t_s
+            return
+        dt = self.dt_s
+        if t_s - self.next_t > MAX_FRAME_GAP_S:
+            skip = math.floor((t_s - self.next_t) / dt)
+            self.k += skip
+            self.next_t = self.t0 + self.k * dt
+            self.stats.time_jumps += 1
+            self.stats.skipped_steps += skip
+        while self.next_t < t_s:
+            self.run_step(self.next_t)
+            self.k += 1
+            self.next_t = self.t0 + self.k * dt  # no accumulated rounding
+
+    def finish(self, t_s: float) -> None:
+        """Run the steps due up to ``t_s`` (the last frame's time), inclusive."""
+        if self.t0 != self.t0:
+            return
+        while self.next_t <= t_s:
+            self.run_step(self.next_t)
+            self.k += 1
+            self.next_t = self.t0 + self.k * self.dt_s

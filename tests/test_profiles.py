@@ -1,0 +1,95 @@
+"""Signal profiles: the shipped ones load; every rule with a broken one gives one line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import REPO, hand_vehicle
+from tireforce.can.profile import load_profile
+from tireforce.cli import main
+from tireforce.config import ConfigError, load_config
+
+REFERENCE = REPO / "config" / "profiles" / "reference.yaml"
+
+
+def test_shipped_profiles_load() -> None:
+    for top in ("tireforce.yaml", "toyota_rav4.yaml"):
+        cfg = load_config(REPO / "config" / top)
+        assert cfg.profile_path is not None and cfg.estimates_dbc_path is not None
+        profile = load_profile(cfg.profile_path, cfg.vehicle)
+        assert "yaw_rate_radps" in profile.inputs
+    rav4 = load_config(REPO / "config" / "toyota_rav4.yaml")
+    assert rav4.profile_path is not None
+    assert not load_profile(rav4.profile_path, rav4.vehicle).has_torque
+    assert main(["check-config", str(REPO / "config" / "toyota_rav4.yaml")]) == 0
+
+
+def broken(tmp_path: Path, edit: str, value: object) -> Path:
+    data = yaml.safe_load(REFERENCE.read_text())
+    data["dbc"] = str(REPO / "dbc" / "tireforce_inputs.dbc")
+    node = data
+    *parents, last = edit.split(".")
+    for p in parents:
+        node = node[p]
+    if value is None:
+        del node[last]
+    else:
+        node[last] = value
+    path = tmp_path / "profile.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+CASES = [
+    ("inputs.yaw_rate_radps.signal", "IMU_DAT.YAW_RATE", "inputs.yaw_rate_radps.signal",
+     "no message 'IMU_DAT' in the DBC (did you mean 'IMU_DATA'?)"),
+    ("inputs.yaw_rate_radps.signal", "IMU_DATA.YAWRATE", "inputs.yaw_rate_radps.signal",
+     "no signal 'YAWRATE' in message IMU_DATA (did you mean 'YAW_RATE'?)"),
+    ("inputs.yaw_rate_radps.signal", "YAW_RATE", "inputs.yaw_rate_radps.signal",
+     "must be MESSAGE.SIGNAL"),
+    ("inputs.yaw_rate_radps.unit", "m/s^2", "inputs.yaw_rate_radps.unit",
+     "must be one of rad/s, deg/s, rpm"),
+    ("inputs.yaw_rate_radps.sign", None, "inputs.yaw_rate_radps.sign", "required key"),
+    ("inputs.yaw_rate_radps.sign", 2, "inputs.yaw_rate_radps.sign", "must be 1 or -1"),
+    ("inputs.yaw_rate_radps.timeout_s", 0, "inputs.yaw_rate_radps.timeout_s",
+     "must be in (0, 10] s"),
+    ("inputs.yaw_rate_radps.fault", "STEERING.STEER_FAULT", "inputs.yaw_rate_radps.fault",
+     "must be a signal of the same message (IMU_DATA)"),
+    ("inputs.yaw_rate_radps.range", [5, 1], "inputs.yaw_rate_radps.range", "lo < hi"),
+    ("inputs.yaw_rate", {"signal": "IMU_DATA.YAW_RATE"}, "inputs.yaw_rate",
+     "unknown key (did you mean 'yaw_rate_radps'?)"),
+    ("inputs.torque_fr_nm", None, "inputs.torque_fr_nm",
+     "torque_source 'measured' needs torque_fl_nm and torque_fr_nm"),
+    ("inputs.engine_torque_nm", {"signal": "ENGINE.ENGINE_TORQUE", "unit": "Nm", "sign": 1,
+                                 "timeout_s": 0.05}, "inputs.engine_torque_nm",
+     "the vehicle's torque_source is 'measured'"),
+    ("messages.GNSS_SPEED", {"counter": "SPEED"}, "messages.GNSS_SPEED",
+     "no mapped input comes from this message"),
+    ("messages.IMU_DATA.checksum.algorithm", "crc16", "messages.IMU_DATA.checksum.algorithm",
+     "must be one of crc8_sae_j1850, toyota"),
+    ("messages.IMU_DATA.checksum.signal", "YAW_RATE", "messages.IMU_DATA.checksum.signal",
+     "must be one whole byte"),
+    ("dbc", "missing.dbc", "dbc", "file not found"),
+]
+
+
+@pytest.mark.parametrize(("edit", "value", "key", "rule"), CASES,
+                         ids=[f"{c[0]}={c[1]!r}"[:50] for c in CASES])
+def test_bad_profile(tmp_path: Path, edit: str, value: object, key: str, rule: str) -> None:
+    path = broken(tmp_path, edit, value)
+    with pytest.raises(ConfigError) as err:
+        load_profile(path, hand_vehicle())
+    lines = str(err.value).splitlines()
+    assert any(ln.startswith(f"{path}: {key}: ") and rule in ln for ln in lines), lines
+
+
+def test_an_unloadable_dbc_is_one_line(tmp_path: Path) -> None:
+    (tmp_path / "bad.dbc").write_text("BO_ 1 X: 8 Y\n SG_ A : 0|99@1+ (1,0) [0|1] \"\" Y\n")
+    path = broken(tmp_path, "dbc", str(tmp_path / "bad.dbc"))
+    with pytest.raises(ConfigError) as err:
+        load_profile(path, hand_vehicle())
+    assert "dbc" in str(err.value) and "cantools cannot load it" in str(err.value)
+    assert len(str(err.value).splitlines()) == 1

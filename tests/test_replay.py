@@ -1,0 +1,262 @@
+"""Replay end to end: the real RAV4 log, synthetic drives as frames, bad logs, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import cantools
+import numpy as np
+import pytest
+
+from conftest import CONFIG, REPO
+from tireforce.can.profile import load_profile
+from tireforce.can.vehicle_frames import VehicleFrameEncoder
+from tireforce.cli import main
+from tireforce.config import load_config
+from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
+from tireforce.estimator.outputs import (
+    FLAG_DEGRADED_NO_TORQUE,
+    HEALTH_TORQUE,
+    MODE_COMBINED,
+    VALID_FX_FRONT,
+    VALID_FX_REAR,
+    VALID_FY_AXLE,
+)
+from tireforce.logs.frames import LogFrame
+from tireforce.replay import (
+    CSV_COLUMNS,
+    load_estimates_db,
+    load_replay_profile,
+    replay_log,
+)
+from tireforce.synthetic import demo_drive, steady_circle, synthesize
+
+RAV4_DIR = REPO / "tests" / "data" / "toyota_rav4"
+RAV4_LOG = RAV4_DIR / "toyota_rav4_2017_comma2k19_seg40.log"
+RAV4_CONFIG = REPO / "config" / "toyota_rav4.yaml"
+
+STEP_FIELDS = ("t_s", "mode", "valid", "input_health", "fy_front_n", "fy_rear_n",
+               "ay_corrected_mps2", "fx_fl_n", "fx_fr_n", "fx_rear_n")
+
+
+def run(config_path: Path, log: Path, frames: list[LogFrame] | None = None,
+        out_log: Path | None = None) -> tuple[Any, str, np.ndarray]:
+    cfg = load_config(config_path)
+    steps: list[tuple[float, ...]] = []
+
+    def on_step(o: EstimatorOutputs) -> None:
+        steps.append(tuple(float(getattr(o, f)) for f in STEP_FIELDS))
+
+    buf = io.StringIO()
+    result = replay_log(cfg, load_replay_profile(cfg), load_estimates_db(cfg), log, buf,
+                        out_log=out_log, frames=iter(frames) if frames is not None else None,
+                        on_step=on_step)
+    return result, buf.getvalue(), np.array(steps)
+
+
+@pytest.fixture(scope="module")
+def rav4(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, str, np.ndarray, Path]:
+    out_log = tmp_path_factory.mktemp("rav4") / "estimates.log"
+    result, text, steps = run(RAV4_CONFIG, RAV4_LOG, out_log=out_log)
+    return result, text, steps, out_log
+
+
+def test_rav4_replays_end_to_end(rav4: tuple[Any, str, np.ndarray, Path]) -> None:
+    result, text, _steps, _ = rav4
+    assert result.frames == 98_800
+    assert result.bad_lines == 0
+    assert 5990 <= result.steps <= 6010  # 60 s at 100 Hz
+    assert result.by_message["KINEMATICS"]["used"] == 4974
+    assert result.by_message["(other channel)"]["other_channel"] == 1200  # can1's 0x224
+    rows = list(csv.reader(io.StringIO(text)))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    values = np.array([[float(x) for x in r] for r in rows[1:]])
+    assert np.all(np.isfinite(values))
+
+
+def test_rav4_runs_in_the_degraded_mode_and_says_so(
+        rav4: tuple[Any, str, np.ndarray, Path]) -> None:
+    _, _, steps, _ = rav4
+    valid = steps[:, 2].astype(int)
+    health = steps[:, 3].astype(int)
+    assert np.all(health & HEALTH_TORQUE)  # no torque on this car's bus, every step
+    assert not np.any(valid & (VALID_FX_FRONT | VALID_FX_REAR))
+    lateral = (valid & VALID_FY_AXLE) > 0
+    assert lateral[100:].mean() > 0.95  # after the first second
+    assert np.all(valid[lateral] & FLAG_DEGRADED_NO_TORQUE)
+
+
+def test_rav4_estimates_are_physically_plausible(
+        rav4: tuple[Any, str, np.ndarray, Path]) -> None:
+    _, _, steps, _ = rav4
+    cfg = load_config(RAV4_CONFIG)
+    m = cfg.vehicle.mass_kg
+    mode, valid = steps[:, 1], steps[:, 2].astype(int)
+    fyf, fyr, ay = steps[:, 4], steps[:, 5], steps[:, 6]
+    combined = (mode == MODE_COMBINED) & ((valid & VALID_FY_AXLE) > 0)
+    assert combined.sum() > 1000  # the highway has curves
+    # FyF + FyR balances m ay, as the RLS sees it (its memory: an EWMA with lambda).
+    lam = cfg.tuning.combined_rls.forgetting_factor
+    smoothed = np.zeros_like(ay)
+    acc = 0.0
+    for i, x in enumerate(m * ay):
+        acc = lam * acc + (1.0 - lam) * x
+        smoothed[i] = acc
+    resid = (fyf + fyr - smoothed)[combined]
+    assert np.sqrt(np.mean(resid**2)) < 0.15 * np.sqrt(np.mean(smoothed[combined] ** 2))
+    assert np.corrcoef((fyf + fyr)[combined], smoothed[combined])[0, 1] > 0.98
+    # In (near) steady cornering the yaw balance gives FyF / FyR = lr / lf.
+    loaded = combined & (np.abs(fyr) > 100.0)
+    ratio = float(np.median(fyf[loaded] / fyr[loaded]))
+    v = cfg.vehicle
+    assert ratio == pytest.approx(v.cog_to_rear_axle_m / v.cog_to_front_axle_m, rel=0.2)
+    # a highway drive: lateral forces well under what the tyres could give
+    assert np.max(np.abs(fyf + fyr)) < 0.3 * m * 9.81
+
+
+def test_replay_is_deterministic() -> None:
+    _, first, _ = run(RAV4_CONFIG, RAV4_LOG)
+    _, second, _ = run(RAV4_CONFIG, RAV4_LOG)
+    assert first == second
+
+
+def test_out_log_decodes_like_the_csv(rav4: tuple[Any, str, np.ndarray, Path]) -> None:
+    _, text, _, out_log = rav4
+    db = cantools.database.load_file(str(REPO / "dbc" / "tireforce_estimates.dbc"))
+    rows = list(csv.DictReader(io.StringIO(text)))
+    proc = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line",
+                           str(REPO / "dbc" / "tireforce_estimates.dbc")],
+                          input=out_log.read_text().splitlines()[5000 * 6 + 1] + "\n",
+                          capture_output=True, text=True, check=True)
+    assert "TF_AXLE(" in proc.stdout  # the cantools CLI reads the log
+    by_time: dict[str, dict[str, float]] = {}
+    for line in out_log.read_text().splitlines():
+        stamp, _channel, frame = line.split()[:3]
+        fid, data = frame.split("#")
+        decoded = db.decode_message(int(fid, 16), bytes.fromhex(data), decode_choices=False)
+        by_time.setdefault(stamp.strip("()"), {}).update(decoded)
+    assert len(by_time) == len(rows)
+    for row in rows[::97]:
+        frame = by_time[row["t"]]
+        assert frame["FY_FRONT"] == pytest.approx(float(row["fy_front"]), abs=0.5)
+        assert frame["FZ_RR"] == pytest.approx(float(row["fz_rr"]), abs=0.5)
+        assert frame["STD_FY_FRONT"] == pytest.approx(float(row["std_fy_front"]), abs=0.25)
+        assert frame["VALID"] == int(row["valid"])
+        assert frame["INPUT_HEALTH"] == int(row["input_health"]) & 0xFFFF
+
+
+def synthetic_frames(manoeuvre: Any) -> tuple[list[LogFrame], Any]:
+    """A synthetic drive as the reference car's frames, 2 ms before each step."""
+    cfg = load_config(CONFIG)
+    assert cfg.profile_path is not None
+    profile = load_profile(cfg.profile_path, cfg.vehicle)
+    syn = synthesize(cfg.vehicle, cfg.tuning.sample_rate_hz, manoeuvre)
+    enc = VehicleFrameEncoder(profile)
+    inp = EstimatorInputs()
+    frames: list[LogFrame] = []
+    for k, t in enumerate(syn.t_s):
+        syn.fill(k, inp)
+        for i, (fid, data) in enumerate(enc.encode(inp)):
+            frames.append((float(t) - 0.002 + 1e-4 * i, fid, 0, data, "can0"))
+    return frames, syn
+
+
+def test_synthetic_drive_through_frames_matches_the_estimator() -> None:
+    """Frames encoded with dbc/tireforce_inputs.dbc, decoded by the profile: in steady
+    cornering the replay gives the truth to 0.5 % despite the DBC's quantisation."""
+    frames, syn = synthetic_frames(steady_circle())
+    _, text, _steps = run(CONFIG, Path("synthetic.log"), frames=frames)
+    rows = list(csv.DictReader(io.StringIO(text)))
+    last = rows[-1]
+    k = len(syn.t_s) - 1
+    for column in ("fx_fl", "fx_fr", "fy_front", "fy_rear", "fz_fl", "fz_rr", "fy_fl"):
+        truth = float(syn.truth[column][k])
+        assert float(last[column]) == pytest.approx(truth, rel=0.005), column
+    assert int(last["valid"]) & 0x1F == 0x1F
+    assert int(last["input_health"]) == 0
+
+
+def test_synthetic_demo_through_frames_follows_the_direct_run() -> None:
+    frames, syn = synthetic_frames(demo_drive())
+    _, _, steps = run(CONFIG, Path("synthetic.log"), frames=frames)
+    cfg = load_config(CONFIG)
+    est, inp, out = Estimator(cfg.vehicle, cfg.tuning), EstimatorInputs(), EstimatorOutputs()
+    direct = []
+    for k, t in enumerate(syn.t_s):
+        syn.fill(k, inp)
+        est.step(float(t) - 0.002, inp, out)
+        direct.append(out.fy_front_n)
+    # replay step j runs at t0 + j dt with the frames of sample j: compare in steady phases
+    steady = slice(900, 1150)  # 9 to 11.5 s, in the circle
+    replayed = steps[1:, 4][steady]
+    assert np.max(np.abs(replayed - np.array(direct)[steady])) < 0.005 * np.max(np.abs(direct))
+
+
+def test_bad_lines_are_reported_and_the_rest_processed(tmp_path: Path,
+                                                       caplog: pytest.LogCaptureFixture) -> None:
+    lines = RAV4_LOG.read_text().splitlines()[:3000]
+    lines.insert(100, "(46408.6) can0 024#XYZ")
+    lines.insert(200, "garbage garbage")
+    lines.insert(300, "(notatime) can0 024#0000000000000000")
+    text = "\n".join(lines)
+    path = tmp_path / "broken.log"
+    path.write_text(text[:-7])  # and cut in the middle of the last line
+    result, _csv_text, steps = run(RAV4_CONFIG, path)
+    assert result.bad_lines == 4
+    assert result.frames == 3000 - 1
+    assert "broken.log:101" in caplog.text
+    assert np.all(np.isfinite(steps))
+
+
+def test_not_a_log_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    path = tmp_path / "notes.log"
+    path.write_bytes(b"\x00\x01binary\xff" * 100)
+    proc = subprocess.run([sys.executable, "-m", "tireforce.cli", "replay", str(path),
+                           "--config", str(RAV4_CONFIG)], capture_output=True, text=True,
+                          check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and str(path) in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_time_going_backwards_and_jumping_makes_no_burst() -> None:
+    frames, _ = synthetic_frames(steady_circle(duration_s=3.0))
+    frames = list(frames)
+    n = len(frames)
+    shifted = [(t + 3600.0 if i > n // 2 else t, fid, fl, d, ch)
+               for i, (t, fid, fl, d, ch) in enumerate(frames)]
+    shifted.insert(n // 4, (shifted[n // 4][0] - 5.0, *shifted[n // 4][1:]))  # backwards
+    shifted.insert(n // 3, shifted[n // 3])  # duplicated
+    result, _, steps = run(CONFIG, Path("jumps.log"), frames=shifted)
+    assert result.clock.time_jumps == 1
+    assert result.clock.out_of_order == 1
+    assert result.steps < 320  # 3 s of steps, not an hour's 360,000
+    assert np.all(np.isfinite(steps))
+
+
+def test_cli_replay_writes_csv_and_out_log_per_log(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    lines = RAV4_LOG.read_text().splitlines()
+    (tmp_path / "a.log").write_text("\n".join(lines[:5000]) + "\n")
+    (tmp_path / "b.log").write_text("\n".join(lines[5000:10000]) + "\n")
+    code = main(["replay", str(tmp_path / "a.log"), str(tmp_path / "b.log"), "--config",
+                 str(RAV4_CONFIG), "--csv", str(tmp_path / "out.csv"), "--out-log",
+                 str(tmp_path / "est.log")])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "frames/s" in out and "KINEMATICS" in out
+    for name in ("a", "b"):
+        header = (tmp_path / f"out.{name}.csv").read_text().splitlines()[0]
+        assert header == ",".join(CSV_COLUMNS)
+        assert (tmp_path / f"est.{name}.log").read_text().count("\n") > 100
+    single = main(["replay", str(tmp_path / "a.log"), "--config", str(RAV4_CONFIG),
+                   "--csv", str(tmp_path / "single.csv")])
+    assert single == 0 and (tmp_path / "single.csv").exists()
+    assert math.isfinite(float((tmp_path / "single.csv").read_text().splitlines()[-1]
+                               .split(",")[3]))
