@@ -23,7 +23,8 @@ import can
 from tireforce.logs import BadLine, iter_candump
 from tireforce.logs.readers import message_to_frame
 
-RAV4 = Path("/work/shared/real/toyota_rav4/toyota_rav4_2017_comma2k19_seg40.log")
+RAV4 = (Path(__file__).resolve().parent.parent / "tests" / "data" / "toyota_rav4"
+        / "toyota_rav4_2017_comma2k19_seg40.log")
 
 
 def _ours(path: Path) -> int:

@@ -30,7 +30,8 @@ from tireforce.logs import (
 from tireforce.logs.candump import HEAD_LINES, _parse_line
 from tireforce.logs.readers import message_to_frame
 
-RAV4 = Path("/work/shared/real/toyota_rav4/toyota_rav4_2017_comma2k19_seg40.log")
+RAV4 = (Path(__file__).resolve().parent.parent / "tests" / "data" / "toyota_rav4"
+        / "toyota_rav4_2017_comma2k19_seg40.log")
 RAV4_LINES = 98_800
 FD_LENGTHS = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64]
 TS0 = 1_700_000_000.0  # epoch seconds: BLF keeps absolute times only after 1990

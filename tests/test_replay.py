@@ -260,3 +260,62 @@ def test_cli_replay_writes_csv_and_out_log_per_log(tmp_path: Path,
     assert single == 0 and (tmp_path / "single.csv").exists()
     assert math.isfinite(float((tmp_path / "single.csv").read_text().splitlines()[-1]
                                .split(",")[3]))
+
+
+def test_realtime_paces_the_replay(tmp_path: Path) -> None:
+    lines = RAV4_LOG.read_text().splitlines()
+    t0 = float(lines[0].split()[0].strip("()"))
+    short = [ln for ln in lines if float(ln.split()[0].strip("()")) < t0 + 0.5]
+    path = tmp_path / "half_second.log"
+    path.write_text("\n".join(short) + "\n")
+    cfg = load_config(RAV4_CONFIG)
+    result = replay_log(cfg, load_replay_profile(cfg), load_estimates_db(cfg), path,
+                        realtime=True)
+    assert result.seconds >= 0.45  # the log's 0.5 s, not the fraction of a ms it takes
+    assert result.steps >= 49
+
+
+def test_blf_and_asc_logs_replay_like_the_candump_log(tmp_path: Path) -> None:
+    import can
+
+    lines = RAV4_LOG.read_text().splitlines()[:6000]
+    (tmp_path / "a.log").write_text("\n".join(lines) + "\n")
+    messages = list(can.LogReader(str(tmp_path / "a.log")))
+    for suffix in ("blf", "asc"):
+        with can.Logger(str(tmp_path / f"a.{suffix}")) as writer:
+            for msg in messages:
+                writer.on_message_received(msg)
+    _, _, ref_steps = run(RAV4_CONFIG, tmp_path / "a.log")
+    for suffix in ("blf", "asc"):
+        result, _, steps = run(_any_channel_config(tmp_path, suffix), tmp_path / f"a.{suffix}")
+        assert result.frames == 6000, suffix
+        n = min(len(steps), len(ref_steps)) - 1
+        # the same forces; time bases may differ (ASC: from the start of the measurement)
+        assert np.allclose(steps[:n, 4:8], ref_steps[:n, 4:8], rtol=1e-6, atol=0.05), suffix
+
+
+def _any_channel_config(tmp_path: Path, suffix: str) -> Path:
+    """The RAV4 configuration with the profile's log_channel for python-can's numbered
+    channels (ASC and BLF give channel numbers, candump keeps names)."""
+    profile = (REPO / "config/profiles/toyota_rav4.yaml").read_text()
+    profile = profile.replace("log_channel: can0", "log_channel: '0'")
+    profile = profile.replace("../../tests/data/", f"{REPO}/tests/data/")
+    (tmp_path / f"profile_{suffix}.yaml").write_text(profile)
+    top = (f"vehicle: {REPO}/config/vehicles/toyota_rav4_2017.yaml\n"
+           f"tuning: {REPO}/config/tuning/default.yaml\n"
+           f"profile: profile_{suffix}.yaml\n"
+           f"estimates_dbc: {REPO}/dbc/tireforce_estimates.dbc\n")
+    path = tmp_path / f"top_{suffix}.yaml"
+    path.write_text(top)
+    return path
+
+
+def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path: Path) -> None:
+    lines = RAV4_LOG.read_text().splitlines()[:20000]
+    (tmp_path / "a.log").write_text("\n".join(lines) + "\n")
+    proc = subprocess.run([sys.executable, "-m", "tireforce.cli", "replay",
+                           str(tmp_path / "a.log"), "--config", str(RAV4_CONFIG)],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0
+    assert proc.stderr == ""
+    assert "frames/s" in proc.stdout

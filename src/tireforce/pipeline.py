@@ -22,6 +22,8 @@ from tireforce.params import TireforceConfig
 StepSink = Callable[[EstimatorOutputs, list[tuple[int, bytearray]]], None]
 """Called after every step with the outputs and the estimate frames (buffers reused)."""
 
+_NO_FRAMES: list[tuple[int, bytearray]] = []
+
 MAX_FRAME_GAP_S = 1.0
 """A forward jump of the frame time larger than this is not filled with steps: the clock
 jumps (counted), so an hour-long gap in a log does not become 360,000 steps."""
@@ -45,7 +47,9 @@ class Pipeline:
              channel: str = "") -> str:
         return self.decoder.feed(t_s, arbitration_id, flags, data, channel)
 
-    def step(self, t_s: float) -> list[tuple[int, bytearray]]:
+    def step(self, t_s: float, encode: bool = True) -> list[tuple[int, bytearray]]:
+        """One estimator step at ``t_s`` on the latest inputs; with ``encode`` the estimate
+        frames (the same buffers every step), else no frames (nobody to send them to)."""
         rejected = self.decoder.fill(t_s, self.inputs)
         out = self.outputs
         self.estimator.step(t_s, self.inputs, out)
@@ -54,7 +58,7 @@ class Pipeline:
         self.steps += 1
         if out.valid & 0x1F != 0x1F:
             self.invalid_steps += 1
-        return self.encoder.encode(out)
+        return self.encoder.encode(out) if encode else _NO_FRAMES
 
 
 @dataclass

@@ -61,6 +61,8 @@ class ReplayResult:
     steps: int = 0
     invalid_steps: int = 0
     saturated_steps: int = 0
+    encoded: bool = False
+    """Estimate frames were encoded (for --out-log): saturated_steps is meaningful."""
     seconds: float = 0.0
     log_span_s: float = 0.0
     by_message: dict[str, dict[str, int]] = field(default_factory=dict)
@@ -117,9 +119,12 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
     outlog = _OutLog(out_log, profile.log_channel or "can0") if out_log is not None else None
     out = pipeline.outputs
 
+    encode = outlog is not None  # frames only when they go somewhere
+    result.encoded = encode
+
     def run_step(t_s: float) -> None:
-        frames_out = pipeline.step(t_s)
-        if pipeline.encoder.saturated:
+        frames_out = pipeline.step(t_s, encode)
+        if encode and pipeline.encoder.saturated:
             result.saturated_steps += 1
         if write_csv is not None:
             write_csv(csv_line(out))
@@ -137,7 +142,11 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
         elif result.bad_lines == 21:
             log.warning("%s: more bad lines; counting them without a report", bad.path)
 
-    source = frames if frames is not None else iter_log(path, on_bad_line)
+    decoder = pipeline.decoder  # IDs the profile does not use are dropped unread, counted
+    unread: dict[int, int] = {}
+    source = frames if frames is not None else iter_log(path, on_bad_line,
+                                                        keep=frozenset(decoder.handlers),
+                                                        dropped=unread)
     bar = _progress(path) if progress else None
     pace = _Pacer() if realtime else None
     started = time.perf_counter()
@@ -166,7 +175,9 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
                 bar(n)
         clock.finish(last_t)
     finally:
-        result.frames = n
+        for can_id, count in unread.items():
+            decoder.unknown[can_id] = decoder.unknown.get(can_id, 0) + count
+        result.frames = n + sum(unread.values())
         result.seconds = time.perf_counter() - started
         if outlog is not None:
             outlog.close()
@@ -220,7 +231,8 @@ def format_summary(r: ReplayResult) -> list[str]:
     lines = [f"{r.path}: {r.frames} frames in {r.seconds:.3f} s ({r.frames_per_s:,.0f} frames/s"
              + (f", {r.log_span_s / r.seconds:,.0f}x real time" if r.seconds > 0 else "") + ")",
              f"  steps {r.steps}, not all outputs valid in {r.invalid_steps}, "
-             f"saturated in {r.saturated_steps}; bad log lines {r.bad_lines}; frames out of "
+             + (f"saturated in {r.saturated_steps}" if r.encoded else "no frames encoded")
+             + f"; bad log lines {r.bad_lines}; frames out of "
              f"order {r.clock.out_of_order}; time jumps {r.clock.time_jumps} "
              f"({r.clock.skipped_steps} steps skipped)"]
     for name, counts in r.by_message.items():

@@ -138,6 +138,7 @@ class InputDecoder:
         self.other_channel = 0
         self.rejected_since_fill = 0
         self.handlers = {fid: self._generate(dec) for fid, dec in self.messages.items()}
+        self._fill = self._generate_fill()
 
     def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
              channel: str = "") -> str:
@@ -246,24 +247,40 @@ class InputDecoder:
     def fill(self, t_s: float, inp: EstimatorInputs) -> int:
         """Latest values into ``inp`` with validity flags for time ``t_s``; returns how many
         frames were rejected since the last fill."""
-        for s in self.slots.values():
-            if s.name == "brake_active":
-                inp.brake_active = s.value != 0.0 and s.value == s.value
-            elif s.name == "gear":
-                inp.gear = round(s.value) if s.value == s.value else -1
-            else:
-                setattr(inp, s.name, s.value)
-        for flag, slots in self.groups:
-            ok = slots is not None
-            if slots is not None:
-                for s in slots:
-                    if not (s.ok and t_s - s.t <= s.timeout):
-                        ok = False
-                        break
-            setattr(inp, flag, ok)
+        self._fill(t_s, inp)
         rejected = self.rejected_since_fill
         self.rejected_since_fill = 0
         return rejected
+
+    def _generate_fill(self) -> Callable[[float, EstimatorInputs], None]:
+        """Straight-line Python for :meth:`fill`, compiled at start-up: each input's latest
+        value, then each validity flag = every input of its group fresh and flagged ok."""
+        ns: dict[str, Any] = {}
+        code = ["def fill(t, inp):"]
+        names = {}
+        for i, (name, slot) in enumerate(self.slots.items()):
+            ns[f"s{i}"] = slot
+            names[name] = f"s{i}"
+            if name == "brake_active":  # NaN (never received) counts as not braking
+                code.append(f"    inp.brake_active = s{i}.value != 0.0 and s{i}.value == "
+                            f"s{i}.value")
+            elif name == "gear":
+                code.append(f"    inp.gear = round(s{i}.value) if s{i}.value == s{i}.value "
+                            "else -1")
+            else:
+                code.append(f"    inp.{name} = s{i}.value")
+        for flag, slots in self.groups:
+            if slots is None:  # an input the profile does not map: missing for good
+                code.append(f"    inp.{flag} = False")
+                continue
+            terms = [f"({names[sl.name]}.ok and t - {names[sl.name]}.t <= {sl.timeout!r})"
+                     for sl in slots]
+            code.append(f"    inp.{flag} = {' and '.join(terms)}")
+        source = "\n".join(code) + "\n"
+        exec(compile(source, "<tireforce input fill>", "exec"), ns)  # noqa: S102
+        self.fill_source = source
+        fill: Callable[[float, EstimatorInputs], None] = ns["fill"]
+        return fill
 
     def summary(self) -> dict[str, dict[str, int]]:
         """Frames per message name and cause, plus the unused IDs (hex) and their counts."""

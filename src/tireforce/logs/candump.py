@@ -41,7 +41,7 @@ import logging
 import math
 import operator
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
 from tireforce.logs.frames import (
@@ -84,7 +84,9 @@ class _BadLineError(Exception):
     """A malformed line; ``args[0]`` is the reason."""
 
 
-def iter_candump(path: Path, on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
+def iter_candump(path: Path, on_bad_line: Callable[[BadLine], None],
+                 keep: Collection[int] | None = None,
+                 dropped: dict[int, int] | None = None) -> Iterator[LogFrame]:
     """Read a candump ``-L`` log (plain or gzip, told by the magic bytes) frame by frame.
 
     The file is read, decoded and checked when this function is called, so a file that is
@@ -93,6 +95,9 @@ def iter_candump(path: Path, on_bad_line: Callable[[BadLine], None]) -> Iterator
     :param path: the log file.
     :param on_bad_line: called with each malformed line, in file order, interleaved with
         the frames yielded around it.
+    :param keep: if given, only frames with these IDs (and error frames) are yielded; the
+        others are counted per ID into ``dropped`` as soon as their ID is read, without
+        parsing their timestamp and data (a replay drops them unread anyway).
     :returns: an iterator of ``(timestamp_s, arbitration_id, flags, data, channel)``.
     :raises LogError: file missing or unreadable, not a candump log, or (at the end of the
         iteration) a gzip stream that breaks off.
@@ -107,7 +112,9 @@ def iter_candump(path: Path, on_bad_line: Callable[[BadLine], None]) -> Iterator
     partial = lines.pop()
     ids: _IdCache = {}
     head, start = _scan_head(name, lines, partial, ids)
-    return _frames(name, lines, start, head, partial, careful, late_error, ids, on_bad_line)
+    frames = _frames(name, lines, start, head, partial, careful, late_error, ids, on_bad_line,
+                     keep, dropped if dropped is not None else {})
+    return frames
 
 
 def is_candump_line(line: str) -> bool:
@@ -247,21 +254,31 @@ def _frames(
     late_error: str | None,
     ids: _IdCache,
     on_bad_line: Callable[[BadLine], None],
+    keep: Collection[int] | None,
+    dropped: dict[int, int],
 ) -> Iterator[LogFrame]:
     """The frames of the head, then of the rest of the lines, then the end-of-file checks."""
     for item in head:
         if isinstance(item, BadLine):
             on_bad_line(item)
-        else:
+        elif keep is None or item[1] in keep or item[2] & FLAG_ERROR:
             yield item
+        else:
+            dropped[item[1]] = dropped.get(item[1], 0) + 1
     total = len(lines)
     rest = iter(lines)
     for _ in range(start):  # skip the head (at most a few hundred lines)
         next(rest)
     if careful:
-        yield from _careful_loop(path, rest, total, ids, on_bad_line)
-    else:
+        for frame in _careful_loop(path, rest, total, ids, on_bad_line):
+            if keep is None or frame[1] in keep or frame[2] & FLAG_ERROR:
+                yield frame
+            else:
+                dropped[frame[1]] = dropped.get(frame[1], 0) + 1
+    elif keep is None:
         yield from _fast_loop(path, rest, total, ids, on_bad_line)
+    else:
+        yield from _fast_filtered_loop(path, rest, total, ids, on_bad_line, keep, dropped)
     if partial.strip():
         on_bad_line(
             _bad(path, total + 1, partial, "incomplete last line (no newline at end of file)")
@@ -303,6 +320,51 @@ def _fast_loop(
                 continue
             if parsed is not None:
                 yield parsed
+            continue
+        yield (t, can_id, flags, payload, channel)
+
+
+def _fast_filtered_loop(
+    path: str,
+    rest: Iterator[str],
+    total: int,
+    ids: _IdCache,
+    on_bad_line: Callable[[BadLine], None],
+    keep: Collection[int],
+    dropped: dict[int, int],
+) -> Iterator[LogFrame]:
+    """:func:`_fast_loop` that drops the IDs not in ``keep`` right after reading the ID."""
+    fromhex = bytes.fromhex
+    length_hint = operator.length_hint
+    for line in rest:
+        try:
+            # single spaces: the exact candump -L shape; anything else takes _parse_line
+            ts, channel, frame = line.split(" ")
+            if ts[0] != "(" or ts[-1] != ")":
+                raise ValueError
+            h = frame.find("#")
+            if h <= 0:
+                raise ValueError
+            can_id, flags = ids[frame[:h]]
+            if can_id not in keep and not flags & FLAG_ERROR:
+                dropped[can_id] = dropped.get(can_id, 0) + 1
+                continue
+            t = float(ts[1:-1])
+            payload = fromhex(frame[h + 1:])
+            if t - t != 0.0:  # t - t: nan for inf and nan
+                raise ValueError
+        except (ValueError, KeyError, IndexError):
+            try:
+                parsed = _parse_line(line, ids)
+            except _BadLineError as exc:
+                on_bad_line(_bad(path, total - length_hint(rest), line, str(exc)))
+                continue
+            if parsed is None:
+                continue
+            if parsed[1] in keep or parsed[2] & FLAG_ERROR:
+                yield parsed
+            else:
+                dropped[parsed[1]] = dropped.get(parsed[1], 0) + 1
             continue
         yield (t, can_id, flags, payload, channel)
 

@@ -29,7 +29,7 @@ import gzip
 import logging
 import re
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 from typing import IO, BinaryIO, TextIO, cast
 
@@ -66,7 +66,9 @@ _ASC_HEADER_WORDS = (
 _ASC_EVENT = re.compile(r"\d+\.\d+\s+(\d+|CANFD)\s", re.ASCII | re.IGNORECASE)
 
 
-def iter_log(path: Path, on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
+def iter_log(path: Path, on_bad_line: Callable[[BadLine], None],
+             keep: Collection[int] | None = None,
+             dropped: dict[int, int] | None = None) -> Iterator[LogFrame]:
     """Read a CAN log of any supported format frame by frame.
 
     The format is decided (and a candump file read and checked) when this function is
@@ -75,6 +77,8 @@ def iter_log(path: Path, on_bad_line: Callable[[BadLine], None]) -> Iterator[Log
     :param path: the log file (candump ``-L`` text, Vector ASC, Vector BLF, or any of them
         gzip-compressed).
     :param on_bad_line: called with each malformed line of a candump log.
+    :param keep: if given, only frames of these IDs (and error frames) are yielded, the
+        others counted per ID into ``dropped``.
     :returns: an iterator of ``(timestamp_s, arbitration_id, flags, data, channel)``.
     :raises LogError: missing, unreadable, unknown or broken file (a broken file after the
         frames before the break).
@@ -82,10 +86,21 @@ def iter_log(path: Path, on_bad_line: Callable[[BadLine], None]) -> Iterator[Log
     path = Path(path)
     kind, compressed, head = _detect(path)
     if kind == "candump":
-        return iter_candump(path, on_bad_line)
-    if kind == "asc":
-        return _asc_frames(path, compressed)
-    return _blf_frames(path, compressed, head)
+        return iter_candump(path, on_bad_line, keep, dropped)
+    frames = _asc_frames(path, compressed) if kind == "asc" else _blf_frames(path, compressed,
+                                                                                head)
+    if keep is None:
+        return frames
+    return _filtered(frames, keep, dropped if dropped is not None else {})
+
+
+def _filtered(frames: Iterator[LogFrame], keep: Collection[int],
+              dropped: dict[int, int]) -> Iterator[LogFrame]:
+    for frame in frames:
+        if frame[1] in keep or frame[2] & FLAG_ERROR:
+            yield frame
+        else:
+            dropped[frame[1]] = dropped.get(frame[1], 0) + 1
 
 
 def message_to_frame(msg: can.Message) -> LogFrame:
