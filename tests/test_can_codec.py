@@ -152,13 +152,13 @@ def test_bad_frames_are_dropped_and_counted(reference: tuple[Any, Profile]) -> N
     assert dec.feed(0.05, imu, FLAG_ERROR, good) == ERROR_FRAME
     assert dec.feed(0.06, 0x7FF, 0, good) == UNKNOWN_ID
     summary = dec.summary()
-    assert summary["IMU_DATA"][COUNTER] == 1 and summary["IMU_DATA"][CHECKSUM] == 1
+    assert summary["IMU_DATA (0x130)"][COUNTER] == 1 and summary["IMU_DATA (0x130)"][CHECKSUM] == 1
     assert summary["(not in the profile)"] == {"0x7FF": 1}
     # counter jumps (lost frames) are counted but the frame is used
     for _ in range(3):
         enc.encode(sample_inputs())
     assert dec.feed(0.07, imu, 0, dict(enc.encode(sample_inputs()))[imu]) == USED
-    assert dec.summary()["IMU_DATA"]["counter_jumps"] == 1
+    assert dec.summary()["IMU_DATA (0x130)"]["counter_jumps"] == 1
 
 
 def test_out_of_range_values_reject_the_whole_frame(tmp_path: Path,

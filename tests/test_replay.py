@@ -72,7 +72,7 @@ def test_rav4_replays_end_to_end(rav4: tuple[Any, str, np.ndarray, Path]) -> Non
     assert result.frames == 98_800
     assert result.bad_lines == 0
     assert 5990 <= result.steps <= 6010  # 60 s at 100 Hz
-    assert result.by_message["KINEMATICS"]["used"] == 4974
+    assert result.by_message["KINEMATICS (0x024)"]["used"] == 4974
     assert result.by_message["(other channel)"]["other_channel"] == 1200  # can1's 0x224
     rows = list(csv.reader(io.StringIO(text)))
     assert tuple(rows[0]) == CSV_COLUMNS

@@ -236,9 +236,13 @@ def format_summary(r: ReplayResult) -> list[str]:
              f"order {r.clock.out_of_order}; time jumps {r.clock.time_jumps} "
              f"({r.clock.skipped_steps} steps skipped)"]
     for name, counts in r.by_message.items():
-        if name.startswith("("):
+        if name == "(not in the profile)":
             total = sum(counts.values())
-            lines.append(f"  {name}: {total} frames of {len(counts)} IDs dropped unread")
+            lines.append(f"  IDs not in the profile: {total} frames of {len(counts)} IDs "
+                         "dropped unread:")
+            items = [f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1])]
+            for i in range(0, len(items), 8):
+                lines.append("    " + ", ".join(items[i:i + 8]))
         else:
             lines.append(f"  {name}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     return lines

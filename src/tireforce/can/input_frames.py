@@ -285,7 +285,7 @@ class InputDecoder:
     def summary(self) -> dict[str, dict[str, int]]:
         """Frames per message name and cause, plus the unused IDs (hex) and their counts."""
         out: dict[str, dict[str, int]] = {}
-        for dec in self.messages.values():
+        for frame_id, dec in self.messages.items():
             counts = dict(dec.counts)
             if dec.used:
                 counts[USED] = dec.used
@@ -293,7 +293,7 @@ class InputDecoder:
                 counts[FLAGGED] = dec.flagged
             if dec.counter_jumps:
                 counts["counter_jumps"] = dec.counter_jumps
-            out[dec.name] = counts
+            out[f"{dec.name} (0x{frame_id:03X})"] = counts
         if self.unknown:
             out["(not in the profile)"] = {f"0x{k:X}": v for k, v in sorted(self.unknown.items())}
         if self.other_channel:
