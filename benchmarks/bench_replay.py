@@ -79,21 +79,18 @@ def baseline(config: Any, profile: Any, log: Path, csv_file: io.StringIO) -> int
 
     clock = StepClock(config.tuning.sample_time_s, run_step)
     n = 0
-    last = -1e300
     for msg in can.LogReader(str(log)):
         n += 1
         if msg.channel != profile.log_channel or msg.arbitration_id not in wanted:
             continue
         t = msg.timestamp
-        if t > clock.next_t and t >= last:
-            clock.advance(t)
-        last = max(last, t)
+        clock.frame(t)
         decoded = db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
         name = db.get_message_by_frame_id(msg.arbitration_id).name
         for m in mappings:
             if m.layout.message == name:
                 latest[m.name] = ((decoded[m.layout.name] - m.offset) * m.factor, t)
-    clock.finish(last)
+    clock.finish()
     return n
 
 

@@ -270,3 +270,71 @@ def test_struct_packing_matches_cantools_encode() -> None:
         assert msg.encode(values, scaling=False) == bytes(buf)
         assert struct.calcsize(enc.messages[[m.arbitration_id for m in enc.messages]
                                             .index(fid)].struct.format) == msg.length
+
+
+def _profile_with(tmp_path: Path, dbc_text: str, inputs: str) -> Profile:
+    (tmp_path / "x.dbc").write_text(dbc_text)
+    (tmp_path / "p.yaml").write_text(f"dbc: x.dbc\ndbc_strict: true\ninputs:\n{inputs}")
+    return load_profile(tmp_path / "p.yaml", load_config(CONFIG).vehicle)
+
+
+_DBC_HEAD = 'VERSION ""\n\nNS_ :\n\nBS_:\n\nBU_: A\n\n'
+
+
+def test_fd_and_extended_messages_and_foreign_frames(tmp_path: Path) -> None:
+    from tireforce.logs.frames import FLAG_BRS, FLAG_EXTENDED, FLAG_FD
+
+    dbc = (_DBC_HEAD
+           + "BO_ 256 STD: 8 A\n SG_ YAW : 0|16@1- (0.01,0) [-300|300] \"deg/s\" A\n\n"
+           + "BO_ 2147483904 EXT: 8 A\n SG_ AX : 0|16@1- (0.001,0) [-30|30] \"m/s^2\" A\n\n"
+           + "BO_ 512 FD: 16 A\n SG_ AY : 64|16@1- (0.001,0) [-30|30] \"m/s^2\" A\n\n"
+           + 'BA_DEF_ BO_ "VFrameFormat" ENUM "StandardCAN","ExtendedCAN","reserved",'
+           + '"J1939PG","reserved","reserved","reserved","reserved","reserved","reserved",'
+           + '"reserved","reserved","reserved","reserved","StandardCAN_FD","ExtendedCAN_FD";\n'
+           + 'BA_DEF_DEF_ "VFrameFormat" "StandardCAN";\nBA_ "VFrameFormat" BO_ 512 14;\n')
+    inputs = ("  yaw_rate_radps: {signal: STD.YAW, unit: deg/s, sign: 1, timeout_s: 0.1}\n"
+              "  ax_mps2: {signal: EXT.AX, unit: m/s^2, sign: 1, timeout_s: 0.1}\n"
+              "  ay_mps2: {signal: FD.AY, unit: m/s^2, sign: 1, timeout_s: 0.1}\n")
+    profile = _profile_with(tmp_path, dbc, inputs)
+    dec = InputDecoder(profile, load_config(CONFIG).vehicle)
+    eight = struct.pack("<h6x", 1000)
+    assert dec.feed(0.0, 0x100, 0, eight) == USED  # STD: 10 deg/s
+    assert dec.feed(0.0, 0x100, FLAG_EXTENDED, struct.pack("<h6x", 2000)) == USED  # EXT: 2
+    assert dec.feed(0.0, 0x101, FLAG_EXTENDED, eight) == UNKNOWN_ID
+    assert dec.feed(0.0, 0x100, FLAG_REMOTE, b"") == REMOTE  # not an input rejection
+    assert dec.feed(0.0, 0x100, FLAG_ERROR, eight) == ERROR_FRAME  # its ID is an error class
+    assert dec.rejected_since_fill == 0
+    sixteen = struct.pack("<8xh6x", -2500)
+    assert dec.feed(0.0, 0x200, FLAG_FD | FLAG_BRS, sixteen) == USED
+    assert dec.feed(0.0, 0x200, 0, sixteen) == "wrong_frame_type"  # FD message as classic
+    assert dec.rejected_since_fill == 1
+    got = EstimatorInputs()
+    dec.fill(0.0, got)
+    assert got.yaw_rate_radps == pytest.approx(math.radians(10.0))
+    assert got.ax_mps2 == pytest.approx(2.0)
+    assert got.ay_mps2 == pytest.approx(-2.5)
+    summary = dec.summary()
+    assert summary["(not in the profile)"] == {"0x00000101x": 1}
+    assert summary["(error and remote frames)"] == {ERROR_FRAME: 1, REMOTE: 1}
+    assert summary["EXT (0x00000100x)"] == {USED: 1}
+
+
+def test_range_check_is_exact_at_the_dbcs_limit(reference: tuple[Any, Profile]) -> None:
+    """raw 32767 x 0.1 deg is 3276.7000000000003 in floats, inside [-3276.8|3276.7]."""
+    cfg, profile = reference
+    dec = InputDecoder(profile, cfg.vehicle)
+    msg = profile.database.get_message_by_name("STEERING")
+    data = bytearray(msg.encode({"STEER_ANGLE": 3276.7, "STEER_RATE": 0, "STEER_FAULT": 0,
+                                 "COUNTER": 0, "CHECKSUM": 0}, scaling=True))
+    data[7] = crc8_sae_j1850(data, 7)
+    assert dec.feed(0.0, msg.frame_id, 0, bytes(data)) == USED
+
+
+def test_unit_given_as_empty_string_maps_gear_and_brake(tmp_path: Path,
+                                                       reference: tuple[Any, Profile]) -> None:
+    cfg, _ = reference
+    text = (REPO / "config/profiles/reference.yaml").read_text()
+    text = text.replace("unit: bool", 'unit: ""').replace("../../dbc/", f"{REPO}/dbc/")
+    (tmp_path / "p.yaml").write_text(text)
+    profile = load_profile(tmp_path / "p.yaml", cfg.vehicle)
+    assert "brake_active" in profile.inputs

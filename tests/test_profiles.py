@@ -93,3 +93,40 @@ def test_an_unloadable_dbc_is_one_line(tmp_path: Path) -> None:
         load_profile(path, hand_vehicle())
     assert "dbc" in str(err.value) and "cantools cannot load it" in str(err.value)
     assert len(str(err.value).splitlines()) == 1
+
+
+def test_a_bad_estimates_dbc_is_one_line_exit_2(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    top = (REPO / "config" / "toyota_rav4.yaml").read_text()
+    top = top.replace("vehicles/", f"{REPO}/config/vehicles/").replace(
+        "tuning/", f"{REPO}/config/tuning/").replace("profiles/", f"{REPO}/config/profiles/")
+    for name, dbc in (("inputs", f"{REPO}/dbc/tireforce_inputs.dbc"),
+                      ("garbage", str(tmp_path / "garbage.dbc"))):
+        (tmp_path / "garbage.dbc").write_text("BO_ nonsense\n")
+        path = tmp_path / f"top_{name}.yaml"
+        path.write_text(top.replace("../dbc/tireforce_estimates.dbc", dbc))
+        for command in (["check-config", str(path)],
+                        ["replay", str(REPO / "tests/data/toyota_rav4/SOURCES.md"),
+                         "--config", str(path)]):
+            proc = subprocess.run([sys.executable, "-m", "tireforce.cli", *command],
+                                  capture_output=True, text=True, check=False)
+            assert proc.returncode == 2, (name, command, proc.stderr)
+            assert "Traceback" not in proc.stderr
+            lines = proc.stderr.strip().splitlines()
+            assert len(lines) == 1 and "estimates DBC" in lines[0], lines
+
+
+def test_vehicle_file_with_a_misspelled_mass_is_still_checked_as_a_vehicle(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = yaml.safe_load((REPO / "config/vehicles/midsize_fwd.yaml").read_text())
+    data["mass_kgg"] = data.pop("mass_kg")
+    data["cog_to_front_axle_m"] = 3.0
+    path = tmp_path / "car.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["check-config", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: mass_kgg: 1600.0: unknown key (did you mean 'mass_kg'?)" in err
+    assert f"{path}: cog_to_front_axle_m: 3.0: must be < wheelbase_m (2.78)" in err
+    assert f"{path}: mass_kg: missing: required key" in err

@@ -46,7 +46,8 @@ STEP_FIELDS = ("t_s", "mode", "valid", "input_health", "fy_front_n", "fy_rear_n"
 
 
 def run(config_path: Path, log: Path, frames: list[LogFrame] | None = None,
-        out_log: Path | None = None) -> tuple[Any, str, np.ndarray]:
+        out_log: Path | None = None, channel: str | None = "profile",
+        ) -> tuple[Any, str, np.ndarray]:
     cfg = load_config(config_path)
     steps: list[tuple[float, ...]] = []
 
@@ -56,7 +57,7 @@ def run(config_path: Path, log: Path, frames: list[LogFrame] | None = None,
     buf = io.StringIO()
     result = replay_log(cfg, load_replay_profile(cfg), load_estimates_db(cfg), log, buf,
                         out_log=out_log, frames=iter(frames) if frames is not None else None,
-                        on_step=on_step)
+                        on_step=on_step, channel=channel)
     return result, buf.getvalue(), np.array(steps)
 
 
@@ -225,19 +226,75 @@ def test_not_a_log_is_one_line_and_exit_2(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr
 
 
-def test_time_going_backwards_and_jumping_makes_no_burst() -> None:
-    frames, _ = synthetic_frames(steady_circle(duration_s=3.0))
-    frames = list(frames)
-    n = len(frames)
-    shifted = [(t + 3600.0 if i > n // 2 else t, fid, fl, d, ch)
-               for i, (t, fid, fl, d, ch) in enumerate(frames)]
-    shifted.insert(n // 4, (shifted[n // 4][0] - 5.0, *shifted[n // 4][1:]))  # backwards
-    shifted.insert(n // 3, shifted[n // 3])  # duplicated
-    result, _, steps = run(CONFIG, Path("jumps.log"), frames=shifted)
-    assert result.clock.time_jumps == 1
-    assert result.clock.out_of_order == 1
-    assert result.steps < 320  # 3 s of steps, not an hour's 360,000
+def _steps_of(frames: list[LogFrame]) -> tuple[Any, np.ndarray]:
+    result, _, steps = run(CONFIG, Path("jumps.log"), frames=frames)
     assert np.all(np.isfinite(steps))
+    return result, steps
+
+
+def test_time_jumps_and_reversals_make_no_burst_and_lose_nothing() -> None:
+    frames, _ = synthetic_frames(steady_circle(duration_s=3.0))  # 301 steps' frames
+    n = len(frames)
+    # an hour forward in the middle: no 360,000 steps, the clock moves on
+    jumped = [(t + 3600.0 if i > n // 2 else t, *rest) for i, (t, *rest) in enumerate(frames)]
+    result, _ = _steps_of(jumped)  # type: ignore[arg-type]
+    assert result.clock.time_jumps == 1 and 290 < result.steps < 320
+    # a duplicated frame and one 0.5 s late: out of order, fed, no steps for them
+    late = list(frames)
+    late.insert(n // 3, late[n // 3])
+    late.insert(n // 4, (late[n // 4][0] - 0.5, *late[n // 4][1:]))
+    result, _ = _steps_of(late)
+    assert result.clock.out_of_order == 1 and result.clock.time_jumps == 0
+    assert 295 <= result.steps <= 302
+    # one glitched frame 5 s ahead: the rest of the log is not lost
+    glitch = list(frames)
+    glitch.insert(n // 2, (glitch[n // 2][0] + 5.0, *glitch[n // 2][1:]))
+    result, steps = _steps_of(glitch)
+    assert result.steps > 280  # was 150 before the clock restarted on jumps back
+    assert steps[-1, 0] == pytest.approx(frames[-1][0], abs=0.011)
+    # the recording device's clock going back 3 s: the steps go on from the new time
+    back = [(t - 3.0 if i > n // 2 else t, *rest) for i, (t, *rest) in enumerate(frames)]
+    result, steps = _steps_of(back)  # type: ignore[arg-type]
+    assert result.clock.time_jumps == 1 and result.steps > 290
+    # the first frame 100 s late
+    first_late = [(frames[0][0] + 100.0, *frames[0][1:]), *frames[1:]]
+    result, _ = _steps_of(first_late)
+    assert result.steps > 290
+
+
+def test_a_log_that_breaks_off_keeps_what_came_before(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import gzip
+
+    raw = gzip.compress(("\n".join(RAV4_LOG.read_text().splitlines()[:20000]) + "\n").encode())
+    path = tmp_path / "cut.log.gz"
+    path.write_bytes(raw[: len(raw) // 2])
+    code = main(["replay", str(path), "--config", str(RAV4_CONFIG), "--csv",
+                 str(tmp_path / "cut.csv")])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "broke off" in captured.out and "frames/s" in captured.out
+    rows = (tmp_path / "cut.csv").read_text().splitlines()
+    assert len(rows) > 100  # the steps up to the break are all there
+
+
+def test_no_outputs_are_left_for_a_file_that_is_not_a_log(tmp_path: Path) -> None:
+    (tmp_path / "notes.log").write_text("this is not a log\n" * 60)
+    code = main(["replay", str(tmp_path / "notes.log"), "--config", str(RAV4_CONFIG), "--csv",
+                 str(tmp_path / "out.csv"), "--out-log", str(tmp_path / "est.log")])
+    assert code == 2
+    assert not (tmp_path / "out.csv").exists() and not (tmp_path / "est.log").exists()
+
+
+def test_logs_with_the_same_name_get_distinct_outputs(tmp_path: Path) -> None:
+    lines = RAV4_LOG.read_text().splitlines()
+    for sub in ("a", "b"):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / "drive.log").write_text("\n".join(lines[:3000]) + "\n")
+    code = main(["replay", str(tmp_path / "a" / "drive.log"), str(tmp_path / "b" / "drive.log"),
+                 "--config", str(RAV4_CONFIG), "--csv", str(tmp_path / "o.csv")])
+    assert code == 0
+    assert (tmp_path / "o.01-drive.csv").exists() and (tmp_path / "o.02-drive.csv").exists()
 
 
 def test_cli_replay_writes_csv_and_out_log_per_log(tmp_path: Path,
@@ -287,27 +344,12 @@ def test_blf_and_asc_logs_replay_like_the_candump_log(tmp_path: Path) -> None:
                 writer.on_message_received(msg)
     _, _, ref_steps = run(RAV4_CONFIG, tmp_path / "a.log")
     for suffix in ("blf", "asc"):
-        result, _, steps = run(_any_channel_config(tmp_path, suffix), tmp_path / f"a.{suffix}")
+        # python-can's ASC and BLF number their channels: replay channel '0' (--channel 0)
+        result, _, steps = run(RAV4_CONFIG, tmp_path / f"a.{suffix}", channel="0")
         assert result.frames == 6000, suffix
         n = min(len(steps), len(ref_steps)) - 1
         # the same forces; time bases may differ (ASC: from the start of the measurement)
         assert np.allclose(steps[:n, 4:8], ref_steps[:n, 4:8], rtol=1e-6, atol=0.05), suffix
-
-
-def _any_channel_config(tmp_path: Path, suffix: str) -> Path:
-    """The RAV4 configuration with the profile's log_channel for python-can's numbered
-    channels (ASC and BLF give channel numbers, candump keeps names)."""
-    profile = (REPO / "config/profiles/toyota_rav4.yaml").read_text()
-    profile = profile.replace("log_channel: can0", "log_channel: '0'")
-    profile = profile.replace("../../tests/data/", f"{REPO}/tests/data/")
-    (tmp_path / f"profile_{suffix}.yaml").write_text(profile)
-    top = (f"vehicle: {REPO}/config/vehicles/toyota_rav4_2017.yaml\n"
-           f"tuning: {REPO}/config/tuning/default.yaml\n"
-           f"profile: profile_{suffix}.yaml\n"
-           f"estimates_dbc: {REPO}/dbc/tireforce_estimates.dbc\n")
-    path = tmp_path / f"top_{suffix}.yaml"
-    path.write_text(top)
-    return path
 
 
 def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path: Path) -> None:

@@ -62,10 +62,17 @@ def _parser() -> argparse.ArgumentParser:
                         help="the estimate frames as a candump -L log (likewise per log)")
     replay.add_argument("--realtime", action="store_true",
                         help="pace the replay with the log's timing")
+    replay.add_argument("--channel", metavar="NAME",
+                        help="replay the frames of this channel only (default: the profile's "
+                             "log_channel; 'all' for every channel). ASC and BLF logs number "
+                             "their channels ('0', '1', ...)")
 
-    check = sub.add_parser("check-config",
-                           help="validate configuration files (top-level, vehicle or tuning)")
-    check.add_argument("files", type=Path, nargs="+", metavar="FILE")
+    check = sub.add_parser(
+        "check-config", help="validate configuration files (top-level, vehicle or tuning)",
+        description="Validate files without running anything; a top-level file is checked "
+                    "with every file it names (vehicle, tuning, signal profile and its DBC).")
+    check.add_argument("files", type=Path, nargs="+", metavar="FILE",
+                       help="a top-level, vehicle or tuning YAML file (told apart by keys)")
     return parser
 
 
@@ -104,30 +111,32 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _per_log(path: Path | None, log_path: Path, several: bool) -> Path | None:
-    if path is None or not several:
-        return path
-    name = log_path.name.split(".")[0]
-    return path.with_name(f"{path.stem}.{name}{path.suffix}")
+def _outputs(path: Path | None, logs: list[Path]) -> list[Path | None]:
+    """The output path of each log: ``path`` for one log, ``OUT.<log name>.<ext>`` for
+    several, with an index in front when two logs have the same name."""
+    if path is None:
+        return [None] * len(logs)
+    if len(logs) == 1:
+        return [path]
+    names = [log.name.split(".")[0] for log in logs]
+    if len(set(names)) != len(names):
+        names = [f"{i + 1:02d}-{n}" for i, n in enumerate(names)]
+    return [path.with_name(f"{path.stem}.{n}{path.suffix}") for n in names]
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
-    several = len(args.logs) > 1
+    channel = "profile" if args.channel is None else (None if args.channel == "all"
+                                                      else args.channel)
     status = EXIT_OK
-    for log_path in args.logs:
-        csv_path = _per_log(args.csv, log_path, several)
-        out_log = _per_log(args.out_log, log_path, several)
+    csvs = _outputs(args.csv, args.logs)
+    out_logs = _outputs(args.out_log, args.logs)
+    for log_path, csv_path, out_log in zip(args.logs, csvs, out_logs, strict=True):
         try:
-            if csv_path is not None:
-                with csv_path.open("w", newline="", encoding="utf-8") as csv_file:
-                    result = replay_log(config, profile, estimates_db, log_path, csv_file,
-                                        out_log, args.realtime, progress=True)
-            else:
-                result = replay_log(config, profile, estimates_db, log_path, None, out_log,
-                                    args.realtime, progress=True)
+            result = replay_log(config, profile, estimates_db, log_path, csv_path, out_log,
+                                args.realtime, progress=True, channel=channel)
         except LogError as exc:
             print(f"tireforce replay: {exc}", file=sys.stderr)
             status = EXIT_CONFIG
@@ -138,6 +147,13 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             continue
         for line in format_summary(result):
             print(line)
+        for kind, written in (("csv", csv_path), ("estimate frames", out_log)):
+            if written is not None:
+                print(f"  {kind}: {written}")
+        if result.error:
+            print(f"tireforce replay: {result.error} (the frames before it were replayed)",
+                  file=sys.stderr)
+            status = EXIT_CONFIG
     return status
 
 

@@ -518,27 +518,68 @@ def check_combination(config: TireforceConfig) -> None:
             f"{config.tuning.sample_rate_hz:g} in {config.tuning_path})")])
 
 
-def check_file(path: Path) -> str:
-    """Validate one file of any kind, telling the kind by its keys; returns the kind."""
-    data = read_yaml_mapping(path)
-    if "vehicle" in data or "tuning" in data:
-        config = load_config(path)
-        if config.profile_path is not None:
-            from tireforce.can.profile import load_profile  # noqa: PLC0415 (imports this module)
+_TOP_KEYS = frozenset({"vehicle", "tuning", "profile", "estimates_dbc"})
+_VEHICLE_KEYS = frozenset({
+    "name", "mass_kg", "yaw_inertia_kgm2", "wheelbase_m", "cog_to_front_axle_m",
+    "track_front_m", "track_rear_m", "drag_area_m2", "air_density_kgpm3", "wheel_inertia_kgm2",
+    "rolling_radius_m", "rolling_resistance_offset_m", "roll_stiffness_front_nmprad",
+    "roll_stiffness_rear_nmprad", "roll_centre_height_front_m", "roll_centre_height_rear_m",
+    "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive"})
+_TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
+                          "combined_rls", "modes"})
+_PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
-            load_profile(config.profile_path, config.vehicle)
-        return "top-level configuration"
-    if "inputs" in data and "dbc" in data:
+
+def file_kind(data: Mapping[str, Any]) -> str | None:
+    """Which kind of file ``data`` is, by the most keys it shares with a kind (so that a
+    misspelled key does not hide the file's other problems); None if it shares none."""
+    keys = set(map(str, data))
+    scores = {kind: len(keys & known) for kind, known in (
+        ("top-level configuration", _TOP_KEYS), ("vehicle", _VEHICLE_KEYS),
+        ("tuning", _TUNING_KEYS), ("signal profile", _PROFILE_KEYS))}
+    best = max(scores, key=lambda k: scores[k])
+    return best if scores[best] > 0 else None
+
+
+def check_file(path: Path) -> str:
+    """Validate one file of any kind, telling the kind by its keys; returns the kind.
+
+    A vehicle or tuning file alone is checked for its own rules; the rules that need both
+    (the torque delay in whole sample times) and the signal profile (which needs the
+    vehicle's rolling radii and the DBC) are checked through the top-level file."""
+    data = read_yaml_mapping(path)
+    kind = file_kind(data)
+    if kind == "top-level configuration":
+        config = load_config(path)
+        # the CAN layer imports this module: import it here, when a file names it
+        from tireforce.can.estimate_frames import load_estimates_database  # noqa: PLC0415
+        from tireforce.can.profile import load_profile  # noqa: PLC0415
+
+        problems: list[ConfigProblem] = []
+        if config.profile_path is not None:
+            try:
+                load_profile(config.profile_path, config.vehicle)
+            except ConfigError as exc:
+                problems.extend(exc.problems)
+        if config.estimates_dbc_path is not None:
+            try:
+                load_estimates_database(config.estimates_dbc_path)
+            except ConfigError as exc:
+                problems.extend(exc.problems)
+        if problems:
+            raise ConfigError(problems)
+        return kind
+    if kind == "signal profile":
         raise ConfigError([ConfigProblem(
             str(path), "(file)", "signal profile",
             "a profile is checked through the top-level file that names it (it needs the "
             "vehicle's rolling radii)")])
-    if "mass_kg" in data:
+    if kind == "vehicle":
         parse_vehicle(data, str(path))
-        return "vehicle"
-    if "sample_rate_hz" in data:
+        return kind
+    if kind == "tuning":
         parse_tuning(data, str(path))
-        return "tuning"
+        return kind
     raise ConfigError([ConfigProblem(
         str(path), "(file)", ", ".join(sorted(map(str, data))) or "no keys",
         "not a tireforce file: a top-level file has 'vehicle' and 'tuning', a vehicle file "

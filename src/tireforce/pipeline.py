@@ -64,17 +64,23 @@ class Pipeline:
 @dataclass
 class ClockStats:
     out_of_order: int = 0
-    """Frames older than the frame before them (fed anyway: the latest value wins)."""
+    """Frames older than the latest frame time by up to MAX_FRAME_GAP_S (fed anyway: the
+    latest value wins; no step runs for them)."""
     time_jumps: int = 0
-    """Forward jumps over MAX_FRAME_GAP_S: the clock moved on without the missing steps."""
+    """Forward jumps over MAX_FRAME_GAP_S (the clock moves on without the missing steps)
+    and backward ones (the clock restarts at the new time), each counted."""
     skipped_steps: int = 0
+    non_finite: int = 0
+    """Frames with an infinite timestamp: fed to no step."""
 
 
 class StepClock:
-    """Fixed steps from frame timestamps. Before feeding a frame of time t, run
-    ``advance(t)`` whenever ``t > next_t`` (cheap to test inline); it runs every step due
-    before t. Frames older than the one before them are the caller's to count
-    (``out_of_order``) and need no call. ``finish(t)`` runs the steps up to t."""
+    """Fixed steps from frame timestamps. Before feeding a frame of time t, call
+    ``frame(t)`` whenever ``t > next_t or t < last_t`` (cheap to test inline; nothing is due
+    otherwise but ``last_t = t``). It runs every step due before t, counts frames older than
+    the last one, and restarts the steps at t after a jump back of more than
+    MAX_FRAME_GAP_S (a clock reset in the log), so no later part of a log is lost.
+    ``finish()`` runs the steps up to the last frame's time."""
 
     def __init__(self, dt_s: float, run_step: Callable[[float], None]) -> None:
         self.dt_s = dt_s
@@ -83,9 +89,25 @@ class StepClock:
         self.k = 0
         self.next_t = -math.inf
         """Time of the next step (-inf before the first frame)."""
+        self.last_t = -math.inf
+        """The latest frame time seen."""
         self.stats = ClockStats()
 
-    def advance(self, t_s: float) -> None:
+    def frame(self, t_s: float) -> None:
+        if t_s < self.last_t:
+            if self.last_t - t_s <= MAX_FRAME_GAP_S:
+                self.stats.out_of_order += 1
+                return
+            self.stats.time_jumps += 1  # a jump back: start again from this time
+            self.t0 = t_s
+            self.k = 0
+            self.next_t = t_s
+            self.last_t = t_s
+            return
+        if t_s == math.inf:
+            self.stats.non_finite += 1
+            return
+        self.last_t = t_s
         if self.t0 != self.t0:  # first frame: the first step is at its time
             self.t0 = t_s
             self.next_t = t_s
@@ -102,11 +124,11 @@ class StepClock:
             self.k += 1
             self.next_t = self.t0 + self.k * dt  # no accumulated rounding
 
-    def finish(self, t_s: float) -> None:
-        """Run the steps due up to ``t_s`` (the last frame's time), inclusive."""
+    def finish(self) -> None:
+        """Run the steps due up to the last frame's time, inclusive."""
         if self.t0 != self.t0:
             return
-        while self.next_t <= t_s:
+        while self.next_t <= self.last_t:
             self.run_step(self.next_t)
             self.k += 1
             self.next_t = self.t0 + self.k * self.dt_s

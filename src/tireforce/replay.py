@@ -8,7 +8,6 @@ contract) and a candump ``-L`` log of the estimate frames (python-can's writer).
 from __future__ import annotations
 
 import logging
-import math
 import operator
 import sys
 import time
@@ -18,16 +17,16 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import can
-import cantools
 from tqdm import tqdm
 
+from tireforce.can.estimate_frames import load_estimates_database
 from tireforce.can.profile import Profile, load_profile
 from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import EstimatorOutputs
-from tireforce.logs.frames import BadLine, LogFrame
+from tireforce.logs.frames import BadLine, LogError, LogFrame
 from tireforce.logs.readers import iter_log
 from tireforce.params import TireforceConfig
-from tireforce.pipeline import ClockStats, Pipeline, StepClock
+from tireforce.pipeline import MAX_FRAME_GAP_S, ClockStats, Pipeline, StepClock
 
 log = logging.getLogger(__name__)
 
@@ -75,10 +74,11 @@ class ReplayResult:
 
 
 def load_estimates_db(config: TireforceConfig) -> Any:
+    """The estimates DBC of the configuration, checked by compiling the encoder from it."""
     if config.estimates_dbc_path is None:
         raise ConfigError([ConfigProblem(str(config.path), "estimates_dbc", "missing",
                                          "required to send or write estimate frames")])
-    return cantools.database.load_file(str(config.estimates_dbc_path), strict=True)
+    return load_estimates_database(config.estimates_dbc_path)
 
 
 def load_replay_profile(config: TireforceConfig) -> Profile:
@@ -106,19 +106,58 @@ class _OutLog:
 
 
 def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, path: Path,
-               csv_file: TextIO | None = None, out_log: Path | None = None,
+               csv_out: TextIO | Path | None = None, out_log: Path | None = None,
                realtime: bool = False, progress: bool = False,
                frames: Iterator[LogFrame] | None = None,
-               on_step: Callable[[EstimatorOutputs], None] | None = None) -> ReplayResult:
-    """Replay one log with a fresh estimator; returns counts and timing."""
+               on_step: Callable[[EstimatorOutputs], None] | None = None,
+               channel: str | None = "profile") -> ReplayResult:
+    """Replay one log with a fresh estimator; returns counts and timing.
+
+    ``csv_out`` (a path is opened only once the log has been found readable) and
+    ``out_log`` receive the steps. ``channel``: frames of other channels are dropped;
+    "profile" = the profile's ``log_channel``, None = all channels. A log that breaks off
+    (a truncated gzip or BLF) keeps everything before the break: the steps up to there run,
+    the outputs are complete up to there, and ``result.error`` says what broke."""
     result = ReplayResult(path=path)
     pipeline = Pipeline(config, profile, estimates_db)
+    decoder = pipeline.decoder
+    if channel != "profile":
+        decoder.channel = channel
+
+    def on_bad_line(bad: BadLine) -> None:
+        result.bad_lines += 1
+        if result.bad_lines <= 20:
+            log.warning("%s:%d: %s: %r", bad.path, bad.line_no, bad.reason, bad.text)
+        elif result.bad_lines == 21:
+            log.warning("%s: more bad lines; counting them without a report", bad.path)
+
+    unread: dict[int, int] = {}  # IDs the profile does not use: dropped unread, counted
+    source = frames if frames is not None else iter_log(path, on_bad_line,
+                                                        keep=decoder.frame_ids,
+                                                        dropped=unread)
+    opened: TextIO | None = None
+    if isinstance(csv_out, Path):
+        opened = csv_out.open("w", newline="", encoding="utf-8")
+        csv_file: TextIO | None = opened
+    else:
+        csv_file = csv_out
+    try:
+        return _run(pipeline, result, source, unread, csv_file, out_log, realtime, progress,
+                    on_step, config.tuning.sample_time_s, profile)
+    finally:
+        if opened is not None:
+            opened.close()
+
+
+def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
+         unread: dict[int, int], csv_file: TextIO | None, out_log: Path | None,
+         realtime: bool, progress: bool, on_step: Callable[[EstimatorOutputs], None] | None,
+         dt_s: float, profile: Profile) -> ReplayResult:
     write_csv = csv_file.write if csv_file is not None else None
     if write_csv is not None:
         write_csv(CSV_HEADER)
     outlog = _OutLog(out_log, profile.log_channel or "can0") if out_log is not None else None
     out = pipeline.outputs
-
     encode = outlog is not None  # frames only when they go somewhere
     result.encoded = encode
 
@@ -133,63 +172,44 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
         if on_step is not None:
             on_step(out)
 
-    clock = StepClock(config.tuning.sample_time_s, run_step)
-
-    def on_bad_line(bad: BadLine) -> None:
-        result.bad_lines += 1
-        if result.bad_lines <= 20:
-            log.warning("%s:%d: %s: %r", bad.path, bad.line_no, bad.reason, bad.text)
-        elif result.bad_lines == 21:
-            log.warning("%s: more bad lines; counting them without a report", bad.path)
-
-    decoder = pipeline.decoder  # IDs the profile does not use are dropped unread, counted
-    unread: dict[int, int] = {}
-    source = frames if frames is not None else iter_log(path, on_bad_line,
-                                                        keep=frozenset(decoder.handlers),
-                                                        dropped=unread)
-    bar = _progress(path) if progress else None
+    clock = StepClock(dt_s, run_step)
+    decoder = pipeline.decoder
+    bar = _progress(result.path) if progress else None
     pace = _Pacer() if realtime else None
     started = time.perf_counter()
-    last_t = -math.inf
-    feed = pipeline.decoder.feed
-    advance = clock.advance
-    out_of_order = 0
+    feed = decoder.feed
+    on_frame = clock.frame
     n = 0
     try:
         for t_s, arbitration_id, flags, data, channel in source:
             if pace is not None:
                 pace.wait(t_s)
-            if t_s > clock.next_t:
-                if t_s >= last_t:
-                    advance(t_s)
-                    last_t = t_s
-                else:
-                    out_of_order += 1
-            elif t_s >= last_t:
-                last_t = t_s
+            if t_s > clock.next_t or t_s < clock.last_t:
+                on_frame(t_s)
             else:
-                out_of_order += 1
+                clock.last_t = t_s
             feed(t_s, arbitration_id, flags, data, channel)
             n += 1
             if bar is not None and not n & 0x3FFF:
                 bar(n)
-        clock.finish(last_t)
+    except LogError as exc:  # broke off: keep what came before
+        result.error = str(exc)
     finally:
-        for can_id, count in unread.items():
-            decoder.unknown[can_id] = decoder.unknown.get(can_id, 0) + count
+        clock.finish()
+        for key, count in unread.items():
+            decoder.unknown[key] = decoder.unknown.get(key, 0) + count
         result.frames = n + sum(unread.values())
         result.seconds = time.perf_counter() - started
         if outlog is not None:
             outlog.close()
         if bar is not None:
             bar(n, done=True)
-    clock.stats.out_of_order = out_of_order
     result.steps = pipeline.steps
     result.invalid_steps = pipeline.invalid_steps
-    result.by_message = pipeline.decoder.summary()
+    result.by_message = decoder.summary()
     result.clock = clock.stats
     if clock.t0 == clock.t0:
-        result.log_span_s = last_t - clock.t0
+        result.log_span_s = clock.last_t - clock.t0
     return result
 
 
@@ -206,7 +226,10 @@ class _Pacer:
             self.wall0 = time.monotonic()
             return
         delay = self.wall0 + (t_s - self.t0) - time.monotonic()
-        if delay > 0.0:
+        if delay > MAX_FRAME_GAP_S or delay < -MAX_FRAME_GAP_S:
+            self.t0 = t_s  # a jump in the log's time: no long sleep, pace on from here
+            self.wall0 = time.monotonic()
+        elif delay > 0.0:
             time.sleep(delay)
 
 
@@ -230,7 +253,7 @@ def format_summary(r: ReplayResult) -> list[str]:
     """The end-of-replay summary, one line each."""
     lines = [f"{r.path}: {r.frames} frames in {r.seconds:.3f} s ({r.frames_per_s:,.0f} frames/s"
              + (f", {r.log_span_s / r.seconds:,.0f}x real time" if r.seconds > 0 else "") + ")",
-             f"  steps {r.steps}, not all outputs valid in {r.invalid_steps}, "
+             f"  steps {r.steps}, every output valid in {r.steps - r.invalid_steps}, "
              + (f"saturated in {r.saturated_steps}" if r.encoded else "no frames encoded")
              + f"; bad log lines {r.bad_lines}; frames out of "
              f"order {r.clock.out_of_order}; time jumps {r.clock.time_jumps} "
@@ -244,5 +267,8 @@ def format_summary(r: ReplayResult) -> list[str]:
             for i in range(0, len(items), 8):
                 lines.append("    " + ", ".join(items[i:i + 8]))
         else:
-            lines.append(f"  {name}: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+            shown = ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "no frames"
+            lines.append(f"  {name}: {shown}")
+    if r.error:
+        lines.append(f"  the log broke off: {r.error}")
     return lines

@@ -14,10 +14,14 @@ from __future__ import annotations
 
 import math
 import struct
+from pathlib import Path
 from typing import Any
+
+import cantools
 
 from tireforce.can.checksums import crc8_sae_j1850
 from tireforce.can.signals import LayoutError
+from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import EstimatorOutputs
 
 SOURCES: dict[str, dict[str, str]] = {
@@ -35,6 +39,23 @@ SOURCES: dict[str, dict[str, str]] = {
 
 _CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
           (32, False): "I", (32, True): "i"}
+
+
+def load_estimates_database(path: Path) -> Any:
+    """Load the estimates DBC and compile the encoder from it once, so that a DBC this
+    encoder cannot use is a :class:`ConfigError` (one line) at start-up."""
+    try:
+        db = cantools.database.load_file(str(path), strict=True)
+    except Exception as exc:  # cantools raises many kinds; all mean "not loadable"
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError([ConfigProblem(str(path), "(file)", "estimates DBC",
+                                         f"cantools cannot load it: {first}")]) from None
+    try:
+        EstimateEncoder(db)
+    except LayoutError as exc:
+        raise ConfigError([ConfigProblem(str(path), "(file)", "estimates DBC",
+                                         f"not usable for the estimate frames: {exc}")]) from None
+    return db
 
 
 class _Field:

@@ -26,6 +26,11 @@ from tireforce.estimator.inputs import EstimatorInputs
 from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
 from tireforce.params import VehicleParams
 
+EXTENDED_KEY = 1 << 31
+"""Added to a 29-bit frame ID in the decoder's keys (IDs are below 2^29)."""
+_TYPE_FLAGS = FLAG_EXTENDED | FLAG_FD | FLAG_REMOTE | FLAG_ERROR
+"""The flags that make a frame another type; BRS and ESI do not."""
+
 # Causes a frame is not used, as counted.
 USED = "used"
 UNKNOWN_ID = "unknown_id"
@@ -74,13 +79,14 @@ class _Slot:
 
 class _Message:
     __slots__ = ("algorithm", "checksum_byte", "counter", "counter_jumps", "counts",
-                 "extended", "flagged", "last_counter", "length", "name", "needs_big",
+                 "extended", "fd", "flagged", "last_counter", "length", "name", "needs_big",
                  "needs_little", "slots", "source", "used")
 
-    def __init__(self, name: str, length: int, extended: bool) -> None:
+    def __init__(self, name: str, length: int, extended: bool, fd: bool) -> None:
         self.name = name
         self.length = length
         self.extended = extended
+        self.fd = fd
         self.slots: list[_Slot] = []
         self.counter: SignalLayout | None = None
         self.last_counter = -1
@@ -102,14 +108,17 @@ class InputDecoder:
         self.profile = profile
         self.channel = profile.log_channel
         self.messages: dict[int, _Message] = {}
+        """By key: the frame ID, plus EXTENDED_KEY for a 29-bit one."""
         self.slots: dict[str, _Slot] = {}
         db = profile.database
         for mapping in profile.inputs.values():
             msg = db.get_message_by_name(mapping.layout.message)
-            dec = self.messages.get(msg.frame_id)
+            key = msg.frame_id | (EXTENDED_KEY if msg.is_extended_frame else 0)
+            dec = self.messages.get(key)
             if dec is None:
-                dec = _Message(msg.name, msg.length, bool(msg.is_extended_frame))
-                self.messages[msg.frame_id] = dec
+                dec = _Message(msg.name, msg.length, bool(msg.is_extended_frame),
+                               bool(getattr(msg, "is_fd", False)))
+                self.messages[key] = dec
             slot = _Slot(mapping)
             dec.slots.append(slot)
             self.slots[mapping.name] = slot
@@ -135,18 +144,37 @@ class InputDecoder:
             have = [self.slots[n] for n in names if n in self.slots]
             self.groups.append((flag, have if len(have) == len(names) else None))
         self.unknown: dict[int, int] = {}
+        """Frames of IDs the profile does not use, by key (ID | EXTENDED_KEY if 29-bit)."""
         self.other_channel = 0
+        self.error_frames = 0
+        self.remote_frames = 0
         self.rejected_since_fill = 0
-        self.handlers = {fid: self._generate(dec) for fid, dec in self.messages.items()}
+        self.handlers = {key: self._generate(dec) for key, dec in self.messages.items()}
+        self.standard = {k: h for k, h in self.handlers.items() if not k & EXTENDED_KEY}
+        self.extended = {k & ~EXTENDED_KEY: h for k, h in self.handlers.items()
+                         if k & EXTENDED_KEY}
+        self.frame_ids = frozenset(k & ~EXTENDED_KEY for k in self.handlers)
+        """The bare IDs of the profile's messages (a log reader's pre-filter)."""
         self._fill = self._generate_fill()
 
     def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
              channel: str = "") -> str:
         """Take one frame; returns USED or the cause it was not used."""
-        handler = self.handlers.get(arbitration_id)
+        if flags:  # the rare frames: error, remote, extended, CAN FD
+            if flags & FLAG_ERROR:  # its "ID" is the error class, not a message
+                self.error_frames += 1
+                return ERROR_FRAME
+            if flags & FLAG_REMOTE:
+                self.remote_frames += 1
+                return REMOTE
+            handler = (self.extended if flags & FLAG_EXTENDED else self.standard).get(
+                arbitration_id)
+        else:
+            handler = self.standard.get(arbitration_id)
         if handler is None:
+            key = arbitration_id | (EXTENDED_KEY if flags & FLAG_EXTENDED else 0)
             unknown = self.unknown
-            unknown[arbitration_id] = unknown.get(arbitration_id, 0) + 1
+            unknown[key] = unknown.get(key, 0) + 1
             return UNKNOWN_ID
         if self.channel is not None and channel != self.channel:
             self.other_channel += 1
@@ -167,10 +195,10 @@ class InputDecoder:
                               "from_bytes": int.from_bytes, "USED": USED, "FLAGGED": FLAGGED,
                               "RANGE": RANGE, "COUNTER": COUNTER, "CHECKSUM": CHECKSUM,
                               "WRONG_TYPE": WRONG_TYPE}
-        expected = FLAG_EXTENDED if dec.extended else 0
+        expected = (FLAG_EXTENDED if dec.extended else 0) | (FLAG_FD if dec.fd else 0)
         code = [
             "def feed(t, arbitration_id, flags, data):",
-            f"    if flags != {expected} or len(data) != {dec.length}:",
+            f"    if flags & {_TYPE_FLAGS} != {expected} or len(data) != {dec.length}:",
             "        return reject(dec, check(dec, arbitration_id, flags, data) or WRONG_TYPE)",
         ]
         if dec.algorithm is not None:
@@ -202,10 +230,11 @@ class InputDecoder:
             ns[f"s{i}"] = sl
             extract(f"v{i}", "big" if sl.big else "little", sl.shift, sl.mask, sl.signed,
                     sl.length)
-            code.append(f"    p{i} = v{i} * {sl.scale!r} + {sl.phys_offset!r}  # DBC physical")
-            if math.isfinite(sl.lo) or math.isfinite(sl.hi):
-                code += [f"    if not {sl.lo!r} <= p{i} <= {sl.hi!r}:",
+            bounds = _raw_bounds(sl)
+            if bounds is not None:  # the range on the raw integer: exact, no float edge
+                code += [f"    if not {bounds[0]} <= v{i} <= {bounds[1]}:",
                          "        return reject(dec, RANGE)"]
+            code.append(f"    p{i} = v{i} * {sl.scale!r} + {sl.phys_offset!r}  # DBC physical")
         oks = []
         for i, sl in enumerate(dec.slots):
             if sl.flag_mask:
@@ -234,7 +263,7 @@ class InputDecoder:
             return REMOTE
         if flags & FLAG_ERROR:
             return ERROR_FRAME
-        if bool(flags & FLAG_EXTENDED) != dec.extended or (flags & FLAG_FD and dec.length <= 8):
+        if bool(flags & FLAG_EXTENDED) != dec.extended or bool(flags & FLAG_FD) != dec.fd:
             return WRONG_TYPE
         if len(data) != dec.length:
             return LENGTH
@@ -283,9 +312,9 @@ class InputDecoder:
         return fill
 
     def summary(self) -> dict[str, dict[str, int]]:
-        """Frames per message name and cause, plus the unused IDs (hex) and their counts."""
+        """Frames per message (name and ID) and cause, plus the unused IDs and their counts."""
         out: dict[str, dict[str, int]] = {}
-        for frame_id, dec in self.messages.items():
+        for key, dec in self.messages.items():
             counts = dict(dec.counts)
             if dec.used:
                 counts[USED] = dec.used
@@ -293,10 +322,33 @@ class InputDecoder:
                 counts[FLAGGED] = dec.flagged
             if dec.counter_jumps:
                 counts["counter_jumps"] = dec.counter_jumps
-            out[f"{dec.name} (0x{frame_id:03X})"] = counts
+            out[f"{dec.name} ({_show_key(key)})"] = counts
         if self.unknown:
-            out["(not in the profile)"] = {f"0x{k:X}": v for k, v in sorted(self.unknown.items())}
+            out["(not in the profile)"] = {_show_key(k): v for k, v in sorted(self.unknown.items())}
         if self.other_channel:
             out["(other channel)"] = {OTHER_CHANNEL: self.other_channel}
+        if self.error_frames or self.remote_frames:
+            out["(error and remote frames)"] = {ERROR_FRAME: self.error_frames,
+                                                REMOTE: self.remote_frames}
         return out
 
+
+def _raw_bounds(sl: _Slot) -> tuple[int, int] | None:
+    """The physical range [lo, hi] of a slot as raw integer bounds, None for no range."""
+    if not (math.isfinite(sl.lo) or math.isfinite(sl.hi)):
+        return None
+    raw_min = -(1 << (sl.length - 1)) if sl.signed else 0
+    raw_max = (1 << (sl.length - 1)) - 1 if sl.signed else (1 << sl.length) - 1
+
+    def raw(x: float) -> float:  # physical -> raw, +-inf stay infinite
+        return (x - sl.phys_offset) / sl.scale
+
+    a, b = raw(sl.lo), raw(sl.hi)
+    lo, hi = (a, b) if sl.scale > 0 else (b, a)
+    lo_i = math.ceil(lo - 1e-9 * max(1.0, abs(lo))) if math.isfinite(lo) else raw_min
+    hi_i = math.floor(hi + 1e-9 * max(1.0, abs(hi))) if math.isfinite(hi) else raw_max
+    return max(lo_i, raw_min), min(hi_i, raw_max)
+
+
+def _show_key(key: int) -> str:
+    return f"0x{key & ~EXTENDED_KEY:08X}x" if key & EXTENDED_KEY else f"0x{key:03X}"

@@ -267,7 +267,9 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
                 lo, hi = dmin, dmax
     sec.used.add("valid_value")
     sec.finish()
-    if layout is None or not unit or not all(math.isfinite(v) for v in (sign, timeout, offset)):
+    unit_ok = isinstance(sec.data.get("unit"), str) and sec.data["unit"] in units  # "" is one
+    if layout is None or not unit_ok or not all(math.isfinite(v)
+                                                 for v in (sign, timeout, offset)):
         return None
     factor = sign * units[unit]
     if quantity == "wheel speed" and unit in _LINEAR_SPEED:

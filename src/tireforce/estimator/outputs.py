@@ -14,9 +14,11 @@ MODE_STRAIGHT = 0
 MODE_COMBINED = 1
 """Combined longitudinal and lateral: all three rows of eq. 12-15."""
 MODE_TO_COMBINED = 2
-"""Overlap after a switch to combined: both estimators run, the output blends towards it."""
+"""Just switched to combined: the combined RLS restarted from the straight output and is
+warming up (the axle forces are flagged invalid until it has), or the output is blending
+back to it after a reversed switch to straight."""
 MODE_TO_STRAIGHT = 3
-"""Overlap after a switch to straight driving."""
+"""Switching to straight driving: both run, the output blends to FyF = FyR = 0."""
 MODE_NAMES = ("straight", "combined", "to_combined", "to_straight")
 
 # Validity bits (``valid``): set = the group is valid at this step.
