@@ -24,9 +24,11 @@ from tireforce.estimator.outputs import (
     FLAG_DEGRADED_NO_TORQUE,
     HEALTH_TORQUE,
     MODE_COMBINED,
+    MODE_TO_COMBINED,
     VALID_FX_FRONT,
     VALID_FX_REAR,
     VALID_FY_AXLE,
+    VALID_FZ,
 )
 from tireforce.logs.frames import LogFrame
 from tireforce.replay import (
@@ -89,8 +91,17 @@ def test_rav4_runs_in_the_degraded_mode_and_says_so(
     assert np.all(health & HEALTH_TORQUE)  # no torque on this car's bus, every step
     assert not np.any(valid & (VALID_FX_FRONT | VALID_FX_REAR))
     lateral = (valid & VALID_FY_AXLE) > 0
-    assert lateral[100:].mean() > 0.95  # after the first second
+    # Invalid only in the first warm-up and in the warm-up after each switch to combined.
+    warmup = round(load_config(RAV4_CONFIG).tuning.warmup_s * 100)
+    mode = steps[:, 1].astype(int)
+    assert np.all(lateral[warmup + 1:] | (mode[warmup + 1:] == MODE_TO_COMBINED))
+    assert lateral.mean() > 0.98
     assert np.all(valid[lateral] & FLAG_DEGRADED_NO_TORQUE)
+    result, _, _, _ = rav4
+    assert result.valid_steps == {
+        "Fx1 Fx2": 0, "FyF FyR": int(lateral.sum()), "FxR": 0,
+        "Fz1-4": int(np.count_nonzero(valid & VALID_FZ)),
+        "Fy1 Fy2": int(lateral.sum()), "degraded": int(lateral.sum())}
 
 
 def test_rav4_estimates_are_physically_plausible(
@@ -361,3 +372,63 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal(tmp_path: Path) -> None:
     assert proc.returncode == 0
     assert proc.stderr == ""
     assert "frames/s" in proc.stdout
+
+
+def _band_pass(x: np.ndarray, short: int = 40, long: int = 400) -> np.ndarray:
+    """Moving average over ``short`` samples minus that over ``long`` (0.5 s to 5 s at 83 Hz)."""
+    def mean(n: int) -> np.ndarray:
+        return np.convolve(x, np.ones(n) / n, mode="same")
+    return (mean(short) - mean(long))[long:-long]
+
+
+def test_rav4_axes_in_the_profile_are_the_ones_the_log_shows() -> None:
+    """The profile's signs, found on the data: decoded with cantools and python-can (not ours),
+    high-passed ACCEL_Y is -v r (the kinematic lateral acceleration of a turn) and ACCEL_X
+    opposes dv/dt, so both change sign to ISO 8855; YAW_RATE keeps its sign (the reference
+    for left/right, as STEER_ANGLE's). A flipped sign in the profile fails here."""
+    import can
+
+    cfg = load_config(RAV4_CONFIG)
+    profile = load_profile(cfg.profile_path, cfg.vehicle)
+    db = profile.database
+    kin = db.get_message_by_name("KINEMATICS")
+    wheels = db.get_message_by_name("WHEEL_SPEEDS")
+    k_rows: list[tuple[float, float, float, float]] = []
+    w_rows: list[tuple[float, float]] = []
+    for m in can.CanutilsLogReader(RAV4_LOG):
+        if m.channel != "can0":
+            continue
+        if m.arbitration_id == kin.frame_id:
+            d = kin.decode(m.data)
+            k_rows.append((m.timestamp, d["ACCEL_X"], d["ACCEL_Y"], d["YAW_RATE"]))
+        elif m.arbitration_id == wheels.frame_id:
+            d = wheels.decode(m.data)
+            w_rows.append((m.timestamp, (d["WHEEL_SPEED_RL"] + d["WHEEL_SPEED_RR"]) / 7.2))
+    k = np.array(k_rows)
+    w = np.array(w_rows)
+    t = k[:, 0]
+    speed_mps = np.interp(t, w[:, 0], w[:, 1])
+    assert speed_mps.min() > 5.0  # always rolling: v r is the lateral acceleration
+    yaw_rate_radps = np.radians(k[:, 3]) * math.copysign(
+        1.0, profile.inputs["yaw_rate_radps"].factor)
+    lateral = _band_pass(speed_mps * yaw_rate_radps)
+    accel_y = _band_pass(k[:, 2])
+    slope_y = float(lateral @ accel_y / (lateral @ lateral))
+    corr_y = float(np.corrcoef(lateral, accel_y)[0, 1])
+    assert -1.2 < slope_y < -0.8 and corr_y < -0.7, (slope_y, corr_y)  # measured -0.99, -0.84
+    dvdt = _band_pass(np.gradient(speed_mps, t))
+    accel_x = _band_pass(k[:, 1])
+    corr_x = float(np.corrcoef(dvdt, accel_x)[0, 1])
+    assert corr_x < -0.5, corr_x  # measured -0.63
+    assert profile.inputs["ay_mps2"].factor < 0 and profile.inputs["ax_mps2"].factor < 0
+    assert profile.inputs["yaw_rate_radps"].factor > 0
+    # Left is where the car turns when it yaws left: STEER_ANGLE follows the yaw rate.
+    steer = db.get_message_by_name("STEER_ANGLE_SENSOR")
+    s_rows = [(m.timestamp, steer.decode(m.data)["STEER_ANGLE"])
+              for m in can.CanutilsLogReader(RAV4_LOG)
+              if m.channel == "can0" and m.arbitration_id == steer.frame_id]
+    s = np.array(s_rows)
+    steer_deg = _band_pass(np.interp(t, s[:, 0], s[:, 1]))
+    corr_s = float(np.corrcoef(steer_deg, _band_pass(k[:, 3]))[0, 1])
+    assert corr_s > 0.5, corr_s  # measured 0.83
+    assert profile.inputs["steering_wheel_angle_rad"].factor > 0

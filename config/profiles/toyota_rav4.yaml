@@ -10,10 +10,11 @@ log_channel: can0
 # No frame checks: KINEMATICS, STEER_ANGLE_SENSOR, WHEEL_SPEEDS and BRAKE_MODULE carry no
 # counter or checksum in this DBC (Toyota's checksummed messages carry none of the inputs).
 
-# Axes, found on the real log (tests/test_rav4.py checks them): the KINEMATICS frame is
+# Axes, found on the real log (tests/test_replay.py::test_rav4_axes_in_the_profile_are_the_ones_the_log_shows
+# checks them on the log, decoded by cantools): the KINEMATICS frame is
 # ISO 8855 turned 180 deg about z, so ACCEL_X and ACCEL_Y change sign and YAW_RATE does not
-# (high-passed ay = -0.98 v r, correlation -0.80; ACCEL_X opposes d(v)/dt); STEER_ANGLE is
-# positive left. KINEMATICS' DBC ranges [0|65535] are raw, not physical: explicit ranges.
+# (0.5 s minus 5 s moving averages: ay = -0.99 v r, correlation -0.84; ACCEL_X opposes dv/dt, -0.63);
+# STEER_ANGLE is positive left (it follows the yaw rate, 0.83). KINEMATICS' DBC ranges [0|65535] are raw, not physical: explicit ranges.
 # Timeouts: the 83 Hz messages' longest gap in the recording is 29 ms; 5 periods = 60 ms.
 inputs:
   yaw_rate_radps: {signal: KINEMATICS.YAW_RATE, unit: deg/s, sign: 1, timeout_s: 0.06,

@@ -16,13 +16,27 @@ from tireforce.can.estimate_frames import EstimateEncoder
 from tireforce.can.input_frames import InputDecoder
 from tireforce.can.profile import Profile
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
-from tireforce.estimator.outputs import HEALTH_FRAME_REJECTED
+from tireforce.estimator.outputs import (
+    FLAG_DEGRADED_NO_TORQUE,
+    HEALTH_FRAME_REJECTED,
+    VALID_ALL,
+    VALID_FX_FRONT,
+    VALID_FX_REAR,
+    VALID_FY_AXLE,
+    VALID_FY_WHEEL,
+    VALID_FZ,
+)
 from tireforce.params import TireforceConfig
 
 StepSink = Callable[[EstimatorOutputs, list[tuple[int, bytearray]]], None]
 """Called after every step with the outputs and the estimate frames (buffers reused)."""
 
 _NO_FRAMES: list[tuple[int, bytearray]] = []
+
+VALID_GROUPS = (("Fx1 Fx2", VALID_FX_FRONT), ("FyF FyR", VALID_FY_AXLE), ("FxR", VALID_FX_REAR),
+                ("Fz1-4", VALID_FZ), ("Fy1 Fy2", VALID_FY_WHEEL),
+                ("degraded", FLAG_DEGRADED_NO_TORQUE))
+"""The output groups of ``valid`` by name, for summaries."""
 
 MAX_FRAME_GAP_S = 1.0
 """A forward jump of the frame time larger than this is not filled with steps: the clock
@@ -42,6 +56,8 @@ class Pipeline:
         self.steps = 0
         self.invalid_steps = 0
         """Steps after which not every output group was valid."""
+        self.valid_patterns: dict[int, int] = {}
+        """Steps by their ``valid`` bit field (see :meth:`valid_steps`)."""
 
     def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
              channel: str = "") -> str:
@@ -56,9 +72,17 @@ class Pipeline:
         if rejected:
             out.input_health |= HEALTH_FRAME_REJECTED
         self.steps += 1
-        if out.valid & 0x1F != 0x1F:
+        valid = out.valid
+        if valid & VALID_ALL != VALID_ALL:
             self.invalid_steps += 1
+        patterns = self.valid_patterns
+        patterns[valid] = patterns.get(valid, 0) + 1
         return self.encoder.encode(out) if encode else _NO_FRAMES
+
+    def valid_steps(self) -> dict[str, int]:
+        """Steps on which each output group of :data:`VALID_GROUPS` was valid (or flagged)."""
+        return {name: sum(n for v, n in self.valid_patterns.items() if v & bit)
+                for name, bit in VALID_GROUPS}
 
 
 @dataclass

@@ -59,6 +59,8 @@ class ReplayResult:
     bad_lines: int = 0
     steps: int = 0
     invalid_steps: int = 0
+    valid_steps: dict[str, int] = field(default_factory=dict)
+    """Steps on which each output group was valid, by group (pipeline.VALID_GROUPS)."""
     saturated_steps: int = 0
     encoded: bool = False
     """Estimate frames were encoded (for --out-log): saturated_steps is meaningful."""
@@ -206,6 +208,7 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
             bar(n, done=True)
     result.steps = pipeline.steps
     result.invalid_steps = pipeline.invalid_steps
+    result.valid_steps = pipeline.valid_steps()
     result.by_message = decoder.summary()
     result.clock = clock.stats
     if clock.t0 == clock.t0:
@@ -258,6 +261,9 @@ def format_summary(r: ReplayResult) -> list[str]:
              + f"; bad log lines {r.bad_lines}; frames out of "
              f"order {r.clock.out_of_order}; time jumps {r.clock.time_jumps} "
              f"({r.clock.skipped_steps} steps skipped)"]
+    if r.steps:
+        lines.append("  valid steps per output: "
+                     + ", ".join(f"{k} {v}" for k, v in r.valid_steps.items()))
     for name, counts in r.by_message.items():
         if name == "(not in the profile)":
             total = sum(counts.values())
