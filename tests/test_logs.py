@@ -459,6 +459,40 @@ def test_short_path_agrees_with_the_full_parser(tmp_path: Path, lines: list[str]
     assert events == want
 
 
+@settings(max_examples=300, **TMP_PATH_OK)
+@given(lines=st.lists(candumpish_lines(), min_size=1, max_size=30))
+def test_filtered_short_path_agrees_with_the_full_parser(tmp_path: Path,
+                                                         lines: list[str]) -> None:
+    """With ``keep``, a kept frame reads as the full parser says, a bad line is reported or
+    (when its ID is not kept: dropped unread) counted as dropped, and nothing is lost."""
+    keep = {0x123, 0x12345678}
+    head = ["(0.0) can0 123#00"] * HEAD_LINES
+    path = _write(tmp_path / "fuzz.log", "\n".join(head + lines) + "\n")
+    frames: list[LogFrame] = []
+    bad: list[int] = []
+    dropped: dict[int, int] = {}
+    for frame in iter_candump(path, lambda b: bad.append(b.line_no), keep, dropped):
+        frames.append(frame)
+    want_frames: list[LogFrame] = [(0.0, 0x123, 0, b"\0", "can0")] * HEAD_LINES
+    want_bad: list[int] = []
+    not_kept = 0
+    for n, line in enumerate(lines, HEAD_LINES + 1):
+        try:
+            parsed = _parse_line(line, {})
+        except Exception:
+            want_bad.append(n)
+            continue
+        if parsed is None:
+            continue
+        if parsed[1] in keep or parsed[2] & FLAG_ERROR:
+            want_frames.append(parsed)
+        else:
+            not_kept += 1
+    assert frames == want_frames
+    assert set(bad) <= set(want_bad)
+    assert sum(dropped.values()) == not_kept + len(want_bad) - len(bad)
+
+
 @settings(max_examples=100, **TMP_PATH_OK)
 @given(data=st.binary(max_size=400) | st.text(max_size=400).map(str.encode))
 def test_any_content_gives_frames_bad_lines_or_log_error(tmp_path: Path, data: bytes) -> None:

@@ -351,7 +351,7 @@ def _fast_filtered_loop(
                 continue
             t = float(ts[1:-1])
             payload = fromhex(frame[h + 1:])
-            if t - t != 0.0:  # t - t: nan for inf and nan
+            if len(payload) > _CLASSIC_MAX or t - t != 0.0:  # t - t: nan for inf and nan
                 raise ValueError
         except (ValueError, KeyError, IndexError):
             try:
