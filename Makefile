@@ -11,11 +11,12 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,report]'
 	touch $(STAMP)
 
+# The default scenario streamed over python-can's virtual bus at 10x; `make clean` removes build/.
 demo: $(STAMP)
-	$(BIN)/tireforce demo --config config/tireforce.yaml
+	$(BIN)/tireforce demo --config config/tireforce.yaml --plot build/demo/forces.png
 
 test: lint typecheck unit
 

@@ -15,7 +15,7 @@ from tireforce.synthetic import MANOEUVRES
 @pytest.mark.parametrize("manoeuvre", sorted(MANOEUVRES))
 def test_demo_prints_estimates_beside_truth(manoeuvre: str,
                                             capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo", "--config", str(CONFIG), "--manoeuvre", manoeuvre]) == 0
+    assert main(["demo", "--config", str(CONFIG), "--synthetic", manoeuvre]) == 0
     out = capsys.readouterr().out
     assert "estimate / truth [N]" in out
     header = next(line for line in out.splitlines() if line.lstrip().startswith("t [s]"))
@@ -27,7 +27,7 @@ def test_demo_prints_estimates_beside_truth(manoeuvre: str,
 
 def test_demo_summary_numbers(capsys: pytest.CaptureFixture[str]) -> None:
     """On the steady circle every force converges: the RMS errors are small."""
-    assert main(["demo", "--config", str(CONFIG), "--manoeuvre", "steady_circle"]) == 0
+    assert main(["demo", "--config", str(CONFIG), "--synthetic", "steady_circle"]) == 0
     summary = capsys.readouterr().out.split("NRMSE")[1].strip().splitlines()
     for line in summary:
         symbol, valid, rms, _max, _truth, _nrmse = line.split()

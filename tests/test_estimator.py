@@ -109,9 +109,13 @@ def test_first_step_and_warm_up(config: TireforceConfig) -> None:
     est, inp, out = Estimator(config.vehicle, config.tuning), EstimatorInputs(), EstimatorOutputs()
     syn.fill(0, inp)
     est.step(0.0, inp, out)
-    assert out.input_health == HEALTH_TIMING  # no previous step: no derivatives
+    delay = round(config.vehicle.drive.torque_delay_s * 100)
+    # no previous step: no derivatives; no torque yet out of the delay line
+    assert out.input_health == HEALTH_TIMING | (HEALTH_TORQUE if delay else 0)
     assert out.valid == VALID_FZ
-    warm = round(config.tuning.warmup_s * 100)
+    # Fx updates from the step the delay line gives its first torque (not before step 1,
+    # which has the first derivatives), and is valid after warmup_s of updates.
+    warm = max(1, delay) + round(config.tuning.warmup_s * 100) - 1
     for k in range(1, warm):
         syn.fill(k, inp)
         est.step(float(syn.t_s[k]), inp, out)
@@ -148,18 +152,22 @@ class Drive:
 def test_missing_torque_invalidates_what_depends_on_it(config: TireforceConfig) -> None:
     d = Drive(config)
     d.steps(300)
+    # The torque in use is torque_delay_s old: the dropout shows that much later.
+    delay = round(config.vehicle.drive.torque_delay_s * 100)
     seen = d.steps(50, torque_valid=False)
-    for valid, health in seen:
+    assert all(v == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE and h == 0 for v, h in seen[:delay])
+    for valid, health in seen[delay:]:
         assert health & HEALTH_TORQUE
         assert not valid & (VALID_FX_FRONT | VALID_FX_REAR)
         assert valid & VALID_FZ
         # the axle lateral forces go on in the degraded mode, flagged as such
         assert valid & VALID_FY_AXLE and valid & FLAG_DEGRADED_NO_TORQUE
-    # Recovers by itself after warmup_s of consecutive updates, not before (stale state).
+    # Recovers by itself after the delay and warmup_s of consecutive updates, not before.
     warm = round(config.tuning.warmup_s * 100)
-    seen = d.steps(warm + 1)
-    assert all(h == 0 for _, h in seen)
-    assert all(not v & VALID_FX_FRONT for v, _ in seen[:warm - 1])
+    seen = d.steps(delay + warm + 1)
+    assert all(h & HEALTH_TORQUE and v & FLAG_DEGRADED_NO_TORQUE for v, h in seen[:delay])
+    assert all(h == 0 for _, h in seen[delay:])
+    assert all(not v & VALID_FX_FRONT for v, _ in seen[:delay + warm - 1])
     assert seen[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
 
 
@@ -271,7 +279,9 @@ def test_implausible_values_are_unhealthy_and_do_not_poison(
     clean.steps(700)
     d = Drive(config)
     d.steps(300)
-    for valid, health in d.steps(50, **{name: value}):
+    # A bad torque shows torque_delay_s late (the torque in use is that old).
+    late = round(config.vehicle.drive.torque_delay_s * 100) if bit == "HEALTH_TORQUE" else 0
+    for valid, health in d.steps(50, **{name: value})[late:]:
         assert health & getattr(o, bit)
         if bit in ("HEALTH_AX", "HEALTH_AY"):
             assert not valid & VALID_FZ

@@ -1,5 +1,8 @@
-# Estimator tuning. First values, to be tuned on the simulator's scenarios with realistic
-# noise (issue 4); the memory 1 / (1 - lambda) samples trades noise against lag.
+# Estimator tuning, tuned on the simulator's scenarios with its documented sensor noise
+# (`tireforce validate`, README "Validation"). An RLS with forgetting factor lambda on these
+# nearly constant regressors is an exponential smoother of the forces: it lags by
+# lambda / (1 - lambda) samples and passes sqrt((1 - lambda) / (1 + lambda)) of the rows'
+# noise. Each value below is the one that gave the lowest NRMSE over the scenarios.
 # Row weights are 1 / sigma^2 of each measurement row's noise, so the
 # covariance P is in N^2 and the published standard deviations are in N.
 sample_rate_hz: 100.0
@@ -8,7 +11,11 @@ warmup_s: 0.2
 
 # Eq. 4, one per front wheel: y = T - Iw dw/dt - Fz e [Nm], phi = Re.
 wheel_force_rls:
-  forgetting_factor: 0.9         # memory ~ 10 samples = 0.1 s: Fx follows the torque closely
+  # 0.3: lag 0.4 samples. The rows' noise is small (hub torque 2 Nm, Iw x the differentiated
+  # wheel speed ~3 Nm: ~15 N of Fx), so lag is what costs: straight acceleration NRMSE
+  # 13 % at 0.9, 3.9 % at 0.5, 2.8 % at 0.3, 2.5 % at 0.2 (where the lateral manoeuvres'
+  # small Fx get noisier: lane change 3.7 % -> 4.2 %).
+  forgetting_factor: 0.3
   row_weights: [1.0e-2]          # sigma 10 Nm: torque signal noise + Iw x differentiated speed
   initial_std: [5000.0]          # N
   covariance_trace_min: 1.0      # N^2
@@ -16,7 +23,7 @@ wheel_force_rls:
 
 # Straight driving: Y1 = FxR [N].
 straight_rls:
-  forgetting_factor: 0.95        # memory ~ 20 samples = 0.2 s
+  forgetting_factor: 0.95        # memory ~ 20 samples = 0.2 s: FxR (drag, rolling resistance) changes slowly
   row_weights: [1.0e-4]          # sigma 100 N: m x accelerometer noise (~0.05 m/s^2) + drag
   initial_std: [5000.0]
   covariance_trace_min: 1.0
@@ -24,7 +31,11 @@ straight_rls:
 
 # Combined: rows Y1 [N], Y2 [N], Y3 [Nm]; theta = [FyF, FyR, FxR].
 combined_rls:
-  forgetting_factor: 0.95        # memory ~ 0.2 s; estimate noise ~ sigma sqrt((1-l)/(1+l)) = 0.16 sigma
+  # 0.5: lag 1 sample (10 ms). Lane change FyF / FyR NRMSE: 34 / 35 % at 0.95, 7.1 / 7.2 %
+  # at 0.7, 5.9 / 6.2 % at 0.6, 5.5 / 6.1 % at 0.5, 5.5 / 6.3 % at 0.45: below 0.5 the
+  # noise of Iz x the differentiated yaw rate in Y3 (~700 Nm a sample) costs more than the
+  # lag saves. The steady circle prefers more memory (1.9 / 2.7 % at 0.6, 2.4 / 3.5 % at 0.5).
+  forgetting_factor: 0.5
   row_weights: [1.0e-4, 1.0e-4, 4.0e-6]   # sigma 100 N, 100 N, 500 Nm (Iz x differentiated yaw rate)
   initial_std: [10000.0, 10000.0, 5000.0]
   covariance_trace_min: 1.0

@@ -56,6 +56,8 @@ drive:
   #     gear_ratios: [13.6, 8.2, 5.6, 4.3, 3.5, 2.9]   # gearbox x final drive, gear 1 first
   #     split_left: 0.5                                 # open differential
   torque_source: measured
-  # How much the torque signal leads the others; the paper delays its torque hubs by 0.07 s
-  # to line them up with the CAN bus. 0 for signals that all come from the same bus.
-  torque_delay_s: 0.0
+  # How much the torque signal leads the others. The reference car's chassis signals reach
+  # the bus through a gateway 0.07 s after its torque hubs' (the paper measured the same
+  # 70 ms between its hubs and the CAN bus), so the estimator delays the torques by 0.07 s.
+  # 0 for signals that all come from the same bus.
+  torque_delay_s: 0.07

@@ -8,22 +8,46 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
+import tempfile
 from pathlib import Path
 
 from tireforce import __version__
 from tireforce.config import ConfigError, check_file, load_config
 from tireforce.demo import FORCES, run_demo
 from tireforce.estimator.outputs import VALID_ALL
+from tireforce.live_demo import (
+    DEFAULT_SCENARIO,
+    DEFAULT_SPEEDUP,
+    ROW_INTERVAL_S,
+    format_row,
+    run_live_demo,
+    summary_lines,
+    table_header,
+    write_plot,
+)
 from tireforce.logs.frames import LogError
 from tireforce.replay import format_summary, load_estimates_db, load_replay_profile, replay_log
+from tireforce.sim import SCENARIOS, simulate, write_log, write_truth_csv
 from tireforce.synthetic import MANOEUVRES
+from tireforce.validation.perturb import (
+    ALL_SENSITIVITY,
+    SENSITIVITY_CASES,
+    config_case,
+    perturbation_case,
+    sensitivity_cases,
+)
+from tireforce.validation.plots import PlotsUnavailableError
+from tireforce.validation.report import summary_lines as validation_summary_lines
+from tireforce.validation.run import ValidationError, validate
 
 log = logging.getLogger("tireforce")
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_CONFIG = 2
+EXIT_INTERRUPTED = 130
 
 _TABLE_FORCES = ("fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear", "fz_fl", "fz_fr", "fz_rl",
                  "fz_rr")
@@ -41,12 +65,31 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     demo = sub.add_parser(
-        "demo", help="run the estimator over a built-in synthetic manoeuvre, beside the truth")
+        "demo", help="stream a simulated drive over python-can's virtual bus through the "
+                     "estimator, estimates beside the truth",
+        description="A simulated drive is sent as the car's CAN frames over python-can's "
+                    "virtual bus at accelerated speed and estimated by the same pipeline "
+                    "as a replay: a live table of estimates and truth, then the accuracy "
+                    "and a plot. --synthetic runs the estimator on a synthetic manoeuvre's "
+                    "signals instead (no frames, no bus).")
     demo.add_argument("--config", type=Path, required=True, help="top-level configuration file")
-    demo.add_argument("--manoeuvre", default="demo", choices=sorted(MANOEUVRES),
-                      help="built-in manoeuvre (default: demo)")
-    demo.add_argument("--every", type=float, default=1.0, metavar="S",
-                      help="print a row every S seconds (default: 1)")
+    source = demo.add_mutually_exclusive_group()
+    source.add_argument("--scenario", choices=sorted(SCENARIOS), metavar="NAME",
+                        help=f"simulated scenario (default: {DEFAULT_SCENARIO}): "
+                             + ", ".join(sorted(SCENARIOS)))
+    source.add_argument("--synthetic", choices=sorted(MANOEUVRES), metavar="MANOEUVRE",
+                        help="the estimator on a synthetic manoeuvre without the bus: "
+                             + ", ".join(sorted(MANOEUVRES)))
+    demo.add_argument("--speedup", type=float, metavar="X",
+                      help=f"sim seconds per wall second (default: {DEFAULT_SPEEDUP:g}; "
+                           "'inf': as fast as possible)")
+    demo.add_argument("--seed", type=int, metavar="N", help="the simulation's seed (default: 0)")
+    demo.add_argument("--plot", type=Path, metavar="PATH",
+                      help="the PNG of estimates and truth (default: "
+                           "<temp dir>/tireforce-demo/<scenario>.png)")
+    demo.add_argument("--every", type=float, metavar="S",
+                      help=f"print a row every S seconds of the drive (default: "
+                           f"{ROW_INTERVAL_S:g}, with --synthetic 1)")
 
     replay = sub.add_parser(
         "replay", help="replay candump/ASC/BLF logs through the estimator",
@@ -73,17 +116,65 @@ def _parser() -> argparse.ArgumentParser:
                     "with every file it names (vehicle, tuning, signal profile and its DBC).")
     check.add_argument("files", type=Path, nargs="+", metavar="FILE",
                        help="a top-level, vehicle or tuning YAML file (told apart by keys)")
+
+    sim = sub.add_parser(
+        "simulate", help="simulate a scenario: the car's CAN log and the true forces",
+        description="Simulate SCENARIO with the configuration's vehicle; write DIR/SCENARIO.log "
+                    "(candump -L, the frames of the profile's DBC as the car sends them) and "
+                    "DIR/SCENARIO.truth.csv (the replay CSV's columns, true values). "
+                    "Deterministic for a seed. Scenarios: " + ", ".join(SCENARIOS))
+    sim.add_argument("scenario", metavar="SCENARIO", help="one of " + ", ".join(SCENARIOS))
+    sim.add_argument("--config", type=Path, required=True, help="top-level configuration")
+    sim.add_argument("--out", type=Path, required=True, metavar="DIR",
+                     help="directory of the outputs (created)")
+    sim.add_argument("--seed", type=int, default=0, metavar="N",
+                     help="the sensor noise's seed (default: 0)")
+
+    val = sub.add_parser(
+        "validate", help="compare the estimator with the simulator's truth: a report",
+        description="Simulate each scenario with the configuration's vehicle and replay its "
+                    "frames through the pipeline with the nominal estimator and with each "
+                    "perturbed one; write DIR/report.md, DIR/metrics.json and a PNG per "
+                    "scenario and case.")
+    val.add_argument("--config", type=Path, required=True, help="top-level configuration")
+    val.add_argument("--out", type=Path, required=True, metavar="DIR",
+                     help="directory of the report (created)")
+    val.add_argument("--scenario", action="append", metavar="NAME",
+                     help="a scenario (repeatable; default: all of " + ", ".join(SCENARIOS)
+                          + ")")
+    val.add_argument("--perturb", action="append", metavar="KEY=VALUE",
+                     help="one extra case with the estimator's vehicle changed: KEY a vehicle "
+                          "parameter, VALUE absolute (mass_kg=1400) or relative "
+                          "(mass_kg=x0.85); repeatable, all together one case")
+    val.add_argument("--sensitivity", action="append", metavar="NAME",
+                     help="a sensitivity case of the paper (repeatable): "
+                          + ", ".join(SENSITIVITY_CASES) + f", or {ALL_SENSITIVITY}")
+    val.add_argument("--case-config", action="append", type=Path, metavar="CFG",
+                     help="one extra case per file: the estimator configured by another "
+                          "top-level file (e.g. config/tireforce_engine.yaml, the engine's "
+                          "torque estimate as torque source); the simulated car stays that "
+                          "of --config")
+    val.add_argument("--seed", type=int, default=0, metavar="N",
+                     help="the simulator's seed (default: 0)")
     return parser
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    config = load_config(args.config)
-    if args.every <= 0:
+    if args.every is not None and not args.every > 0:
         print(f"tireforce demo: --every: {args.every}: must be > 0", file=sys.stderr)
         return EXIT_CONFIG
-    man = MANOEUVRES[args.manoeuvre]()
+    if args.synthetic is None:
+        return _demo_over_bus(args)
+    bus_only = [f"--{name}" for name in ("speedup", "seed", "plot")
+                if getattr(args, name) is not None]
+    if bus_only:
+        print(f"tireforce demo: {', '.join(bus_only)}: not with --synthetic", file=sys.stderr)
+        return EXIT_CONFIG
+    config = load_config(args.config)
+    every_s = 1.0 if args.every is None else args.every
+    man = MANOEUVRES[args.synthetic]()
     log.info("demo %s with %s and %s", man.name, config.vehicle_path, config.tuning_path)
-    rows, errors = run_demo(config, man, args.every)
+    rows, errors = run_demo(config, man, every_s)
     symbols = {c: s for c, s, _ in FORCES}
     print(f"tireforce demo: {man.description}")
     print(f"vehicle {config.vehicle.name!r} ({config.vehicle_path}), tuning {config.tuning_path}")
@@ -109,6 +200,49 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         log.warning("not every output is valid at the end of the manoeuvre (valid=%#x)",
                     rows[-1].valid)
     return EXIT_OK
+
+
+def _demo_over_bus(args: argparse.Namespace) -> int:
+    speedup = DEFAULT_SPEEDUP if args.speedup is None else args.speedup
+    if not speedup > 0:
+        print(f"tireforce demo: --speedup: {speedup}: must be > 0", file=sys.stderr)
+        return EXIT_CONFIG
+    config = load_config(args.config)
+    scenario = DEFAULT_SCENARIO if args.scenario is None else args.scenario
+    plot = args.plot or Path(tempfile.gettempdir()) / "tireforce-demo" / f"{scenario}.png"
+    pace = "as fast as possible" if math.isinf(speedup) else f"at {speedup:g}x real time"
+    print(f"tireforce demo: {SCENARIOS[scenario]} ({scenario}), streamed as CAN frames over "
+          f"python-can's virtual bus {pace}")
+    print(f"vehicle {config.vehicle.name!r} ({config.vehicle_path}), tuning {config.tuning_path}")
+    print("each cell: estimate / truth [N]; '*' = that output is flagged invalid at this step")
+    print(table_header(), flush=True)
+    try:
+        result = run_live_demo(config, scenario, speedup=speedup,
+                               seed=0 if args.seed is None else args.seed,
+                               row_interval_s=ROW_INTERVAL_S if args.every is None
+                               else args.every,
+                               on_row=lambda row: print(format_row(row), flush=True))
+    except KeyboardInterrupt:
+        print("tireforce demo: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print()
+    for line in summary_lines(result):
+        print(line)
+    status = EXIT_OK
+    if result.frames_lost:
+        print(f"tireforce demo: {result.frames_lost} frames were lost on the bus",
+              file=sys.stderr)
+        status = EXIT_FAILURE
+    try:
+        print(f"plot: {write_plot(result, plot)}")
+    except PlotsUnavailableError as exc:
+        print(f"tireforce demo: no plot: {exc}", file=sys.stderr)
+        if args.plot is not None:
+            status = EXIT_FAILURE
+    except OSError as exc:
+        print(f"tireforce demo: no plot: {exc}", file=sys.stderr)
+        status = EXIT_FAILURE
+    return status
 
 
 def _outputs(path: Path | None, logs: list[Path]) -> list[Path | None]:
@@ -171,6 +305,54 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
     return status
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    if args.scenario not in SCENARIOS:
+        print(f"tireforce simulate: {args.scenario!r}: unknown scenario (one of "
+              + ", ".join(SCENARIOS) + ")", file=sys.stderr)
+        return EXIT_CONFIG
+    config = load_config(args.config)
+    result = simulate(args.scenario, config, args.seed)
+    log_path = args.out / f"{args.scenario}.log"
+    truth_path = args.out / f"{args.scenario}.truth.csv"
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_log(result, log_path)
+        write_truth_csv(result, truth_path)
+    except OSError as exc:
+        print(f"tireforce simulate: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    span_s = result.frames[-1][0] - result.frames[0][0] if result.frames else 0.0
+    print(f"{args.scenario}: {result.description}")
+    print(f"  {len(result.frames)} frames over {span_s:.2f} s: {log_path}")
+    print(f"  {len(result.truth_t_s)} truth rows: {truth_path}")
+    return EXIT_OK
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    scenarios = list(dict.fromkeys(args.scenario or SCENARIOS))
+    for name in scenarios:
+        if name not in SCENARIOS:
+            print(f"tireforce validate: --scenario: {name!r}: unknown scenario (one of "
+                  + ", ".join(SCENARIOS) + ")", file=sys.stderr)
+            return EXIT_CONFIG
+    cases = sensitivity_cases(args.sensitivity or [])
+    if args.perturb:
+        cases.append(perturbation_case(args.perturb))
+    cases.extend(config_case(load_config(path)) for path in args.case_config or [])
+    config = load_config(args.config)
+    try:
+        result = validate(config, scenarios, cases, args.out, args.seed, progress=True)
+    except (PlotsUnavailableError, ValidationError, OSError) as exc:
+        print(f"tireforce validate: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    for path in result.files:
+        print(f"wrote {path}")
+    print()
+    for line in validation_summary_lines(result):
+        print(line)
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
@@ -180,6 +362,10 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_demo(args)
         if args.command == "replay":
             return _cmd_replay(args)
+        if args.command == "validate":
+            return _cmd_validate(args)
+        if args.command == "simulate":
+            return _cmd_simulate(args)
         return _cmd_check_config(args)
     except ConfigError as exc:
         for problem in exc.problems:

@@ -104,7 +104,12 @@ class StepClock:
     otherwise but ``last_t = t``). It runs every step due before t, counts frames older than
     the last one, and restarts the steps at t after a jump back of more than
     MAX_FRAME_GAP_S (a clock reset in the log), so no later part of a log is lost.
-    ``finish()`` runs the steps up to the last frame's time."""
+    ``finish()`` runs the steps up to the last frame's time.
+
+    The first step is half a step after the first frame. Steps on the first frame's own
+    times would make the frames of that message (often the IMU, first in its cycle) fall
+    on the step boundaries, so that bus jitter of a few microseconds decides whether a step
+    gets the newest frame or one a whole period old; half a step away, it never does."""
 
     def __init__(self, dt_s: float, run_step: Callable[[float], None]) -> None:
         self.dt_s = dt_s
@@ -123,18 +128,16 @@ class StepClock:
                 self.stats.out_of_order += 1
                 return
             self.stats.time_jumps += 1  # a jump back: start again from this time
-            self.t0 = t_s
+            self.t0 = self.next_t = t_s + 0.5 * self.dt_s
             self.k = 0
-            self.next_t = t_s
             self.last_t = t_s
             return
         if t_s == math.inf:
             self.stats.non_finite += 1
             return
         self.last_t = t_s
-        if self.t0 != self.t0:  # first frame: the first step is at its time
-            self.t0 = t_s
-            self.next_t = t_s
+        if self.t0 != self.t0:  # first frame: the first step half a step later (class doc)
+            self.t0 = self.next_t = t_s + 0.5 * self.dt_s
             return
         dt = self.dt_s
         if t_s - self.next_t > MAX_FRAME_GAP_S:

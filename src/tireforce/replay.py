@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-import can
 from tqdm import tqdm
 
 from tireforce.can.estimate_frames import load_estimates_database
@@ -24,7 +23,8 @@ from tireforce.can.profile import Profile, load_profile
 from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import EstimatorOutputs
 from tireforce.logs.frames import BadLine, LogError, LogFrame
-from tireforce.logs.readers import iter_log
+from tireforce.logs.readers import filter_ids, iter_log
+from tireforce.logs.writer import CandumpWriter
 from tireforce.params import TireforceConfig
 from tireforce.pipeline import MAX_FRAME_GAP_S, ClockStats, Pipeline, StepClock
 
@@ -90,23 +90,6 @@ def load_replay_profile(config: TireforceConfig) -> Profile:
     return load_profile(config.profile_path, config.vehicle)
 
 
-class _OutLog:
-    """The estimate frames as a candump -L log, through python-can's writer."""
-
-    def __init__(self, path: Path, channel: str) -> None:
-        self.writer = can.CanutilsLogWriter(str(path), channel=channel)
-        self.channel = channel
-
-    def write(self, t_s: float, frames: list[tuple[int, bytearray]]) -> None:
-        for arbitration_id, buf in frames:
-            self.writer.on_message_received(can.Message(
-                timestamp=t_s, arbitration_id=arbitration_id, data=bytes(buf),
-                is_extended_id=arbitration_id > 0x7FF, channel=self.channel))
-
-    def close(self) -> None:
-        self.writer.stop()
-
-
 def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, path: Path,
                csv_out: TextIO | Path | None = None, out_log: Path | None = None,
                realtime: bool = False, progress: bool = False,
@@ -134,9 +117,9 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
             log.warning("%s: more bad lines; counting them without a report", bad.path)
 
     unread: dict[int, int] = {}  # IDs the profile does not use: dropped unread, counted
-    source = frames if frames is not None else iter_log(path, on_bad_line,
-                                                        keep=decoder.frame_ids,
-                                                        dropped=unread)
+    # Given frames pass the same ID filter as a log's (the first kept frame starts the clock).
+    source = (filter_ids(frames, decoder.frame_ids, unread) if frames is not None
+              else iter_log(path, on_bad_line, keep=decoder.frame_ids, dropped=unread))
     opened: TextIO | None = None
     if isinstance(csv_out, Path):
         opened = csv_out.open("w", newline="", encoding="utf-8")
@@ -158,7 +141,7 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
     write_csv = csv_file.write if csv_file is not None else None
     if write_csv is not None:
         write_csv(CSV_HEADER)
-    outlog = _OutLog(out_log, profile.log_channel or "can0") if out_log is not None else None
+    outlog = CandumpWriter(out_log, profile.log_channel or "can0") if out_log is not None else None
     out = pipeline.outputs
     encode = outlog is not None  # frames only when they go somewhere
     result.encoded = encode

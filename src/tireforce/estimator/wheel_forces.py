@@ -18,6 +18,7 @@ from tireforce.estimator.rls import ScalarRls
 from tireforce.params import RlsTuning, VehicleParams
 
 _NAN = math.nan
+_isfinite = math.isfinite
 
 
 class TorqueDelay:
@@ -45,6 +46,12 @@ class TorqueDelay:
         self.index = i
         self.left[i] = left_nm
         self.right[i] = right_nm
+
+    @property
+    def out_valid(self) -> bool:
+        """The delayed sample is valid (finite)."""
+        j = self.index - self.steps
+        return _isfinite(self.left[j] + self.right[j])
 
     @property
     def out_left(self) -> float:

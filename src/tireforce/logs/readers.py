@@ -49,7 +49,7 @@ from tireforce.logs.frames import (
     LogFrame,
 )
 
-__all__ = ["iter_log", "message_to_frame"]
+__all__ = ["filter_ids", "iter_log", "message_to_frame"]
 
 _log = logging.getLogger(__name__)
 
@@ -91,11 +91,13 @@ def iter_log(path: Path, on_bad_line: Callable[[BadLine], None],
                                                                                 head)
     if keep is None:
         return frames
-    return _filtered(frames, keep, dropped if dropped is not None else {})
+    return filter_ids(frames, keep, dropped if dropped is not None else {})
 
 
-def _filtered(frames: Iterator[LogFrame], keep: Collection[int],
+def filter_ids(frames: Iterator[LogFrame], keep: Collection[int],
               dropped: dict[int, int]) -> Iterator[LogFrame]:
+    """The frames whose ID is in ``keep`` (and error frames); the others counted per ID
+    into ``dropped``."""
     for frame in frames:
         if frame[1] in keep or frame[2] & FLAG_ERROR:
             yield frame

@@ -1,0 +1,57 @@
+# The default vehicle (midsize_fwd.yaml) with the engine's torque estimate as the torque
+# source instead of the torque hubs: engine torque x the engaged gear's total ratio x an
+# open differential's even split. Everything else as in midsize_fwd.yaml (the same car, so
+# its values' sources are there). The gear ratios are those of the simulator's gearbox
+# (tireforce.sim.powertrain.GEAR_RATIOS; tests/test_sim.py checks that they agree).
+name: midsize-fwd-reference-engine-torque
+
+# Curb mass of the class 1450-1600 kg (manufacturers' data sheets) + 75 kg driver
+# (the EU "mass in running order" convention), rounded.
+mass_kg: 1600.0
+# Iz = DI * m * lf * lr with the dynamic index DI ~ 0.9-1.0 of passenger cars
+# (Milliken & Milliken, Race Car Vehicle Dynamics, ch. 5): 0.95 * 1600 * 1.08 * 1.70 = 2790.
+yaw_inertia_kgm2: 2800.0
+# Wheelbase of the class 2.79-2.83 m (Passat B8 2.79 m, Camry XV70 2.83 m).
+wheelbase_m: 2.78
+# 61 % of the weight on the front axle, typical of transverse-engine FWD sedans (60-63 %):
+# lf = 0.39 * 2.78 = 1.084 m.
+cog_to_front_axle_m: 1.08
+# Track widths of the class (about 1.57-1.60 m).
+track_front_m: 1.58
+track_rear_m: 1.57
+# Cd 0.28 x frontal area 2.35 m^2 (class values 0.26-0.30 and 2.2-2.4 m^2).
+drag_area_m2: 0.66
+# ISA sea-level air density (ISO 2533, 15 degC, 101.325 kPa).
+air_density_kgpm3: 1.225
+# One 17" wheel with a 215/55 R17 tyre, about 1.0-1.2 kg m^2 (the torque is taken at the
+# hub, so only the wheel's own inertia counts).
+wheel_inertia_kgm2: 1.2
+# 215/55 R17: unloaded radius 17 * 25.4 / 2 + 0.55 * 215 = 334 mm; the effective rolling
+# radius of a radial tyre is about 0.98 of it: 0.327 m. One value, or fl/fr/rl/rr.
+rolling_radius_m: 0.327
+# e = f_r * Re with the rolling resistance coefficient f_r = 0.010 of passenger tyres on
+# asphalt (Gillespie, Fundamentals of Vehicle Dynamics, ch. 4: 0.010-0.015).
+rolling_resistance_offset_m: 0.0033
+# Roll centres: MacPherson front about 0.05-0.10 m, multi-link rear about 0.10-0.15 m.
+roll_centre_height_front_m: 0.08
+roll_centre_height_rear_m: 0.12
+# CoG height of sedans, 0.50-0.58 m (NHTSA measured inertial parameters).
+cog_height_m: 0.55
+# h' is derived: roll axis under the CoG 0.08 + (0.12 - 0.08) * 1.08 / 2.78 = 0.0955 m,
+# h' = 0.55 - 0.0955 = 0.4545 m. Give cog_above_roll_axis_m to override it.
+# Roll stiffness for a roll gradient of 5.5 deg/g (passenger cars 3-7 deg/g, Gillespie ch. 8):
+# m g h' / (c_f + c_r - m g h') = 0.096 rad/g with m g h' = 7131 Nm/rad gives
+# c_f + c_r = 81,400 Nm/rad, split 62/38 front/rear (front anti-roll bar, for understeer).
+roll_stiffness_front_nmprad: 50500.0
+roll_stiffness_rear_nmprad: 30900.0
+# Steering-wheel angle / road-wheel angle, typical 14-16 for the class.
+steering_ratio: 15.0
+
+drive:
+  layout: front_wheel_drive
+  torque_source: engine
+  engine:
+    gear_ratios: [13.6, 8.2, 5.6, 4.3, 3.5, 2.9]   # gearbox x final drive, gear 1 first
+    split_left: 0.5                                 # open differential
+  # The ENGINE frame comes over the same chassis bus as the other signals: no delay.
+  torque_delay_s: 0.0

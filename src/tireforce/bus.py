@@ -1,0 +1,144 @@
+"""The CAN bus: the one module that creates a :class:`can.BusABC`, and frames to and from it.
+
+:func:`open_bus` opens a python-can bus from explicit arguments only (``ignore_config=True``:
+no ``can.conf``, no ``CAN_*`` environment variables); a bus that cannot be opened is a
+:class:`BusError`, one line. :func:`receive_filters` builds the filters that pass exactly
+the frames a profile decodes. :func:`frame_to_message` and :func:`message_to_frame` convert
+between python-can messages and the project's :data:`~tireforce.logs.frames.LogFrame`
+tuples, and :func:`recv_frames` reads a bus as an iterator of frames, the shape the
+pipeline's drivers (replay, the demo, the daemon) take.
+
+Timestamps: a frame read from a real bus carries the interface's receive time. python-can's
+``virtual`` bus replaces the timestamp of a sent message with ``time.time()`` unless the
+*sending* bus was opened with ``preserve_timestamps=True`` (an interface option, passed
+through :func:`open_bus`).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import can
+from can.interfaces import VALID_INTERFACES
+from can.typechecking import CanFilter
+
+from tireforce.can.input_frames import EXTENDED_KEY, InputDecoder
+from tireforce.config import ConfigError, ConfigProblem
+from tireforce.logs.frames import (
+    FLAG_BRS,
+    FLAG_ERROR,
+    FLAG_ESI,
+    FLAG_EXTENDED,
+    FLAG_FD,
+    FLAG_REMOTE,
+    LogFrame,
+)
+from tireforce.logs.readers import message_to_frame
+
+__all__ = [
+    "EXTENDED_ID_MASK",
+    "STANDARD_ID_MASK",
+    "BusError",
+    "frame_to_message",
+    "message_to_frame",
+    "open_bus",
+    "receive_filters",
+    "recv_frames",
+]
+
+log = logging.getLogger(__name__)
+
+STANDARD_ID_MASK = 0x7FF
+EXTENDED_ID_MASK = 0x1FFFFFFF
+
+
+class BusError(ConfigError):
+    """A bus could not be opened: an unknown interface, a channel that does not exist or
+    cannot be opened, a missing driver. A :class:`~tireforce.config.ConfigError` (the CLI
+    gives exit code 2 and one line), distinct so that a daemon can tell it apart from a bad
+    configuration file (e.g. to retry an interface that is not up yet)."""
+
+    def __init__(self, where: str, key: str, value: str, rule: str) -> None:
+        super().__init__([ConfigProblem(where, key, value, rule)])
+
+
+def open_bus(interface: str, channel: str, *, bitrate: int | None = None,
+             receive_own_messages: bool = False, filters: list[CanFilter] | None = None,
+             where: str = "bus", **options: Any) -> can.BusABC:
+    """Open ``channel`` of python-can ``interface`` with exactly these arguments.
+
+    :param bitrate: passed only when given (many interfaces take the bus as configured).
+    :param filters: python-can receive filters (:func:`receive_filters`); None = every frame.
+    :param where: names the source of the arguments in the error line (a configuration
+        file, ``--interface``, ...).
+    :param options: interface-specific keyword arguments, passed unchanged (e.g. the
+        virtual bus's ``preserve_timestamps`` and ``rx_queue_size``).
+    :raises BusError: the interface is unknown or the bus cannot be opened (one line).
+    """
+    if interface not in VALID_INTERFACES:
+        raise BusError(where, "interface", repr(interface),
+                       "not a python-can interface (one of: "
+                       + ", ".join(sorted(VALID_INTERFACES)) + ")")
+    kwargs: dict[str, Any] = dict(options)
+    if bitrate is not None:
+        kwargs["bitrate"] = bitrate
+    try:
+        bus = can.Bus(channel=channel, interface=interface, ignore_config=True,
+                      receive_own_messages=receive_own_messages, can_filters=filters,
+                      **kwargs)
+    except Exception as exc:
+        # Backends raise what they like: CanInitializationError, CanInterfaceNotImplementedError
+        # (a missing driver or module), OSError (socketcan: no such device), ValueError,
+        # TypeError, even NameError (kvaser without canlib). Each means: not opened.
+        log.debug("opening %s channel %r failed", interface, channel, exc_info=True)
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise BusError(where, f"{interface} channel", repr(channel),
+                       f"cannot be opened: {reason}") from exc
+    log.info("opened %s", bus.channel_info)
+    return bus
+
+
+def receive_filters(decoder: InputDecoder) -> list[CanFilter]:
+    """Filters that pass exactly the frames of the decoder's profile: one per message, the
+    whole 11-bit or 29-bit ID, and the ID type (an extended frame with the bits of a
+    standard ID does not pass). Sorted by ID, standard IDs first."""
+    filters: list[CanFilter] = []
+    for key in sorted(decoder.messages, key=lambda k: (bool(k & EXTENDED_KEY), k)):
+        extended = bool(key & EXTENDED_KEY)
+        filters.append({"can_id": key & ~EXTENDED_KEY,
+                        "can_mask": EXTENDED_ID_MASK if extended else STANDARD_ID_MASK,
+                        "extended": extended})
+    return filters
+
+
+def frame_to_message(frame: LogFrame) -> can.Message:
+    """The python-can message of a :data:`LogFrame` (the inverse of
+    :func:`message_to_frame`; the channel ``''`` becomes None)."""
+    t_s, arbitration_id, flags, data, channel = frame
+    fd = bool(flags & FLAG_FD)
+    return can.Message(
+        timestamp=t_s, arbitration_id=arbitration_id, data=data,
+        is_extended_id=bool(flags & FLAG_EXTENDED), is_remote_frame=bool(flags & FLAG_REMOTE),
+        is_error_frame=bool(flags & FLAG_ERROR), is_fd=fd,
+        bitrate_switch=fd and bool(flags & FLAG_BRS),
+        error_state_indicator=fd and bool(flags & FLAG_ESI), channel=channel or None)
+    # No check=True: it rejects negative timestamps, which a simulation's clock may have.
+
+
+def recv_frames(bus: can.BusABC, timeout_s: float,
+                until: Callable[[], bool]) -> Iterator[LogFrame]:
+    """The frames read from ``bus`` until ``until()`` is true; it is asked before every read
+    and reads wait at most ``timeout_s`` (``recv(timeout_s)``), so a quiet bus does not
+    delay the stop.
+
+    A ``None`` from ``recv`` is no proof that nothing is queued: with software filters
+    (the virtual bus), frames that do not pass can use up the timeout while frames that do
+    wait behind them. A source that ends must be drained by counting (see
+    :mod:`tireforce.live_demo`), not by waiting for a timeout."""
+    recv = bus.recv
+    while not until():
+        msg = recv(timeout_s)
+        if msg is not None:
+            yield message_to_frame(msg)

@@ -1,0 +1,26 @@
+"""Writing candump ``-L`` logs, through python-can's writer."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+import can
+
+
+class CandumpWriter:
+    """Frames as a candump ``-L`` log that ``cantools decode`` and ``canplayer`` read."""
+
+    def __init__(self, path: Path, channel: str) -> None:
+        self.writer = can.CanutilsLogWriter(str(path), channel=channel)
+        self.channel = channel
+
+    def write(self, t_s: float, frames: Iterable[tuple[int, bytes | bytearray]]) -> None:
+        """Frames sent at ``t_s``; an ID above 0x7FF is written as an extended frame."""
+        for arbitration_id, buf in frames:
+            self.writer.on_message_received(can.Message(
+                timestamp=t_s, arbitration_id=arbitration_id, data=bytes(buf),
+                is_extended_id=arbitration_id > 0x7FF, channel=self.channel))
+
+    def close(self) -> None:
+        self.writer.stop()

@@ -1,0 +1,131 @@
+"""The reference vehicle simulator: true tire forces, and the CAN frames a car would send.
+
+``simulate(name, config, seed)`` runs a scenario of :mod:`tireforce.sim.scenarios` with the
+vehicle of ``config`` (the true one: validation may configure the estimator with a wrong
+one), and returns the frames of the reference car's DBC (the DBC of ``config``'s profile,
+``dbc/tireforce_inputs.dbc``) and the true forces at 100 Hz on the frames' time base.
+Deterministic for a seed: the noise is the only random part.
+
+Modules: :mod:`.tire` (Magic Formula), :mod:`.model` (the two-track model with roll and
+pitch, RK4), :mod:`.powertrain` (engine, gears, differential, the engine's torque
+estimate), :mod:`.drivers`, :mod:`.scenarios`, :mod:`.run` (the loop), :mod:`.sensors`
+(the frames).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from tireforce.can.profile import load_profile
+from tireforce.config import ConfigError, ConfigProblem
+from tireforce.estimator.outputs import VALID_ALL
+from tireforce.logs.frames import LogFrame
+from tireforce.logs.writer import CandumpWriter
+from tireforce.params import TireforceConfig
+from tireforce.replay import CSV_COLUMNS
+from tireforce.sim.model import SimVehicleParams
+from tireforce.sim.powertrain import PowertrainParams
+from tireforce.sim.run import Record, run_dynamics
+from tireforce.sim.scenarios import LIBRARY, SCENARIOS, Scenario
+from tireforce.sim.sensors import CHANNEL, CHASSIS_LATENCY_S, sensor_frames
+
+__all__ = ["LIBRARY", "SCENARIOS", "Scenario", "SimResult", "simulate", "write_log",
+           "write_truth_csv"]
+
+FloatArray = npt.NDArray[np.float64]
+
+TRUTH_RATE_HZ = 100.0
+SIM_STEP_S = 1e-3
+"""RK4 step; halving it changes the forces by far less than 0.1 % (tests/test_sim.py)."""
+
+
+@dataclass(frozen=True)
+class SimResult:
+    scenario: str
+    description: str
+    frames: list[LogFrame]
+    """Every frame of the reference car's DBC as the car sends them, in time order."""
+    truth_t_s: FloatArray
+    """Times of the truth rows [s] (100 Hz), on the frames' time base."""
+    truth: dict[str, FloatArray]
+    """True forces [N] by TRUTH_COLUMNS (the replay CSV's force column names)."""
+    record: Record
+    """The simulation at every integration step (physical time, no latency)."""
+
+
+def simulate(name: str, config: TireforceConfig, seed: int = 0,
+             step_s: float = SIM_STEP_S, noise: bool = True) -> SimResult:
+    """Simulate scenario ``name`` for ``config``'s vehicle (the true one); ``noise`` False
+    sends the exact values (quantised by the DBC only).
+
+    :raises KeyError: an unknown scenario name.
+    :raises ConfigError: ``config``'s profile does not use the reference car's DBC.
+    """
+    sc = LIBRARY[name]
+    vehicle = config.vehicle
+    if config.profile_path is None:
+        raise ConfigError([ConfigProblem(str(config.path), "profile", "missing",
+                                         "the simulator sends the frames of the profile's DBC")])
+    profile = load_profile(config.profile_path, vehicle)
+    database = profile.database
+    missing = {"IMU_DATA", "WHEEL_SPEEDS", "STEERING", "DRIVE_TORQUE", "ENGINE", "BRAKE",
+               "GNSS_SPEED"} - {m.name for m in database.messages}
+    if missing:
+        raise ConfigError([ConfigProblem(
+            str(config.profile_path), "dbc", str(profile.dbc_path),
+            "the simulator sends the reference car's messages (dbc/tireforce_inputs.dbc); "
+            f"this DBC lacks {', '.join(sorted(missing))}")])
+    rec = run_dynamics(sc, vehicle, SimVehicleParams(), PowertrainParams(), step_s)
+    re_m = (vehicle.rolling_radius_m.fl, vehicle.rolling_radius_m.fr,
+            vehicle.rolling_radius_m.rl, vehicle.rolling_radius_m.rr)
+    frames = sensor_frames(rec, database, re_m, seed, noise)
+    every = round(1.0 / (TRUTH_RATE_HZ * step_s))
+    idx = np.arange(0, len(rec.t_s), every)
+    d = rec.data
+    truth = {
+        "fx_fl": d["fx_w1"], "fx_fr": d["fx_w2"], "fy_front": d["fy_w1"] + d["fy_w2"],
+        "fy_rear": d["fy_w3"] + d["fy_w4"], "fx_rear": d["fx_w3"] + d["fx_w4"],
+        "fz_fl": d["fz1"], "fz_fr": d["fz2"], "fz_rl": d["fz3"], "fz_rr": d["fz4"],
+        "fy_fl": d["fy_w1"], "fy_fr": d["fy_w2"],
+    }
+    return SimResult(
+        scenario=name, description=sc.description, frames=frames,
+        truth_t_s=rec.t_s[idx] + CHASSIS_LATENCY_S,
+        truth={c: x[idx].copy() for c, x in truth.items()}, record=rec)
+
+
+def write_log(result: SimResult, path: Path) -> None:
+    """The frames as a candump ``-L`` log (python-can's writer)."""
+    writer = CandumpWriter(path, CHANNEL)
+    try:
+        for t_s, arbitration_id, _flags, data, _channel in result.frames:
+            writer.write(t_s, [(arbitration_id, data)])
+    finally:
+        writer.close()
+
+
+def write_truth_csv(result: SimResult, path: Path) -> None:
+    """The truth with the replay CSV's columns: forces true, ``valid`` all set,
+    ``input_health`` 0; ``mode`` and the ``std_*`` columns, which have no true value, empty."""
+    with path.open("w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(CSV_COLUMNS)
+        for k, t in enumerate(result.truth_t_s):
+            row: list[str] = []
+            for c in CSV_COLUMNS:
+                if c == "t":
+                    row.append(f"{t:.6f}")
+                elif c in result.truth:
+                    row.append(f"{result.truth[c][k]:.3f}")
+                elif c == "valid":
+                    row.append(str(VALID_ALL))
+                elif c == "input_health":
+                    row.append("0")
+                else:
+                    row.append("")
+            w.writerow(row)

@@ -1,0 +1,71 @@
+"""Tire forces: Pacejka's Magic Formula with combined slip and load-dependent stiffness and
+friction (after Pacejka, Tire and Vehicle Dynamics, 3rd ed., ch. 4, the MF 5.2 structure
+without shifts, camber and turn slip; coefficients of a passenger-car tire, 205-225 mm wide).
+
+Pure slip, at load Fz with dfz = (Fz - Fz0) / Fz0:
+
+* friction  mu(Fz) = mu_road * (1 + mu_load_sensitivity * dfz)   (less grip per N when loaded)
+* cornering stiffness  K_alpha = k_alpha * Fz0 * sin(2 atan(Fz / (k_alpha_load * Fz0)))
+* slip stiffness       K_kappa = k_kappa * Fz
+* F0 = D sin(C atan(B s - E (B s - atan(B s)))), D = mu Fz, B = K / (C D)
+
+Combined slip, the MF 5.2 cosine weighting functions:
+``Fx = Fx0 cos(atan(B_xa alpha))``, B_xa = r_bx1 cos(atan(r_bx2 kappa));
+``Fy = Fy0 cos(atan(B_yk kappa))``, B_yk = r_by1 cos(atan(r_by2 alpha)).
+
+Slip: kappa = (omega Re - v_x) / |v_x|, alpha = atan(v_y / |v_x|) in the wheel frame; the force
+opposes the lateral sliding (Fy < 0 for alpha > 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TireParams:
+    nominal_load_n: float = 4000.0
+    """Fz0."""
+    mu_load_sensitivity: float = -0.08
+    """d mu / d dfz: a loaded tire grips less per newton (what makes load transfer matter)."""
+    k_alpha: float = 18.0
+    """Cornering stiffness at Fz0 is k_alpha * Fz0 * sin(2 atan(1 / k_alpha_load)) [N/rad]:
+    65 kN/rad for the defaults, a 215/55 R17 touring tire."""
+    k_alpha_load: float = 1.6
+    """Load at which the cornering stiffness peaks, in units of Fz0."""
+    k_kappa: float = 20.0
+    """Longitudinal slip stiffness per newton of load [1/unit slip]."""
+    c_y: float = 1.3
+    e_y: float = -0.5
+    c_x: float = 1.65
+    e_x: float = 0.0
+    r_bx1: float = 12.0
+    r_bx2: float = 10.0
+    r_by1: float = 10.0
+    r_by2: float = 8.0
+    min_speed_mps: float = 1.0
+    """Slip is computed with at least this speed in the denominator (no 0/0 at standstill)."""
+
+
+def tire_forces(p: TireParams, fz_n: float, kappa: float, alpha_rad: float,
+                mu: float) -> tuple[float, float]:
+    """(Fx, Fy) [N] in the wheel frame for load ``fz_n``, slip ratio and slip angle."""
+    if fz_n <= 0.0:
+        return 0.0, 0.0  # wheel lifted
+    fz0 = p.nominal_load_n
+    dfz = (fz_n - fz0) / fz0
+    d = mu * (1.0 + p.mu_load_sensitivity * dfz) * fz_n  # D = mu(Fz) Fz
+    # lateral, pure slip
+    k_a = p.k_alpha * fz0 * math.sin(2.0 * math.atan(fz_n / (p.k_alpha_load * fz0)))
+    b_y = k_a / (p.c_y * d)
+    bs = b_y * alpha_rad
+    fy0 = -d * math.sin(p.c_y * math.atan(bs - p.e_y * (bs - math.atan(bs))))
+    # longitudinal, pure slip
+    b_x = p.k_kappa * fz_n / (p.c_x * d)
+    bs = b_x * kappa
+    fx0 = d * math.sin(p.c_x * math.atan(bs - p.e_x * (bs - math.atan(bs))))
+    # combined slip (MF 5.2 weighting functions)
+    g_xa = math.cos(math.atan(p.r_bx1 * math.cos(math.atan(p.r_bx2 * kappa)) * alpha_rad))
+    g_yk = math.cos(math.atan(p.r_by1 * math.cos(math.atan(p.r_by2 * alpha_rad)) * kappa))
+    return fx0 * g_xa, fy0 * g_yk

@@ -1,0 +1,156 @@
+"""Error metrics of force estimates against the simulator's truth. Pure numpy, no I/O.
+
+Every metric of a force column is taken over the *used* steps of that column: the estimate
+steps whose validity bit for the column's output group is set (``tireforce.demo.FORCES``
+maps columns to bits), whose estimate is finite and whose time lies within the truth's time
+span. The truth is linearly interpolated at the estimate times (``np.interp``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from tireforce.demo import FORCES
+
+FloatArray = npt.NDArray[np.float64]
+
+LAG_WINDOW_S = 0.5
+"""The lag is searched within +-LAG_WINDOW_S."""
+
+LAG_MIN_VALID_S = 1.0
+"""Below this much valid data (used steps x sample time) the lag is NaN."""
+
+FORCE_BITS: dict[str, int] = {column: bit for column, _, bit in FORCES}
+"""Force column -> the ``valid`` bit of its output group."""
+
+FORCE_SYMBOLS: dict[str, str] = {column: symbol for column, symbol, _ in FORCES}
+"""Force column -> the paper's symbol (Fx1, FyF, ...)."""
+
+
+@dataclass(frozen=True)
+class ForceMetrics:
+    """The errors of one force column over its used steps (module docstring); NaN when
+    there are none (and see :func:`compare` for each formula)."""
+
+    column: str
+    rmse_n: float
+    """sqrt(mean(e^2)), e = estimate - truth [N]."""
+    nrmse: float
+    """rmse_n / sqrt(mean(truth^2)), a fraction (x100 for %); NaN when the truth is all 0."""
+    max_error_n: float
+    """max |e| [N]."""
+    lag_s: float
+    """Delay of the estimate behind the truth [s] (positive = estimate late)."""
+    valid_share: float
+    """Share of all estimate steps whose validity bit for this column is set, in [0, 1]."""
+
+
+def compare(est_t_s: np.ndarray, estimates: dict[str, np.ndarray], valid: np.ndarray,
+            truth_t_s: np.ndarray, truth: dict[str, np.ndarray]) -> dict[str, ForceMetrics]:
+    """Metrics of every force column present in both ``estimates`` and ``truth``.
+
+    ``est_t_s`` (N), each ``estimates[c]`` (N) and ``valid`` (N, the ``valid`` bit field of
+    each step) are the estimator's steps; ``truth_t_s`` (M, increasing) and ``truth[c]`` (M)
+    the truth. Columns are returned in ``FORCES`` order. With the truth interpolated at the
+    estimate times, u_i the truth and x_i the estimate at used step i (n used steps of N):
+
+    * ``rmse_n`` = sqrt(sum (x_i - u_i)^2 / n)
+    * ``nrmse`` = rmse_n / sqrt(sum u_i^2 / n) (RMSE relative to the RMS of the truth over
+      the same steps; NaN when that is 0)
+    * ``max_error_n`` = max |x_i - u_i|
+    * ``valid_share`` = (steps with the bit set) / N
+    * ``lag_s``: see :func:`estimate_lag_s`.
+    """
+    t = np.asarray(est_t_s, dtype=np.float64)
+    tt = np.asarray(truth_t_s, dtype=np.float64)
+    bits = np.asarray(valid).astype(np.int64)
+    if bits.shape != t.shape:
+        raise ValueError(f"valid has shape {bits.shape}, est_t_s {t.shape}")
+    n_steps = t.size
+    in_span = (t >= tt[0] - 1e-9) & (t <= tt[-1] + 1e-9) if tt.size else np.zeros(n_steps, bool)
+    dt_s = float(np.median(np.diff(t))) if n_steps > 1 else math.nan
+    result: dict[str, ForceMetrics] = {}
+    for column, _, bit in FORCES:
+        if column not in estimates or column not in truth:
+            continue
+        x = np.asarray(estimates[column], dtype=np.float64)
+        if x.shape != t.shape:
+            raise ValueError(f"estimates[{column!r}] has shape {x.shape}, est_t_s {t.shape}")
+        flagged = (bits & bit) != 0
+        u = np.interp(t, tt, np.asarray(truth[column], dtype=np.float64)) if tt.size else t * 0
+        used = flagged & in_span & np.isfinite(x) & np.isfinite(u)
+        share = float(np.count_nonzero(flagged)) / n_steps if n_steps else math.nan
+        if not used.any():
+            result[column] = ForceMetrics(column, math.nan, math.nan, math.nan, math.nan, share)
+            continue
+        err = x[used] - u[used]
+        rmse = float(np.sqrt(np.mean(err * err)))
+        rms_truth = float(np.sqrt(np.mean(u[used] ** 2)))
+        nrmse = rmse / rms_truth if rms_truth > 0.0 else math.nan
+        result[column] = ForceMetrics(
+            column=column, rmse_n=rmse, nrmse=nrmse, max_error_n=float(np.max(np.abs(err))),
+            lag_s=estimate_lag_s(x, u, used, dt_s), valid_share=share)
+    return result
+
+
+def estimate_lag_s(estimate: np.ndarray, truth: np.ndarray, used: np.ndarray,
+                   dt_s: float, window_s: float = LAG_WINDOW_S,
+                   min_valid_s: float = LAG_MIN_VALID_S) -> float:
+    """The delay [s] of ``estimate`` behind ``truth`` (both sampled at the same steps, dt_s
+    apart), positive when the estimate is late: the shift k (in steps, |k| dt_s <= window_s)
+    that maximises the normalised cross-correlation
+
+        rho(k) = sum x_i u_{i-k} / sqrt(sum x_i^2 sum u_{i-k}^2)
+
+    over the pairs (i, i - k) with both steps used, where x and u are the estimate and the
+    truth with their means over the used steps removed; refined below one step by the
+    vertex of the parabola through rho(k-1), rho(k), rho(k+1) (not at the window's edge).
+    NaN when fewer than ``min_valid_s`` of used steps, when either signal has no variance
+    over them, or when no shift has enough overlapping pairs.
+    """
+    if not math.isfinite(dt_s) or dt_s <= 0.0:
+        return math.nan
+    mask = np.asarray(used, dtype=bool)
+    n_used = int(np.count_nonzero(mask))
+    if n_used * dt_s < min_valid_s - 1e-9:
+        return math.nan
+    x = np.where(mask, np.asarray(estimate, dtype=np.float64), 0.0)
+    u = np.where(mask, np.asarray(truth, dtype=np.float64), 0.0)
+    x = np.where(mask, x - x[mask].mean(), 0.0)
+    u = np.where(mask, u - u[mask].mean(), 0.0)
+    scale = max(float(np.max(np.abs(x))), float(np.max(np.abs(u))))
+    if float(np.ptp(x[mask])) <= 1e-12 * max(scale, 1.0) or \
+            float(np.ptp(u[mask])) <= 1e-12 * max(scale, 1.0):
+        return math.nan
+    k_max = round(window_s / dt_s)
+    n = x.size
+    shifts = np.arange(-k_max, k_max + 1)
+    rho = np.full(shifts.size, np.nan)
+    min_pairs = max(2, round(0.5 * min_valid_s / dt_s))
+    for j, k in enumerate(shifts):
+        if abs(k) >= n:
+            continue
+        if k >= 0:  # pair x_i with u_{i-k}
+            xs, us, ms = x[k:], u[: n - k], mask[k:] & mask[: n - k]
+        else:
+            xs, us, ms = x[: n + k], u[-k:], mask[: n + k] & mask[-k:]
+        if int(np.count_nonzero(ms)) < min_pairs:
+            continue
+        xa, ua = xs[ms], us[ms]
+        denom = math.sqrt(float(np.dot(xa, xa)) * float(np.dot(ua, ua)))
+        if denom > 0.0:
+            rho[j] = float(np.dot(xa, ua)) / denom
+    if not np.isfinite(rho).any():
+        return math.nan
+    best = int(np.nanargmax(rho))
+    shift = float(shifts[best])
+    if 0 < best < shifts.size - 1 and np.isfinite(rho[best - 1]) and np.isfinite(rho[best + 1]):
+        left, mid, right = float(rho[best - 1]), float(rho[best]), float(rho[best + 1])
+        curvature = left - 2.0 * mid + right
+        if curvature < 0.0:
+            shift += 0.5 * (left - right) / curvature
+    return shift * dt_s

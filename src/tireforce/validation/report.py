@@ -1,0 +1,243 @@
+"""The validation report: in one directory, ``report.md``, ``metrics.json`` and a PNG per
+scenario and case (:func:`plot_name`: ``<scenario>.png`` for the nominal case,
+``<scenario>.<case>.png`` for the others).
+
+``metrics.json`` (schema version 1; every number SI, NaN written as null)::
+
+    {
+      "schema_version": 1,
+      "config": "<the top-level configuration file>",
+      "seed": <the simulator's seed>,
+      "cases": {"<case>": {"description": "...",
+                           "changes": {"<vehicle field>": [<true value>, <estimator's>]}}},
+      "scenarios": {
+        "<scenario>": {
+          "description": "...",
+          "cases": {
+            "<case>": {
+              "<force column>": {"rmse_n": .., "nrmse": .., "max_error_n": ..,
+                                 "lag_s": .., "valid_share": ..}
+            }
+          }
+        }
+      }
+    }
+
+Force columns are the replay CSV's (``fx_fl`` .. ``fy_fr``); ``nrmse`` and ``valid_share``
+are fractions (the report shows them in %); the metrics are defined in
+:mod:`tireforce.validation.metrics`. The case ``nominal`` is the configuration's own vehicle;
+``rolling_radius_m`` changes are [fl, fr, rl, rr] lists.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from tireforce.params import DriveLayout, WheelValues
+from tireforce.validation.metrics import FORCE_SYMBOLS, ForceMetrics
+from tireforce.validation.perturb import NOMINAL
+from tireforce.validation.plots import plot_forces
+from tireforce.validation.results import CaseRun, ValidationResult
+
+SCHEMA_VERSION = 1
+
+SENSITIVITY_FORCES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("FyF", ("fy_front",)),
+    ("FyR", ("fy_rear",)),
+    ("Fx1", ("fx_fl",)),
+    ("Fx2", ("fx_fr",)),
+    ("Fz", ("fz_fl", "fz_fr", "fz_rl", "fz_rr")),
+)
+"""The sensitivity table's columns: (heading, force columns); a column of several forces
+shows the mean of their NRMSEs."""
+
+
+def plot_name(scenario: str, case: str) -> str:
+    """``<scenario>.png`` for the nominal case, ``<scenario>.<case>.png`` for the others."""
+    return f"{scenario}.png" if case == NOMINAL else f"{scenario}.{case}.png"
+
+
+def _json_number(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _json_value(value: object) -> Any:
+    if isinstance(value, WheelValues):
+        return [value.fl, value.fr, value.rl, value.rr]
+    if isinstance(value, float):
+        return _json_number(value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):  # e.g. DriveLayout
+        return {f.name: _json_value(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, tuple):
+        return [_json_value(x) for x in value]
+    return value
+
+
+def metrics_document(result: ValidationResult) -> dict[str, Any]:
+    """The content of ``metrics.json`` (the module docstring's schema)."""
+    cases: dict[str, Any] = {}
+    for scenario in result.scenarios.values():
+        for name, run in scenario.cases.items():
+            cases.setdefault(name, {
+                "description": run.case.description,
+                "changes": {k: [_json_value(a), _json_value(b)]
+                            for k, (a, b) in run.changes.items()}})
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "config": str(result.config_path),
+        "seed": result.seed,
+        "cases": cases,
+        "scenarios": {
+            name: {
+                "description": scenario.description,
+                "cases": {
+                    case: {column: {k: _json_number(v)
+                                    for k, v in dataclasses.asdict(m).items() if k != "column"}
+                           for column, m in run.metrics.items()}
+                    for case, run in scenario.cases.items()},
+            }
+            for name, scenario in result.scenarios.items()
+        },
+    }
+
+
+def group_nrmse(metrics: dict[str, ForceMetrics], columns: Sequence[str]) -> float:
+    """The mean NRMSE of ``columns`` (NaN when any is NaN or missing)."""
+    values = [metrics[c].nrmse if c in metrics else math.nan for c in columns]
+    return sum(values) / len(values) if values else math.nan
+
+
+def _fmt(value: float, scale: float = 1.0, digits: int = 1) -> str:
+    return f"{value * scale:.{digits}f}" if math.isfinite(value) else "-"
+
+
+def _fmt_delta(value: float, nominal: float) -> str:
+    if not (math.isfinite(value) and math.isfinite(nominal)):
+        return "-"
+    return f"{value * 100:.2f} ({(value - nominal) * 100:+.2f})"
+
+
+def force_table(run: CaseRun) -> list[str]:
+    """The markdown table of one case's metrics, a row per force."""
+    lines = ["| force | RMSE [N] | NRMSE [%] | max error [N] | lag [ms] | valid share [%] |",
+             "|---|--:|--:|--:|--:|--:|"]
+    for column, m in run.metrics.items():
+        lines.append(f"| {FORCE_SYMBOLS[column]} | {_fmt(m.rmse_n)} | {_fmt(m.nrmse, 100, 2)} "
+                     f"| {_fmt(m.max_error_n)} | {_fmt(m.lag_s, 1000, 0)} "
+                     f"| {_fmt(m.valid_share, 100)} |")
+    return lines
+
+
+def sensitivity_rows(cases: dict[str, CaseRun]) -> list[tuple[str, list[str]]]:
+    """(case, cells) of the sensitivity table: NRMSE [%] of each SENSITIVITY_FORCES column
+    with, for the perturbed cases, the difference to the nominal case in percentage
+    points."""
+    nominal = cases[NOMINAL].metrics
+    rows: list[tuple[str, list[str]]] = []
+    for name, run in cases.items():
+        cells = []
+        for _, columns in SENSITIVITY_FORCES:
+            value = group_nrmse(run.metrics, columns)
+            if name == NOMINAL:
+                cells.append(_fmt(value, 100, 2))
+            else:
+                cells.append(_fmt_delta(value, group_nrmse(nominal, columns)))
+        rows.append((name, cells))
+    return rows
+
+
+def _change_text(changes: dict[str, tuple[object, object]]) -> str:
+    def show(value: object) -> str:
+        if isinstance(value, WheelValues):
+            same = value.fl == value.fr == value.rl == value.rr
+            return f"{value.fl:.6g}" if same else (
+                f"{value.fl:.6g}/{value.fr:.6g}/{value.rl:.6g}/{value.rr:.6g}")
+        if isinstance(value, DriveLayout):
+            return f"torque source {value.torque_source}, delay {value.torque_delay_s:g} s"
+        return f"{value:.6g}" if isinstance(value, float) else str(value)
+    return "; ".join(f"`{k}` {show(a)} -> {show(b)}" for k, (a, b) in changes.items())
+
+
+def report_markdown(result: ValidationResult) -> str:
+    """The text of ``report.md``."""
+    out = ["# tireforce validation", "",
+           f"Configuration `{result.config_path}`, simulator seed {result.seed}. Each scenario "
+           "is simulated once with the configuration's (true) vehicle and replayed through the "
+           "pipeline with the estimator's vehicle of each case. Metrics over the steps where "
+           "the output is flagged valid, truth interpolated at the step times: RMSE; NRMSE = "
+           "RMSE / RMS of the truth over the same steps; max |error|; lag = the shift "
+           "(+-0.5 s, positive = estimate late) of highest normalised cross-correlation of "
+           "the mean-removed estimate and truth (- when under 1 s of valid data or a constant "
+           "truth); valid share = steps flagged valid / all steps.", ""]
+    first = next(iter(result.scenarios.values()), None)
+    if first is not None:
+        out += ["## Cases", "", "| case | what the estimator believes | vehicle fields |",
+                "|---|---|---|"]
+        for name, run in first.cases.items():
+            out.append(f"| {name} | {run.case.description} | "
+                       f"{_change_text(run.changes) or '(as configured)'} |")
+        out.append("")
+    for name, scenario in result.scenarios.items():
+        out += [f"## {name}", "", scenario.description, ""]
+        out += [f"![{name}, nominal]({plot_name(name, NOMINAL)})", ""]
+        if len(scenario.cases) > 1:
+            out += ["### Sensitivity", "",
+                    "NRMSE [%] of each case (in brackets: its difference to the nominal "
+                    "case in percentage points; Fz: the mean of Fz1..Fz4).", "",
+                    "| case | " + " | ".join(h for h, _ in SENSITIVITY_FORCES) + " | plot |",
+                    "|---|" + "--:|" * len(SENSITIVITY_FORCES) + "---|"]
+            for case, cells in sensitivity_rows(scenario.cases):
+                out.append(f"| {case} | " + " | ".join(cells)
+                           + f" | [png]({plot_name(name, case)}) |")
+            out.append("")
+        for case, run in scenario.cases.items():
+            out += [f"### {name}: {case}", ""]
+            if case != NOMINAL:
+                out += [f"{run.case.description}. [Plot]({plot_name(name, case)}).", ""]
+            out += [*force_table(run), ""]
+    return "\n".join(out)
+
+
+def summary_lines(result: ValidationResult) -> list[str]:
+    """A short plain-text summary: per scenario, the NRMSE [%] of the sensitivity columns
+    of every case ("-": undefined, e.g. a truth that is 0 throughout)."""
+    lines: list[str] = []
+    headings = [h for h, _ in SENSITIVITY_FORCES]
+    for name, scenario in result.scenarios.items():
+        lines.append(f"{name}: {scenario.description}")
+        width = max(len("case"), *(len(c) for c in scenario.cases))
+        lines.append(f"  {'case':<{width}}" + "".join(f"{h + ' NRMSE':>16}" for h in headings))
+        for case, run in scenario.cases.items():
+            values = [group_nrmse(run.metrics, cols) for _, cols in SENSITIVITY_FORCES]
+            cells = [f"{v * 100:.2f} %" if math.isfinite(v) else "-" for v in values]
+            lines.append(f"  {case:<{width}}" + "".join(f"{c:>16}" for c in cells))
+    return lines
+
+
+def write_plots(result: ValidationResult) -> list[Path]:
+    """A PNG of estimates and truth per (scenario, case) into ``result.out_dir``."""
+    written = []
+    for name, scenario in result.scenarios.items():
+        for case, run in scenario.cases.items():
+            written.append(plot_forces(
+                result.out_dir / plot_name(name, case), run.t_s, run.estimates, run.valid,
+                scenario.truth_t_s, scenario.truth,
+                f"{name}: {scenario.description} - case {case}"))
+    return written
+
+
+def write_report(result: ValidationResult) -> list[Path]:
+    """Write the PNGs, ``report.md`` and ``metrics.json`` into ``result.out_dir`` (which
+    must exist); returns the paths written, in that order."""
+    written = write_plots(result)
+    report = result.out_dir / "report.md"
+    report.write_text(report_markdown(result), encoding="utf-8")
+    metrics = result.out_dir / "metrics.json"
+    metrics.write_text(json.dumps(metrics_document(result), indent=2, allow_nan=False) + "\n",
+                       encoding="utf-8")
+    return [*written, report, metrics]

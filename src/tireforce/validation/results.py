@@ -1,0 +1,55 @@
+"""What a validation run holds: per scenario the truth, per case the estimator's steps and
+their metrics (:mod:`tireforce.validation.run` makes them, :mod:`.report` writes them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from tireforce.validation.metrics import ForceMetrics
+from tireforce.validation.perturb import Case
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class CaseRun:
+    """The estimator's steps over one scenario with one case's configuration."""
+
+    case: Case
+    changes: dict[str, tuple[object, object]]
+    """Vehicle field -> (true, estimator's) of every field the case changed."""
+    t_s: FloatArray
+    estimates: dict[str, FloatArray]
+    """Force column -> estimate [N] per step."""
+    valid: IntArray
+    """The ``valid`` bit field per step."""
+    mode: IntArray
+    """The estimator mode per step (0 straight, 1 combined, 2 to combined, 3 to straight)."""
+    metrics: dict[str, ForceMetrics]
+
+
+@dataclass(frozen=True)
+class ScenarioRun:
+    scenario: str
+    description: str
+    truth_t_s: FloatArray
+    truth: dict[str, FloatArray]
+    cases: dict[str, CaseRun]
+    """By case name, the nominal case first."""
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    config_path: Path
+    seed: int
+    out_dir: Path
+    scenarios: dict[str, ScenarioRun]
+    case_names: tuple[str, ...]
+    """Every case run, the nominal one first."""
+    files: tuple[Path, ...] = field(default=())
+    """Every file written, in order: the PNGs, report.md, metrics.json."""

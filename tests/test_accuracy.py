@@ -1,0 +1,119 @@
+"""Accuracy pinned against the simulator's truth: the estimator with correct parameters and
+the documented sensor noise, and the directions of the paper's sensitivity findings.
+
+The thresholds are what the default tuning achieves (seed 0, as `tireforce validate`) with
+a small margin, so that a change that makes the estimates worse fails here; README
+"Validation" has the table and the issue's targets beside it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from conftest import CONFIG, REPO
+from tireforce.config import load_config
+from tireforce.replay import load_estimates_db
+from tireforce.sim import simulate
+from tireforce.validation.metrics import ForceMetrics
+from tireforce.validation.perturb import (
+    NOMINAL_CASE,
+    SENSITIVITY_CASES,
+    case_config,
+    config_case,
+)
+from tireforce.validation.run import run_case
+
+SCENARIOS = ("steady_circle", "lane_change", "damped_sine", "straight_acceleration")
+CASES = ("rear_mass_-200kg", "cog_height_x2", "yaw_inertia_+20pct", "mass_+15pct",
+         "mass_-15pct", "rolling_radius_+2pct")
+
+Metrics = dict[str, ForceMetrics]
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[tuple[str, str], Metrics]:
+    config = load_config(CONFIG)
+    db = load_estimates_db(config)
+    engine = config_case(load_config(REPO / "config" / "tireforce_engine.yaml"))
+    out: dict[tuple[str, str], Metrics] = {}
+    for scenario in SCENARIOS:
+        sim = simulate(scenario, config, seed=0)
+        for case in (NOMINAL_CASE, engine, *(SENSITIVITY_CASES[c] for c in CASES)):
+            if case is engine and scenario != "straight_acceleration":
+                continue
+            run = run_case(case_config(config, case), sim, case, db, config)
+            out[scenario, case.name] = run.metrics
+    return out
+
+
+def nrmse(runs: dict[tuple[str, str], Metrics], scenario: str, case: str, column: str) -> float:
+    value = runs[scenario, case][column].nrmse
+    assert math.isfinite(value), (scenario, case, column)
+    return value
+
+
+# Achieved (seed 0): steady 2.4 / 3.5 %, lane change 5.6 / 6.3 %, damped sine 9.6 / 9.3 %.
+# The issue asked for <= 5 % on the lane change: not met (README "Validation" says why).
+AXLE_LIMITS = {"steady_circle": 0.03, "lane_change": 0.065, "damped_sine": 0.10}
+
+
+@pytest.mark.parametrize("scenario", list(AXLE_LIMITS))
+def test_axle_lateral_forces_with_correct_parameters(runs, scenario: str) -> None:  # type: ignore[no-untyped-def]
+    assert nrmse(runs, scenario, "nominal", "fy_front") <= AXLE_LIMITS[scenario]
+    assert nrmse(runs, scenario, "nominal", "fy_rear") <= AXLE_LIMITS[scenario] + 0.01
+    for column in ("fy_front", "fy_rear"):
+        assert runs[scenario, "nominal"][column].valid_share > 0.9
+
+
+def test_front_longitudinal_forces_with_measured_torque(runs) -> None:  # type: ignore[no-untyped-def]
+    # achieved: straight acceleration 2.8 %, steady circle 2.4 / 1.8 %
+    for column in ("fx_fl", "fx_fr"):
+        assert nrmse(runs, "straight_acceleration", "nominal", column) <= 0.03
+        assert nrmse(runs, "steady_circle", "nominal", column) <= 0.03
+        assert runs["straight_acceleration", "nominal"][column].lag_s < 0.03
+
+
+def test_engine_torque_estimate_costs_fx_accuracy_in_transients(runs) -> None:  # type: ignore[no-untyped-def]
+    """Fig. 5: the engine's torque estimate overshoots in the tip-in; Fx from it is worse
+    than from the torque hubs, but still follows (achieved 10 %)."""
+    hubs = nrmse(runs, "straight_acceleration", "nominal", "fx_fl")
+    engine = nrmse(runs, "straight_acceleration", "tireforce_engine", "fx_fl")
+    assert 2.0 * hubs < engine <= 0.12
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_vertical_forces(runs, scenario: str) -> None:  # type: ignore[no-untyped-def]
+    # achieved 0.5-1.4 % (the issue: <= 10 %)
+    for column in ("fz_fl", "fz_fr", "fz_rl", "fz_rr"):
+        assert nrmse(runs, scenario, "nominal", column) <= 0.02
+
+
+@pytest.mark.parametrize("scenario", list(AXLE_LIMITS))
+def test_wrong_mass_or_yaw_inertia_gives_a_large_rear_force_error(runs, scenario: str) -> None:  # type: ignore[no-untyped-def]
+    """The paper's Fig. 6: 200 kg less on the rear axle (m, lf, Iz wrong) -> a large FyR
+    error; so do +-15 % mass, and +20 % yaw inertia (in proportion to the yaw dynamics)."""
+    nominal = nrmse(runs, scenario, "nominal", "fy_rear")
+    assert nrmse(runs, scenario, "rear_mass_-200kg", "fy_rear") > 3.0 * nominal
+    for case in ("mass_+15pct", "mass_-15pct"):
+        both = nrmse(runs, scenario, case, "fy_front") + nrmse(runs, scenario, case, "fy_rear")
+        assert both > 1.5 * (nominal + nrmse(runs, scenario, "nominal", "fy_front"))
+    assert nrmse(runs, scenario, "yaw_inertia_+20pct", "fy_rear") > 1.15 * nominal
+
+
+@pytest.mark.parametrize("scenario", list(AXLE_LIMITS))
+def test_cog_height_x2_barely_changes_the_axle_lateral_forces(runs, scenario: str) -> None:  # type: ignore[no-untyped-def]
+    """The paper's Fig. 7: the axle lateral forces are robust to a doubled CoG height, the
+    vertical forces are not (Fig. 8)."""
+    for column in ("fy_front", "fy_rear"):
+        nominal = nrmse(runs, scenario, "nominal", column)
+        assert nrmse(runs, scenario, "cog_height_x2", column) == pytest.approx(nominal, rel=0.02)
+    if scenario == "steady_circle":
+        assert nrmse(runs, scenario, "cog_height_x2", "fz_fl") > 3.0 * nrmse(
+            runs, scenario, "nominal", "fz_fl")
+
+
+def test_wrong_rolling_radius_shows_in_fx(runs) -> None:  # type: ignore[no-untyped-def]
+    nominal = nrmse(runs, "straight_acceleration", "nominal", "fx_fl")
+    assert nrmse(runs, "straight_acceleration", "rolling_radius_+2pct", "fx_fl") > nominal
