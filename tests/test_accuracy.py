@@ -54,7 +54,7 @@ def nrmse(runs: dict[tuple[str, str], Metrics], scenario: str, case: str, column
     return value
 
 
-# Achieved (seed 0): steady 2.4 / 3.5 %, lane change 5.6 / 6.3 %, damped sine 9.6 / 9.3 %.
+# Achieved (seed 0): steady 2.4 / 3.5 %, lane change 5.7 / 6.3 %, damped sine 9.5 / 9.5 %.
 # The issue asked for <= 5 % on the lane change: not met (README "Validation" says why).
 AXLE_LIMITS = {"steady_circle": 0.03, "lane_change": 0.065, "damped_sine": 0.10}
 

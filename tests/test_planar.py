@@ -85,9 +85,10 @@ def test_mode_sequence_with_hold_and_overlap_times() -> None:
     first = {m: modes.index(m) * dt for m in (MODE_TO_COMBINED, MODE_COMBINED,
                                               MODE_TO_STRAIGHT)}
     # Steering passes the threshold shortly after 2 s; +0.05 s hold; then the restarted
-    # combined RLS warms up for 0.2 s.
+    # combined RLS warms up for warmup_s.
     assert 2.0 < first[MODE_TO_COMBINED] < 2.3
-    assert abs(first[MODE_COMBINED] - first[MODE_TO_COMBINED] - 0.2) < 0.015
+    warmup_s = tuning().warmup_s
+    assert abs(first[MODE_COMBINED] - first[MODE_TO_COMBINED] - warmup_s) < 0.015
     # Back to straight 2 s after the excitation ends (a little before 6 s), over 0.3 s.
     assert 7.5 < first[MODE_TO_STRAIGHT] < 8.1
     straight_again = modes.index(MODE_STRAIGHT, modes.index(MODE_TO_STRAIGHT))

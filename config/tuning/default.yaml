@@ -2,12 +2,16 @@
 # (`tireforce validate`, README "Validation"). An RLS with forgetting factor lambda on these
 # nearly constant regressors is an exponential smoother of the forces: it lags by
 # lambda / (1 - lambda) samples and passes sqrt((1 - lambda) / (1 + lambda)) of the rows'
-# noise. Each value below is the one that gave the lowest NRMSE over the scenarios.
+# noise. Each value below is the one that gave the lowest NRMSE over the scenarios (the
+# figures: seed 1, a 0.2 s warm-up; README "Validation" has the final ones).
 # Row weights are 1 / sigma^2 of each measurement row's noise, so the
 # covariance P is in N^2 and the published standard deviations are in N.
 sample_rate_hz: 100.0
 # An RLS estimate is flagged valid after this long of updates since its start (or a reset).
-warmup_s: 0.2
+# 0.1 s = 10 samples: the restarted combined RLS (lambda 0.5) keeps 0.1 % of its prior by
+# then. The same accuracy as 0.2 s on the scenarios, with 98 % instead of 96 % of the lane
+# change's steps valid (the turn-in is no longer hidden); 0.05 s: 99 %, FyF 5.7 % vs 5.6 %.
+warmup_s: 0.1
 
 # Eq. 4, one per front wheel: y = T - Iw dw/dt - Fz e [Nm], phi = Re.
 wheel_force_rls:

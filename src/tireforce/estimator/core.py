@@ -248,16 +248,13 @@ class Estimator:
         # 4. Front longitudinal forces (eq. 4).
         not_braking = not health & (HEALTH_BRAKE | HEALTH_BRAKING)
         wheels = self.wheels
-        wheels.wheel_torques(inp.torque_fl_nm, inp.torque_fr_nm, inp.engine_torque_nm, inp.gear,
-                             torque_ok)
         # The torque this step uses is the one pushed torque_delay_s ago: its health is what
         # counts (a dropout shows torque_delay_s late, and so does the recovery).
-        if not wheels.delay.out_valid:
-            health |= HEALTH_TORQUE
-            torque_ok = False
-        elif not torque_ok:
-            health &= ~HEALTH_TORQUE
-            torque_ok = True
+        delayed_ok = wheels.wheel_torques(inp.torque_fl_nm, inp.torque_fr_nm,
+                                          inp.engine_torque_nm, inp.gear, torque_ok)
+        if delayed_ok != torque_ok:
+            health ^= HEALTH_TORQUE
+            torque_ok = delayed_ok
         fx_ok = False
         if fz_ok and not_braking and _isfinite(dw_fl + dw_fr):
             fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2)

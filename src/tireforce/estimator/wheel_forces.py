@@ -18,7 +18,6 @@ from tireforce.estimator.rls import ScalarRls
 from tireforce.params import RlsTuning, VehicleParams
 
 _NAN = math.nan
-_isfinite = math.isfinite
 
 
 class TorqueDelay:
@@ -46,12 +45,6 @@ class TorqueDelay:
         self.index = i
         self.left[i] = left_nm
         self.right[i] = right_nm
-
-    @property
-    def out_valid(self) -> bool:
-        """The delayed sample is valid (finite)."""
-        j = self.index - self.steps
-        return _isfinite(self.left[j] + self.right[j])
 
     @property
     def out_left(self) -> float:
@@ -103,8 +96,9 @@ class FrontWheelForces:
         self.updated = False
 
     def wheel_torques(self, torque_fl_nm: float, torque_fr_nm: float, engine_torque_nm: float,
-                      gear: int, valid: bool) -> None:
-        """Push this step's wheel torques (from the configured source) into the delay."""
+                      gear: int, valid: bool) -> bool:
+        """Push this step's wheel torques (from the configured source) into the delay;
+        returns whether the delayed torque this step uses is valid."""
         if not valid:
             self.delay.push(_NAN, _NAN)
         elif self.engine:
@@ -117,6 +111,9 @@ class FrontWheelForces:
                 self.delay.push(_NAN, _NAN)
         else:
             self.delay.push(torque_fl_nm, torque_fr_nm)
+        delay = self.delay
+        j = delay.index - delay.steps
+        return delay.left[j] + delay.right[j] == delay.left[j] + delay.right[j]  # not NaN
 
     def update(self, w_fl_radps: float, w_fr_radps: float, dw_fl_radps2: float,
                dw_fr_radps2: float, fz1_n: float, fz2_n: float) -> bool:
