@@ -14,7 +14,8 @@ from tireforce.estimator.outputs import (
     MODE_TO_STRAIGHT,
 )
 from tireforce.estimator.planar import PlanarForces
-from tireforce.synthetic import Manoeuvre, _ramp, synthesize
+from tireforce.sim.scenarios import smooth
+from tireforce.synthetic import Manoeuvre, synthesize
 
 
 def test_rows_hand_worked_without_steering() -> None:
@@ -58,7 +59,7 @@ def corner_then_straight(split_left: float) -> Manoeuvre:
     """Accelerating at 2 m/s^2 from 15 m/s: straight, a left corner of R = 80 m from 2 to
     6 s, straight again to 14 s."""
     def curvature(t: float) -> float:
-        return (_ramp(t, 2.0, 3.0) - _ramp(t, 5.0, 6.0)) / 80.0
+        return (smooth(t, 2.0, 3.0) - smooth(t, 5.0, 6.0)) / 80.0
     return Manoeuvre(name="corner", description="corner", duration_s=14.0,
                      speed_mps=lambda t: 15.0 + 2.0 * t, accel_mps2=lambda t: 2.0,
                      curvature_pm=curvature, split_left=split_left)

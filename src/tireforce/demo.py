@@ -10,30 +10,10 @@ from dataclasses import dataclass
 
 from tireforce.config import TireforceConfig
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
-from tireforce.estimator.outputs import (
-    MODE_NAMES,
-    VALID_FX_FRONT,
-    VALID_FX_REAR,
-    VALID_FY_AXLE,
-    VALID_FY_WHEEL,
-    VALID_FZ,
-)
+from tireforce.estimator.outputs import FORCES, MODE_NAMES
 from tireforce.synthetic import Manoeuvre, synthesize
 
-FORCES: tuple[tuple[str, str, int], ...] = (
-    ("fx_fl", "Fx1", VALID_FX_FRONT),
-    ("fx_fr", "Fx2", VALID_FX_FRONT),
-    ("fy_front", "FyF", VALID_FY_AXLE),
-    ("fy_rear", "FyR", VALID_FY_AXLE),
-    ("fx_rear", "FxR", VALID_FX_REAR),
-    ("fz_fl", "Fz1", VALID_FZ),
-    ("fz_fr", "Fz2", VALID_FZ),
-    ("fz_rl", "Fz3", VALID_FZ),
-    ("fz_rr", "Fz4", VALID_FZ),
-    ("fy_fl", "Fy1", VALID_FY_WHEEL),
-    ("fy_fr", "Fy2", VALID_FY_WHEEL),
-)
-"""(column, paper's symbol, validity bit) of every force output."""
+__all__ = ["FORCES", "DemoRow", "ForceError", "output_value", "run_demo"]
 
 
 def output_value(out: EstimatorOutputs, column: str) -> float:

@@ -27,6 +27,7 @@ import numpy.typing as npt
 from tireforce.estimator.inputs import EstimatorInputs
 from tireforce.estimator.vertical import VerticalLoads
 from tireforce.params import VehicleParams
+from tireforce.sim.scenarios import smooth
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -84,15 +85,6 @@ class SyntheticRun:
         inp.wheel_speed_valid = inp.torque_valid = inp.brake_valid = True
 
 
-def _ramp(t: float, t0: float, t1: float) -> float:
-    """Smooth 0 -> 1 between t0 and t1 (half cosine), 0 before, 1 after."""
-    if t <= t0:
-        return 0.0
-    if t >= t1:
-        return 1.0
-    return 0.5 - 0.5 * math.cos(math.pi * (t - t0) / (t1 - t0))
-
-
 def straight_acceleration(v0_mps: float = 15.0, accel_mps2: float = 1.5,
                           duration_s: float = 8.0) -> Manoeuvre:
     """Straight line, constant acceleration from v0 (paper Fig. 5 without the engine)."""
@@ -127,7 +119,7 @@ def demo_drive() -> Manoeuvre:
     v0, a = 15.0, 1.5  # the acceleration fades out smoothly between 3 and 4 s
 
     def accel(t: float) -> float:
-        return a * (1.0 - _ramp(t, 3.0, 4.0))
+        return a * (1.0 - smooth(t, 3.0, 4.0))
 
     def speed(t: float) -> float:
         if t <= 3.0:
@@ -136,7 +128,7 @@ def demo_drive() -> Manoeuvre:
         return v0 + 3.0 * a + a * (0.5 * x + 0.5 / math.pi * math.sin(math.pi * x))
 
     def curvature(t: float) -> float:
-        return (_ramp(t, 5.0, 7.0) - _ramp(t, 12.0, 14.0)) / 100.0
+        return (smooth(t, 5.0, 7.0) - smooth(t, 12.0, 14.0)) / 100.0
 
     return Manoeuvre(
         name="demo",

@@ -39,6 +39,22 @@ and FxR are then assumed, not estimated, and flagged invalid."""
 FLAG_FY_WHEEL_APPROXIMATE = 1 << 7
 """Always set with VALID_FY_WHEEL: eq. 8 overestimates the left/right difference."""
 VALID_ALL = VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FZ | VALID_FY_WHEEL
+FORCES: tuple[tuple[str, str, int], ...] = (
+    ("fx_fl", "Fx1", VALID_FX_FRONT),
+    ("fx_fr", "Fx2", VALID_FX_FRONT),
+    ("fy_front", "FyF", VALID_FY_AXLE),
+    ("fy_rear", "FyR", VALID_FY_AXLE),
+    ("fx_rear", "FxR", VALID_FX_REAR),
+    ("fz_fl", "Fz1", VALID_FZ),
+    ("fz_fr", "Fz2", VALID_FZ),
+    ("fz_rl", "Fz3", VALID_FZ),
+    ("fz_rr", "Fz4", VALID_FZ),
+    ("fy_fl", "Fy1", VALID_FY_WHEEL),
+    ("fy_fr", "Fy2", VALID_FY_WHEEL),
+)
+"""(column, paper's symbol, validity bit) of every force output."""
+
+
 
 # Input health bits (``input_health``): set = bad at this step.
 HEALTH_YAW_RATE = 1 << 0

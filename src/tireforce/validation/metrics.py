@@ -1,9 +1,10 @@
 """Error metrics of force estimates against the simulator's truth. Pure numpy, no I/O.
 
 Every metric of a force column is taken over the *used* steps of that column: the estimate
-steps whose validity bit for the column's output group is set (``tireforce.demo.FORCES``
-maps columns to bits), whose estimate is finite and whose time lies within the truth's time
-span. The truth is linearly interpolated at the estimate times (``np.interp``).
+steps whose validity bit for the column's output group is set
+(``tireforce.estimator.outputs.FORCES`` maps columns to bits), whose estimate is finite
+and whose time lies within the truth's time span. The truth is linearly interpolated at
+the estimate times (``np.interp``).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from tireforce.demo import FORCES
+from tireforce.estimator.outputs import FORCES
 
 FloatArray = npt.NDArray[np.float64]
 
