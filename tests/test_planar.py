@@ -12,6 +12,7 @@ from tireforce.estimator.outputs import (
     MODE_STRAIGHT,
     MODE_TO_COMBINED,
     MODE_TO_STRAIGHT,
+    VALID_FY_AXLE,
 )
 from tireforce.estimator.planar import PlanarForces
 from tireforce.sim.scenarios import smooth
@@ -194,3 +195,25 @@ def test_braking_through_a_turn_in_does_not_skip_the_warm_up() -> None:
     warm = tu.warmup_s
     # 0.05 s hold + warm-up from the first updated step after the brake is released
     assert first_valid_after >= brake_until + warm - 0.011
+
+
+def test_straight_driving_zero_is_not_valid_once_steering_starts() -> None:
+    """While the switch to combined waits out combined_hold_s, the car already turns:
+    FyF = FyR = 0 must not go out flagged valid (it did before, 7 sigma off in a lane
+    change); before the steering reaches its threshold it may."""
+    v = hand_vehicle()
+    tu = tuning(modes__combined_hold_s=0.1)
+    syn = synthesize(v, tu.sample_rate_hz, corner_then_straight(0.5))
+    est, inp, out = Estimator(v, tu), EstimatorInputs(), EstimatorOutputs()
+    threshold = tu.modes.steer_threshold_rad
+    held = 0
+    for k, t in enumerate(syn.t_s):
+        syn.fill(k, inp)
+        est.step(float(t), inp, out)
+        steering = abs(inp.steering_wheel_angle_rad) > threshold
+        if out.mode == MODE_STRAIGHT and steering:
+            held += 1
+            assert not out.valid & VALID_FY_AXLE, t
+        if 1.0 < t < 2.0:  # straight, before the corner: the zero is valid
+            assert out.valid & VALID_FY_AXLE
+    assert held >= 5  # the 0.1 s hold was seen

@@ -72,6 +72,7 @@ class PlanarForces:
         "std_fyf",
         "std_fyr",
         "steer_threshold_rad",
+        "steering_excited",
         "straight",
         "straight_hold_s",
         "straight_run",
@@ -118,6 +119,7 @@ class PlanarForces:
         self.target_combined = False
         self.weight = 0.0  # w: weight of the combined estimator in the output
         self.excited_since_s = math.nan
+        self.steering_excited = False
         self.quiet_since_s = math.nan
         self.straight_run = 0  # consecutive updated steps, up to warmup_steps
         self.combined_run = 0
@@ -140,6 +142,7 @@ class PlanarForces:
         self.straight_run = 0
         self.combined_run = 0
         self.excited_since_s = math.nan
+        self.steering_excited = False
         self.quiet_since_s = math.nan
 
     def update(self, t_s: float, ax_mps2: float, ay_mps2: float, yaw_accel_radps2: float,
@@ -181,7 +184,9 @@ class PlanarForces:
 
     def _decide(self, t_s: float, steer_rad: float, ay_mps2: float) -> None:
         """Hold timers, the target estimator and the blend weight (once per updated step)."""
-        excited = abs(steer_rad) > self.steer_threshold_rad or abs(ay_mps2) > self.ay_threshold_mps2
+        steering = abs(steer_rad) > self.steer_threshold_rad
+        self.steering_excited = steering
+        excited = steering or abs(ay_mps2) > self.ay_threshold_mps2
         if excited:
             self.quiet_since_s = math.nan
             if self.excited_since_s != self.excited_since_s:  # NaN: excitation starts now
@@ -240,9 +245,16 @@ class PlanarForces:
 
     @property
     def valid(self) -> bool:
-        """Every estimator with weight in the output has run warmup_s of consecutive steps."""
+        """Every estimator with weight in the output has run warmup_s of consecutive steps,
+        and straight driving's FyF = FyR = 0 is not published as valid while the steering
+        wheel is beyond its threshold (during combined_hold_s the car is already turning).
+        Lateral acceleration alone does not invalidate it: a real accelerometer's noise
+        crosses ay_threshold for single steps on a straight road, and the zero forces stay
+        within the straight mode's published std there."""
         warm = self.warmup_steps
         a = self.weight
+        if a == 0.0 and self.steering_excited:  # steering, not switched yet
+            return False
         if a < 1.0 and self.straight_run < warm:
             return False
         return not (a > 0.0 and self.combined_run < warm)
