@@ -125,7 +125,7 @@ def test_the_lag_is_searched_within_half_a_second() -> None:
     truth = np.sin(2 * np.pi * 0.2 * t)
     est = np.sin(2 * np.pi * 0.2 * (t - 0.8))
     lag = _one("fz_fl", est, truth, VALID_FZ, t).lag_s
-    assert lag == pytest.approx(0.5)  # the edge of the window: no refinement beyond it
+    assert math.isnan(lag)  # the best shift at the window's edge: no lag within it
     assert math.isnan(estimate_lag_s(truth, truth, np.ones(t.size, bool), 0.0))
 
 
@@ -501,3 +501,14 @@ def test_an_unknown_scenario_fails_before_anything_runs(config: TireforceConfig,
     with pytest.raises(ValidationError, match="unknown scenario 'nowhere'"):
         validate(config, ["nowhere"], [], tmp_path / "x")
     assert not (tmp_path / "x").exists()
+
+
+def test_lag_at_the_window_edge_is_nan() -> None:
+    """A delay beyond the window puts the best match at its edge: no lag, not 0.5 s; a lag
+    inside the window is still found."""
+    t = np.arange(0.0, 20.0, 0.01)
+    used = np.ones(t.size, dtype=bool)
+    truth = np.sin(2 * np.pi * 0.2 * t)
+    assert math.isnan(estimate_lag_s(np.sin(2 * np.pi * 0.2 * (t - 0.7)), truth, used, 0.01))
+    assert estimate_lag_s(np.sin(2 * np.pi * 0.2 * (t - 0.3)), truth, used, 0.01) == (
+        pytest.approx(0.3, abs=0.005))

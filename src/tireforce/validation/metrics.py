@@ -111,7 +111,8 @@ def estimate_lag_s(estimate: np.ndarray, truth: np.ndarray, used: np.ndarray,
     truth with their means over the used steps removed; refined below one step by the
     vertex of the parabola through rho(k-1), rho(k), rho(k+1) (not at the window's edge).
     NaN when fewer than ``min_valid_s`` of used steps, when either signal has no variance
-    over them, or when no shift has enough overlapping pairs.
+    over them, when no shift has enough overlapping pairs, or when the best shift is at the
+    window's edge (the signals do not correlate within it: no lag to report).
     """
     if not math.isfinite(dt_s) or dt_s <= 0.0:
         return math.nan
@@ -148,6 +149,8 @@ def estimate_lag_s(estimate: np.ndarray, truth: np.ndarray, used: np.ndarray,
     if not np.isfinite(rho).any():
         return math.nan
     best = int(np.nanargmax(rho))
+    if best == 0 or best == shifts.size - 1:
+        return math.nan  # the best shift at the window's edge: no lag found within it
     shift = float(shifts[best])
     if 0 < best < shifts.size - 1 and np.isfinite(rho[best - 1]) and np.isfinite(rho[best + 1]):
         left, mid, right = float(rho[best - 1]), float(rho[best]), float(rho[best + 1])
