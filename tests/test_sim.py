@@ -97,7 +97,7 @@ def test_steady_cornering_matches_the_papers_steady_state(config) -> None:  # ty
     model = VehicleModel(v, SimVehicleParams())
     s = model.initial_state(20.0)
     # hold speed with a drive torque that balances drag and rolling resistance, roughly
-    u = Inputs(road_wheel_angle_rad=math.radians(1.5), torque_fl_nm=75.0, torque_fr_nm=75.0)
+    u = Inputs(road_wheel_angle_rad=math.radians(1.5), axle_torque_nm=150.0)
     s, out = _settle(model, s, u, 6.0)
     f_x, f_y, f_z = out.specific_force
     assert f_z == pytest.approx(GRAVITY_MPS2)
@@ -311,3 +311,27 @@ def test_cli_simulate_writes_a_log_that_replays_and_the_truth(
     # the replay reads it like any log
     assert main(["replay", str(log), "--config", str(CONFIG)]) == 0
     assert main(["simulate", "no_such", "--config", str(CONFIG), "--out", str(tmp_path)]) == 2
+
+
+def test_hub_torques_see_the_driveline_inertia_the_engine_estimate_does_not(config) -> None:  # type: ignore[no-untyped-def]
+    """Accelerating, the hubs get engine torque x ratio less I_e ratio^2 dw/dt: what the
+    engine reports (its own torque) overstates the wheel torque by that much."""
+    r = simulate("straight_acceleration", config, seed=0, noise=False)
+    d = r.record.data
+    pt = PowertrainParams()
+    i = int(4.0 / 1e-3)  # mid tip-in, steady acceleration
+    ratio = pt.gear_ratios[int(d["gear"][i]) - 1]
+    dw = (d["w1"][i + 1] - d["w1"][i - 1]) / 2e-3
+    hubs = d["torque_fl"][i] + d["torque_fr"][i]
+    expected = d["engine_delivered"][i] * ratio - pt.engine_inertia_kgm2 * ratio**2 * dw
+    assert hubs == pytest.approx(expected, rel=2e-3)
+    assert d["engine_delivered"][i] * ratio - hubs > 25.0  # 3 % of it in 3rd gear
+
+
+def test_free_rolling_in_neutral_and_cruising_in_top_gear(config) -> None:  # type: ignore[no-untyped-def]
+    r = simulate("cruise_free_rolling", config, seed=0, noise=False)
+    d = r.record.data
+    assert set(d["gear"][:7000]) == {len(GEAR_RATIOS)}  # light load: top gear
+    assert set(d["gear"][9000:]) == {0}  # neutral reads 0
+    assert np.all(d["torque_fl"][9000:] == 0.0)
+    assert np.all(np.diff(d["vx"][9000:]) < 0.0)  # rolling out

@@ -15,11 +15,12 @@ warmup_s: 0.1
 
 # Eq. 4, one per front wheel: y = T - Iw dw/dt - Fz e [Nm], phi = Re.
 wheel_force_rls:
-  # 0.3: lag 0.4 samples. The rows' noise is small (hub torque 2 Nm, Iw x the differentiated
-  # wheel speed ~3 Nm: ~15 N of Fx), so lag is what costs: straight acceleration NRMSE
-  # 13 % at 0.9, 3.9 % at 0.5, 2.8 % at 0.3, 2.5 % at 0.2 (where the lateral manoeuvres'
-  # small Fx get noisier: lane change 3.7 % -> 4.2 %).
-  forgetting_factor: 0.3
+  # 0.2: lag 0.25 samples. The rows' noise is small (hub torque 2 Nm, Iw x the
+  # differentiated wheel speed ~3 Nm: ~15 N of Fx), so lag is what costs: straight
+  # acceleration NRMSE 13 % at 0.9, 3.3 % at 0.3, 2.9 % at 0.2, 2.6 % at 0.1 (seed 0, with
+  # the driveline's inertia), where the lateral manoeuvres' small Fx get noisier (lane
+  # change 3.7 % at 0.3, 4.2 % at 0.2, 4.8 % at 0.1).
+  forgetting_factor: 0.2
   row_weights: [1.0e-2]          # sigma 10 Nm: torque signal noise + Iw x differentiated speed
   initial_std: [5000.0]          # N
   covariance_trace_min: 1.0      # N^2

@@ -86,8 +86,14 @@ class Inputs:
     """At the step's start, before compliance steer."""
     road_wheel_rate_radps: float = 0.0
     """Its rate over the step (an open-loop steering input is linear within a step)."""
-    torque_fl_nm: float = 0.0
-    torque_fr_nm: float = 0.0
+    axle_torque_nm: float = 0.0
+    """The gearbox's output torque before the driveline's own inertia: engine torque x
+    ratio."""
+    split_left: float = 0.5
+    """Share of the axle torque on the front left wheel (0.5: open differential)."""
+    driveline_inertia_kgm2: float = 0.0
+    """Engine and gearbox inertia seen at the differential carrier: I_e ratio^2 (0 in
+    neutral)."""
     locked: bool = False
     """Add the locked differential's coupling torque to the two drive torques."""
     brake_pressure_bar: float = 0.0
@@ -108,7 +114,8 @@ class Forces:
     """Lateral tire forces in the wheel frames [N]."""
     fz: list[float] = field(default_factory=lambda: [0.0] * 4)
     torque_nm: list[float] = field(default_factory=lambda: [0.0] * 4)
-    """Drive torque at each wheel (with the locked coupling) [Nm]."""
+    """Drive torque at each wheel hub, what a torque hub measures (after the driveline's
+    inertia, with the locked coupling) [Nm]."""
     road_wheel_angle_rad: float = 0.0
     """After compliance steer."""
     specific_force: tuple[float, float, float] = (0.0, 0.0, GRAVITY_MPS2)
@@ -179,13 +186,14 @@ class VehicleModel:
         # Steering with compliance: less road-wheel angle per newton of front lateral force.
         delta = u.road_wheel_angle_rad + u.road_wheel_rate_radps * tau_s - s[STEER_C]
         sd, cd = math.sin(delta), math.cos(delta)
-        # Drive torques (the locked differential couples the front wheels).
-        t_fl, t_fr = u.torque_fl_nm, u.torque_fr_nm
+        # Drive torques: T_i = s_i (T_axle - J dw_c/dt), the carrier's speed w_c = (w1 + w2)/2
+        # (solved with the wheel equations below); the locked differential adds a coupling.
+        s_l = u.split_left
+        s_r = 1.0 - s_l
+        coupling = 0.0
         if u.locked:
             coupling = self.sim.lock_damping_nmsprad * (omega[1] - omega[0])
-            t_fl += coupling
-            t_fr -= coupling
-        torques = (t_fl, t_fr, 0.0, 0.0)
+        torques = [s_l * u.axle_torque_nm + coupling, s_r * u.axle_torque_nm - coupling, 0.0, 0.0]
         brake = (u.brake_pressure_bar * self.sim.brake_gain_front_nmpbar,
                  u.brake_pressure_bar * self.sim.brake_gain_front_nmpbar,
                  u.brake_pressure_bar * self.sim.brake_gain_rear_nmpbar,
@@ -222,12 +230,28 @@ class VehicleModel:
             # rotation (smoothly through zero speed).
             turning = math.tanh(omega[i] / 0.5)
             resist = (brake[i] + max(fz[i], 0.0) * self.e) * turning
-            d_omega[i] = (torques[i] - resist - fx_w * self.re[i]) / self.iw[i]
+            d_omega[i] = torques[i] - resist - fx_w * self.re[i]  # the wheel's net torque
             if out is not None:
                 out.fx_w[i] = fx_w
                 out.fy_w[i] = fy_w
                 out.fz[i] = fz[i]
-                out.torque_nm[i] = torques[i]
+        # Front wheels with the driveline inertia J (the 2x2 system
+        # (Iw + a_i) dw_i + a_i dw_j = b_i, a_i = s_i J / 2), rear wheels alone.
+        iw1, iw2 = self.iw[0], self.iw[1]
+        a1 = 0.5 * s_l * u.driveline_inertia_kgm2
+        a2 = 0.5 * s_r * u.driveline_inertia_kgm2
+        b1, b2 = d_omega[0], d_omega[1]
+        det = (iw1 + a1) * (iw2 + a2) - a1 * a2
+        dw1 = ((iw2 + a2) * b1 - a1 * b2) / det
+        dw2 = ((iw1 + a1) * b2 - a2 * b1) / det
+        d_omega[0], d_omega[1] = dw1, dw2
+        d_omega[2] /= self.iw[2]
+        d_omega[3] /= self.iw[3]
+        if out is not None:
+            inertia = u.driveline_inertia_kgm2 * 0.5 * (dw1 + dw2)  # J dw_c/dt
+            out.torque_nm[0] = torques[0] - s_l * inertia
+            out.torque_nm[1] = torques[1] - s_r * inertia
+            out.torque_nm[2] = out.torque_nm[3] = 0.0
         drag = self.drag * vx * abs(vx)
         ax = (sum_fx - drag) / m - g * sg  # road-frame acceleration of the CoG
         ay = sum_fy / m - g * sb * cg

@@ -5,8 +5,14 @@ wheel torques are also measured by torque hubs. Per 1 ms step:
 
 * the engine delivers its command through a first-order lag ``engine_lag_s`` (manifold
   filling, turbo), limited to [``min_torque_nm``, ``max_torque_nm``];
-* the gearbox shifts up above ``upshift_rpm`` and down below ``downshift_rpm``; a shift cuts
-  the torque to zero and back over ``shift_s`` (half cosine), the gear changing half-way;
+* the gearbox shifts by load: up above ``upshift_rpm`` + ``upshift_load_rpm`` x the pedal
+  (0..1 of the maximum torque), down below ``downshift_rpm`` + ``downshift_load_rpm`` x the
+  pedal, at most once per ``min_shift_interval_s``; a shift cuts the torque to zero and back
+  over ``shift_s`` (half cosine), the gear changing half-way;
+* the engine's and gearbox's inertia ``engine_inertia_kgm2`` acts at the wheels as I_e
+  ratio^2 (:mod:`tireforce.sim.model` couples it to the front wheels): the hub torques see
+  it, the engine's torque estimate does not (the torque hubs' advantage);
+* in neutral (``neutral``) no torque and no inertia reach the wheels, and the gear reads 0;
 * the engine control unit's torque *estimate* (the ENGINE frame) is the actual torque plus
   ``overshoot_gain`` times its difference from a ``overshoot_lag_s`` low-pass of itself: it
   overshoots in fast transients and agrees in steady state (the paper's Fig. 5);
@@ -31,8 +37,13 @@ class PowertrainParams:
     min_torque_nm: float = -40.0
     """Engine braking."""
     engine_lag_s: float = 0.08
-    upshift_rpm: float = 4500.0
-    downshift_rpm: float = 1400.0
+    engine_inertia_kgm2: float = 0.18
+    """Engine, flywheel and gearbox input shaft of a 2 l engine (0.15-0.25 kg m^2)."""
+    upshift_rpm: float = 1800.0
+    upshift_load_rpm: float = 2700.0
+    downshift_rpm: float = 1000.0
+    downshift_load_rpm: float = 1300.0
+    min_shift_interval_s: float = 1.0
     shift_s: float = 0.3
     overshoot_gain: float = 0.6
     overshoot_lag_s: float = 0.2
@@ -44,7 +55,9 @@ class Powertrain:
 
     def __init__(self, p: PowertrainParams, speed_radps: float) -> None:
         self.p = p
-        self.gear = self._gear_for(speed_radps, 2)
+        self.neutral = False
+        self._since_shift_s = math.inf
+        self.gear = self._gear_for(speed_radps, 2, 0.1)
         self.engine_torque_nm = 0.0
         self.reported_torque_nm = 0.0
         self._slow_nm = 0.0
@@ -62,11 +75,14 @@ class Powertrain:
     def _rpm(self, wheel_radps: float, gear: int) -> float:
         return wheel_radps * self.p.gear_ratios[gear - 1] * 60.0 / (2.0 * math.pi)
 
-    def _gear_for(self, wheel_radps: float, start: int) -> int:
+    def _gear_for(self, wheel_radps: float, start: int, load: float) -> int:
+        p = self.p
+        up = p.upshift_rpm + p.upshift_load_rpm * load
+        down = p.downshift_rpm + p.downshift_load_rpm * load
         gear = start
-        while gear < len(self.p.gear_ratios) and self._rpm(wheel_radps, gear) > self.p.upshift_rpm:
+        while gear < len(p.gear_ratios) and self._rpm(wheel_radps, gear) > up:
             gear += 1
-        while gear > 1 and self._rpm(wheel_radps, gear) < self.p.downshift_rpm:
+        while gear > 1 and self._rpm(wheel_radps, gear) < down:
             gear -= 1
         return gear
 
@@ -75,11 +91,14 @@ class Powertrain:
         cmd = min(max(command_nm, p.min_torque_nm), p.max_torque_nm)
         self.engine_torque_nm += (cmd - self.engine_torque_nm) * dt_s / p.engine_lag_s
         cut = 1.0
-        if self._shift_t < 0.0:
-            target = self._gear_for(wheel_radps, self.gear)
+        self._since_shift_s += dt_s
+        if self._shift_t < 0.0 and self._since_shift_s >= p.min_shift_interval_s:
+            load = max(cmd, 0.0) / p.max_torque_nm
+            target = self._gear_for(wheel_radps, self.gear, load)
             if target != self.gear:
                 self._shift_t = 0.0
                 self._shift_to = target
+                self._since_shift_s = 0.0
         if self._shift_t >= 0.0:
             x = self._shift_t / p.shift_s
             cut = 0.5 + 0.5 * math.cos(2.0 * math.pi * x)  # 1 -> 0 -> 1
@@ -92,8 +111,16 @@ class Powertrain:
         delivered = self.engine_torque_nm * cut
         self._slow_nm += (delivered - self._slow_nm) * dt_s / p.overshoot_lag_s
         self.reported_torque_nm = delivered + p.overshoot_gain * (delivered - self._slow_nm)
-        self.axle_torque_nm = delivered * p.gear_ratios[self.gear - 1]
+        self.axle_torque_nm = 0.0 if self.neutral else delivered * p.gear_ratios[self.gear - 1]
         self.delivered_nm = delivered
 
     def ratio(self) -> float:
         return self.p.gear_ratios[self.gear - 1]
+
+    def driveline_inertia_kgm2(self) -> float:
+        """I_e ratio^2 at the differential carrier; 0 in neutral."""
+        return 0.0 if self.neutral else self.p.engine_inertia_kgm2 * self.ratio() ** 2
+
+    def gear_signal(self) -> int:
+        """What the gearbox reports: the engaged gear, 0 in neutral."""
+        return 0 if self.neutral else self.gear

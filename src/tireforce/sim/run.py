@@ -100,12 +100,13 @@ def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
                 brake_bar = (engine_min_n - BRAKE_DEADBAND_N - force) * re_front / brake_gain
         else:
             command = sc.engine_torque_nm(t)  # type: ignore[misc]  # checked above
+        if sc.neutral_from_s is not None and t >= sc.neutral_from_s:
+            pt.neutral = True  # free rolling: the clutch open, no torque, no engine inertia
+            command = 0.0
         pt.update(step_s, command, 0.5 * (s[W1] + s[W2]))
-        axle = pt.axle_torque_nm
-        if sc.differential == "split":
-            u.torque_fl_nm, u.torque_fr_nm = sc.split_left * axle, (1.0 - sc.split_left) * axle
-        else:
-            u.torque_fl_nm = u.torque_fr_nm = 0.5 * axle
+        u.axle_torque_nm = pt.axle_torque_nm
+        u.split_left = sc.split_left if sc.differential == "split" else 0.5
+        u.driveline_inertia_kgm2 = pt.driveline_inertia_kgm2()
         if sc.steering_wheel_deg is not None:
             # open loop: linear over the step, so that the step size does not delay it
             u.road_wheel_angle_rad = math.radians(sc.steering_wheel_deg(t)) / ratio_sw
@@ -125,7 +126,7 @@ def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
             f[0], f[1], f[2], u.road_wheel_angle_rad * ratio_sw, out.road_wheel_angle_rad,
             state[W1], state[W2], state[W3], state[W4],
             out.torque_nm[0], out.torque_nm[1], pt.delivered_nm, pt.reported_torque_nm,
-            pt.gear, brake_bar, *out.fx_w, *out.fy_w, *out.fz, u.bank_rad, u.grade_rad,
+            pt.gear_signal(), brake_bar, *out.fx_w, *out.fy_w, *out.fz, u.bank_rad, u.grade_rad,
         )
     t_s: FloatArray = np.arange(n, dtype=np.float64) * step_s
     return Record(step_s, t_s, {name: rows[:, i].copy() for i, name in enumerate(RECORD_FIELDS)})

@@ -83,6 +83,8 @@ class Scenario:
     differential: str = "open"
     """``open``, ``split`` (torque vectoring with ``split_left``) or ``locked``."""
     split_left: float = 0.5
+    neutral_from_s: float | None = None
+    """From this time on the gearbox is in neutral: the car rolls freely."""
 
 
 def _sine_steer(t0: float, period_s: float, amplitude_deg: float,
@@ -153,10 +155,10 @@ LIBRARY: dict[str, Scenario] = {s.name: s for s in (
     ),
     Scenario(
         name="cruise_free_rolling",
-        description="straight cruise at 25 m/s for 8 s, then free rolling (no torque) for "
+        description="straight cruise at 25 m/s for 8 s, then free rolling in neutral for "
                     "12 s",
         paper="", duration_s=20.0, initial_speed_mps=25.0,
-        engine_torque_nm=lambda t: 24.0 * (1.0 - smooth(t, 8.0, 8.5)),
+        speed_mps=Knots(((0.0, 25.0),)), neutral_from_s=8.0,
     ),
     Scenario(
         name="low_mu_lane_change",
