@@ -54,15 +54,17 @@ def nrmse(runs: dict[tuple[str, str], Metrics], scenario: str, case: str, column
     return value
 
 
-# Achieved (seed 0): steady 2.4 / 3.5 %, lane change 5.7 / 6.3 %, damped sine 9.5 / 9.5 %.
-# The issue asked for <= 5 % on the lane change: not met (README "Validation" says why).
-AXLE_LIMITS = {"steady_circle": 0.03, "lane_change": 0.065, "damped_sine": 0.10}
+# Achieved (seed 0): steady 2.4 / 3.5 %, lane change 5.1 / 6.3 %, damped sine 7.7 / 9.5 %
+# (FyF / FyR). The issue asked for <= 5 % on the lane change: not met (README "Validation").
+AXLE_LIMITS = {"steady_circle": (0.03, 0.04), "lane_change": (0.06, 0.07),
+               "damped_sine": (0.085, 0.10)}
 
 
 @pytest.mark.parametrize("scenario", list(AXLE_LIMITS))
 def test_axle_lateral_forces_with_correct_parameters(runs, scenario: str) -> None:  # type: ignore[no-untyped-def]
-    assert nrmse(runs, scenario, "nominal", "fy_front") <= AXLE_LIMITS[scenario]
-    assert nrmse(runs, scenario, "nominal", "fy_rear") <= AXLE_LIMITS[scenario] + 0.01
+    front, rear = AXLE_LIMITS[scenario]
+    assert nrmse(runs, scenario, "nominal", "fy_front") <= front
+    assert nrmse(runs, scenario, "nominal", "fy_rear") <= rear
     for column in ("fy_front", "fy_rear"):
         assert runs[scenario, "nominal"][column].valid_share > 0.9
 

@@ -121,8 +121,9 @@ def test_rav4_estimates_are_physically_plausible(
         acc = lam * acc + (1.0 - lam) * x
         smoothed[i] = acc
     resid = (fyf + fyr - smoothed)[combined]
-    assert np.sqrt(np.mean(resid**2)) < 0.15 * np.sqrt(np.mean(smoothed[combined] ** 2))
-    assert np.corrcoef((fyf + fyr)[combined], smoothed[combined])[0, 1] > 0.98
+    # measured 0.6 % and 0.99998
+    assert np.sqrt(np.mean(resid**2)) < 0.03 * np.sqrt(np.mean(smoothed[combined] ** 2))
+    assert np.corrcoef((fyf + fyr)[combined], smoothed[combined])[0, 1] > 0.999
     # In (near) steady cornering the yaw balance gives FyF / FyR = lr / lf.
     loaded = combined & (np.abs(fyr) > 100.0)
     ratio = float(np.median(fyf[loaded] / fyr[loaded]))
