@@ -5,3 +5,5 @@ tuning: tuning/default.yaml
 profile: profiles/reference.yaml
 # The estimate frames tireforce sends.
 estimates_dbc: ../dbc/tireforce_estimates.dbc
+# The bus of `tireforce run` (optional; --interface, --channel, --bitrate override it), e.g.
+# bus: {interface: socketcan, channel: can0}

@@ -158,13 +158,13 @@ def test_top_level_missing_file_and_unknown_key(tmp_path: Path) -> None:
     path = top_level(tmp_path)
     data = yaml.safe_load(path.read_text())
     data["vehicle"] = "nope.yaml"
-    data["bus"] = {"interface": "virtual"}
+    data["logging"] = {"level": "INFO"}
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError) as err:
         load_config(path)
     text = str(err.value)
     assert f"{path}: vehicle: 'nope.yaml': file not found" in text
-    assert f"{path}: bus: " in text and "unknown key" in text
+    assert f"{path}: logging: " in text and "unknown key" in text
 
 
 def test_torque_delay_must_be_whole_steps(tmp_path: Path) -> None:

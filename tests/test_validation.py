@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import CONFIG, HAND_VEHICLE, hand_vehicle
+from conftest import CONFIG, HAND_VEHICLE, REPO, hand_vehicle
 from tireforce.cli import main
 from tireforce.config import ConfigError, TireforceConfig, parse_vehicle
 from tireforce.estimator.outputs import VALID_FX_FRONT, VALID_FY_AXLE, VALID_FZ
@@ -427,6 +427,11 @@ def _run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, 
     (["--perturb", "mass_kg=heavy"], "--perturb: mass_kg: "),
     (["--perturb", "mass_kg=x20"], "roll_stiffness_front_nmprad: "),
     (["--sensitivity", "mass_x3"], "--sensitivity: mass_x3: "),
+    (["--case-config", str(REPO / "config" / "toyota_rav4.yaml")],
+     "the simulated car"),
+    (["--case-config", str(REPO / "config" / "tireforce_engine.yaml"),
+      "--case-config", str(REPO / "config" / "tireforce_engine.yaml")],
+     "case: tireforce_engine: given twice"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], where: str,
                                             capsys: pytest.CaptureFixture[str]) -> None:
@@ -512,3 +517,15 @@ def test_lag_at_the_window_edge_is_nan() -> None:
     assert math.isnan(estimate_lag_s(np.sin(2 * np.pi * 0.2 * (t - 0.7)), truth, used, 0.01))
     assert estimate_lag_s(np.sin(2 * np.pi * 0.2 * (t - 0.3)), truth, used, 0.01) == (
         pytest.approx(0.3, abs=0.005))
+
+
+@pytest.mark.parametrize("command", ["demo", "simulate", "validate"])
+def test_a_negative_seed_is_a_bad_argument(command: str, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    args = [command, *(["lane_change"] if command == "simulate" else []), "--config",
+            str(CONFIG), "--seed", "-1",
+            *(["--out", str(tmp_path / "o")] if command != "demo" else [])]
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert "--seed: '-1': must be a whole number >= 0" in capsys.readouterr().err

@@ -17,6 +17,7 @@ through :func:`open_bus`).
 from __future__ import annotations
 
 import logging
+import socket
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -46,12 +47,15 @@ __all__ = [
     "open_bus",
     "receive_filters",
     "recv_frames",
+    "set_receive_buffer",
 ]
 
 log = logging.getLogger(__name__)
 
 STANDARD_ID_MASK = 0x7FF
 EXTENDED_ID_MASK = 0x1FFFFFFF
+SO_RCVBUFFORCE = 33
+"""Linux's socket option (not in Python's socket module): SO_RCVBUF beyond rmem_max."""
 
 
 class BusError(ConfigError):
@@ -96,7 +100,7 @@ def open_bus(interface: str, channel: str, *, bitrate: int | None = None,
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise BusError(where, f"{interface} channel", repr(channel),
                        f"cannot be opened: {reason}") from exc
-    log.info("opened %s", bus.channel_info)
+    log.info("opened %s channel %r (%s)", interface, channel, bus.channel_info)
     return bus
 
 
@@ -142,3 +146,27 @@ def recv_frames(bus: can.BusABC, timeout_s: float,
         msg = recv(timeout_s)
         if msg is not None:
             yield message_to_frame(msg)
+
+
+def set_receive_buffer(bus: can.BusABC, size_bytes: int) -> int | None:
+    """Ask the kernel for a receive buffer of ``size_bytes`` on a SocketCAN bus's socket;
+    returns the size the kernel reports (it doubles the request for its bookkeeping), or
+    None for a bus without a socket of its own (virtual, udp_multicast, vendor drivers).
+
+    ``SO_RCVBUFFORCE`` (root or CAP_NET_ADMIN) goes beyond ``net.core.rmem_max``; without
+    the privilege ``SO_RCVBUF`` is capped at it (logged when the cap is below the request)."""
+    sock = getattr(bus, "socket", None)
+    if not isinstance(sock, socket.socket):
+        return None
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size_bytes)
+    except OSError:
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size_bytes)
+        except OSError as exc:
+            log.warning("cannot set the receive buffer of %s: %s", bus.channel_info, exc)
+    got: int = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    if got < size_bytes:
+        log.warning("receive buffer of %s: %d bytes, asked for %d (raise net.core.rmem_max)",
+                    bus.channel_info, got, size_bytes)
+    return got

@@ -9,12 +9,17 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import sys
 import tempfile
 from pathlib import Path
 
 from tireforce import __version__
 from tireforce.config import ConfigError, check_file, load_config
+from tireforce.daemon.journal import configure_logging
+from tireforce.daemon.notify import Notifier
+from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
+from tireforce.daemon.service import run_daemon
 from tireforce.demo import FORCES, run_demo
 from tireforce.estimator.outputs import VALID_ALL
 from tireforce.live_demo import (
@@ -53,15 +58,28 @@ _TABLE_FORCES = ("fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear", "fz_fl", "f
                  "fz_rr")
 
 
+_LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+
+def _seed(text: str) -> int:
+    """A seed of the simulator's noise: a whole number >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number >= 0")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tireforce",
         description="Real-time tire force estimation from CAN-bus signals (RLS, AVEC 2014).",
     )
     parser.add_argument("--version", action="version", version=f"tireforce {__version__}")
-    parser.add_argument("--log-level", default="WARNING",
-                        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-                        help="logging level on stderr (default: WARNING)")
+    parser.add_argument("--log-level", choices=_LOG_LEVELS,
+                        help="logging level on stderr (default: WARNING; INFO for run)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     demo = sub.add_parser(
@@ -83,7 +101,7 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--speedup", type=float, metavar="X",
                       help=f"sim seconds per wall second (default: {DEFAULT_SPEEDUP:g}; "
                            "'inf': as fast as possible)")
-    demo.add_argument("--seed", type=int, metavar="N", help="the simulation's seed (default: 0)")
+    demo.add_argument("--seed", type=_seed, metavar="N", help="the simulation's seed (default: 0)")
     demo.add_argument("--plot", type=Path, metavar="PATH",
                       help="the PNG of estimates and truth (default: "
                            "<temp dir>/tireforce-demo/<scenario>.png)")
@@ -110,6 +128,36 @@ def _parser() -> argparse.ArgumentParser:
                              "log_channel; 'all' for every channel). ASC and BLF logs number "
                              "their channels ('0', '1', ...)")
 
+    run = sub.add_parser(
+        "run", help="the live daemon: estimate from a CAN bus, send the estimates on it",
+        description="Read the profile's frames from a CAN bus (python-can, opened with "
+                    "exactly these arguments: no can.conf, no environment), step the "
+                    "estimator at the tuning's rate on the monotonic clock and send the "
+                    "estimate frames. SIGTERM or SIGINT: finish the step, close the logs "
+                    "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
+                    "when $NOTIFY_SOCKET is set.")
+    run.add_argument("--config", type=Path, required=True, help="top-level configuration")
+    run.add_argument("--interface", metavar="NAME",
+                     help="python-can interface: socketcan, virtual, udp_multicast, ... "
+                          "(default: the configuration's bus.interface)")
+    run.add_argument("--channel", metavar="NAME",
+                     help="the interface's channel: can0, vcan0, a multicast group, ... "
+                          "(default: bus.channel)")
+    run.add_argument("--bitrate", type=int, metavar="BIT/S",
+                     help="passed to the interface (default: bus.bitrate; SocketCAN takes "
+                          "the link's)")
+    run.add_argument("--bus-option", action="append", metavar="KEY=VALUE",
+                     help="an interface keyword argument (repeatable; VALUE a YAML scalar), "
+                          "over bus.options")
+    run.add_argument("--csv", type=Path, metavar="OUT.csv",
+                     help="one row per step, the replay's columns (t: the monotonic clock)")
+    run.add_argument("--out-log", type=Path, metavar="OUT.log",
+                     help="every step's estimate frames as a candump -L log")
+    run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
+                     help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
+    run.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
+                     help="as before the command (default: INFO)")
+
     check = sub.add_parser(
         "check-config", help="validate configuration files (top-level, vehicle or tuning)",
         description="Validate files without running anything; a top-level file is checked "
@@ -127,7 +175,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", type=Path, required=True, help="top-level configuration")
     sim.add_argument("--out", type=Path, required=True, metavar="DIR",
                      help="directory of the outputs (created)")
-    sim.add_argument("--seed", type=int, default=0, metavar="N",
+    sim.add_argument("--seed", type=_seed, default=0, metavar="N",
                      help="the sensor noise's seed (default: 0)")
 
     val = sub.add_parser(
@@ -154,7 +202,7 @@ def _parser() -> argparse.ArgumentParser:
                           "top-level file (e.g. config/tireforce_engine.yaml, the engine's "
                           "torque estimate as torque source); the simulated car stays that "
                           "of --config")
-    val.add_argument("--seed", type=int, default=0, metavar="N",
+    val.add_argument("--seed", type=_seed, default=0, metavar="N",
                      help="the simulator's seed (default: 0)")
     return parser
 
@@ -291,6 +339,26 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return status
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    configure_logging(args.log_level, os.environ, sys.stderr)
+    if not args.stats_interval > 0:
+        print(f"tireforce run: --stats-interval: {args.stats_interval}: must be > 0",
+              file=sys.stderr)
+        return EXIT_CONFIG
+    config = load_config(args.config)
+    bus = resolve_bus(config, args.interface, args.channel, args.bitrate, args.bus_option or [])
+    profile = load_replay_profile(config)
+    estimates_db = load_estimates_db(config)
+    options = RunOptions(bus=bus, csv_path=args.csv, out_log_path=args.out_log,
+                         stats_interval_s=args.stats_interval)
+    try:
+        run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ))
+    except OSError as exc:
+        print(f"tireforce run: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
 def _cmd_check_config(args: argparse.Namespace) -> int:
     status = EXIT_OK
     for path in args.files:
@@ -311,11 +379,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
               + ", ".join(SCENARIOS) + ")", file=sys.stderr)
         return EXIT_CONFIG
     config = load_config(args.config)
-    result = simulate(args.scenario, config, args.seed)
     log_path = args.out / f"{args.scenario}.log"
     truth_path = args.out / f"{args.scenario}.truth.csv"
-    try:
+    try:  # the output directory first: no minutes of simulation for a path that fails
         args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"tireforce simulate: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    result = simulate(args.scenario, config, args.seed)
+    try:
         write_log(result, log_path)
         write_truth_csv(result, truth_path)
     except OSError as exc:
@@ -355,6 +427,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.log_level is None:
+        args.log_level = "INFO" if args.command == "run" else "WARNING"
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -366,6 +440,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_validate(args)
         if args.command == "simulate":
             return _cmd_simulate(args)
+        if args.command == "run":
+            return _cmd_run(args)
         return _cmd_check_config(args)
     except ConfigError as exc:
         for problem in exc.problems:

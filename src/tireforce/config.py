@@ -3,7 +3,8 @@
 Three kinds of file:
 
 * the top-level file (``config/tireforce.yaml``) names the vehicle file and the tuning file
-  by paths relative to itself;
+  by paths relative to itself, and may hold the live daemon's ``bus:`` (interface, channel,
+  bitrate, options);
 * the vehicle file holds Table 1 of the paper plus the drive layout;
 * the tuning file holds the estimator's sample rate, forgetting factors, row weights,
   mode thresholds and covariance bounds.
@@ -28,6 +29,8 @@ import yaml
 
 from tireforce.params import (
     GRAVITY_MPS2,
+    BusOption,
+    BusParams,
     DriveLayout,
     EngineDrive,
     ModeTuning,
@@ -40,6 +43,7 @@ from tireforce.params import (
 
 __all__ = [
     "GRAVITY_MPS2",
+    "BusParams",
     "ConfigError",
     "ConfigProblem",
     "DriveLayout",
@@ -54,6 +58,7 @@ __all__ = [
     "load_config",
     "load_tuning",
     "load_vehicle",
+    "parse_bus",
     "parse_tuning",
     "parse_vehicle",
     "read_yaml_mapping",
@@ -456,6 +461,66 @@ def _modes(s: Section) -> ModeTuning | None:
 
 
 # --------------------------------------------------------------------------------------
+# The bus section of the top-level file
+# --------------------------------------------------------------------------------------
+
+BITRATE_MIN_BPS = 5_000
+BITRATE_MAX_BPS = 1_000_000
+"""Classic CAN's nominal bit rates (a CAN FD data phase is an interface option)."""
+RESERVED_BUS_OPTIONS = frozenset({
+    "interface", "bustype", "channel", "bitrate", "receive_own_messages", "can_filters",
+    "ignore_config", "config_context", "context"})
+"""Keyword arguments tireforce sets itself: not allowed among ``bus.options``."""
+
+
+def parse_bus(s: Section) -> BusParams | None:
+    """The ``bus:`` mapping (``s``): interface, channel, optional bitrate [bit/s] and
+    options (interface keyword arguments, scalars). Problems go to ``s.problems``; None
+    when there are any."""
+    from can.interfaces import VALID_INTERFACES  # noqa: PLC0415 -- only with a bus section
+
+    before = len(s.problems)
+    interface = s.text("interface")
+    if interface and interface not in VALID_INTERFACES:
+        s.problem("interface", interface, "not a python-can interface (one of: "
+                  + ", ".join(sorted(VALID_INTERFACES)) + ")")
+    channel = s.text("channel")
+    if s.has("channel") and isinstance(s.data["channel"], str) and not channel.strip():
+        s.problem("channel", channel, "must not be empty")
+    bitrate: int | None = None
+    if s.has("bitrate"):
+        raw = s.get("bitrate")
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            s.problem("bitrate", raw, "must be a whole number of bit/s")
+        elif not BITRATE_MIN_BPS <= raw <= BITRATE_MAX_BPS:
+            s.problem("bitrate", raw, f"must be in [{BITRATE_MIN_BPS}, {BITRATE_MAX_BPS}] bit/s")
+        else:
+            bitrate = raw
+    options: list[tuple[str, BusOption]] = []
+    if s.has("options"):
+        sub = s.section("options", required=False)
+        if sub is not None:
+            for key, value in sub.data.items():
+                sub.used.add(key)
+                if not isinstance(key, str) or not key.isidentifier():
+                    sub.problem(str(key), value, "must be a keyword argument name")
+                elif key in RESERVED_BUS_OPTIONS:
+                    sub.problem(key, value, "set by tireforce (bus.interface, bus.channel, "
+                                            "bus.bitrate), not an option")
+                elif not isinstance(value, str | int | float | bool):
+                    sub.problem(key, value, "must be a string, number or boolean")
+                elif isinstance(value, float) and not math.isfinite(value):
+                    sub.problem(key, value, "must be finite")
+                else:
+                    options.append((key, value))
+    s.finish()
+    if len(s.problems) > before:
+        return None
+    return BusParams(interface=interface, channel=channel, bitrate_bps=bitrate,
+                     options=tuple(options))
+
+
+# --------------------------------------------------------------------------------------
 # Top-level file and entry points
 # --------------------------------------------------------------------------------------
 
@@ -487,6 +552,11 @@ def load_config(path: Path) -> TireforceConfig:
             s.problem(key, name, f"file not found (looked for {target})")
             continue
         paths[key] = target
+    bus: BusParams | None = None
+    if s.has("bus"):
+        bus_section = s.section("bus", required=False)
+        if bus_section is not None:
+            bus = parse_bus(bus_section)
     s.finish()
     loaded: dict[str, Any] = {}
     for key, loader in (("vehicle", load_vehicle), ("tuning", load_tuning)):
@@ -501,7 +571,7 @@ def load_config(path: Path) -> TireforceConfig:
     config = TireforceConfig(path=path, vehicle_path=paths["vehicle"],
                              tuning_path=paths["tuning"], vehicle=loaded["vehicle"],
                              tuning=loaded["tuning"], profile_path=paths.get("profile"),
-                             estimates_dbc_path=paths.get("estimates_dbc"))
+                             estimates_dbc_path=paths.get("estimates_dbc"), bus=bus)
     check_combination(config)
     return config
 
@@ -518,7 +588,7 @@ def check_combination(config: TireforceConfig) -> None:
             f"{config.tuning.sample_rate_hz:g} in {config.tuning_path})")])
 
 
-_TOP_KEYS = frozenset({"vehicle", "tuning", "profile", "estimates_dbc"})
+_TOP_KEYS = frozenset({"vehicle", "tuning", "profile", "estimates_dbc", "bus"})
 _VEHICLE_KEYS = frozenset({
     "name", "mass_kg", "yaw_inertia_kgm2", "wheelbase_m", "cog_to_front_axle_m",
     "track_front_m", "track_rear_m", "drag_area_m2", "air_density_kgpm3", "wheel_inertia_kgm2",

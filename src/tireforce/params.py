@@ -151,3 +151,24 @@ class TireforceConfig:
     """The signal profile (CAN layer), when the file names one."""
     estimates_dbc_path: Path | None = None
     """The DBC of the estimate frames tireforce sends, when the file names one."""
+    bus: BusParams | None = None
+    """The bus of ``tireforce run``, when the file has a ``bus:`` section."""
+
+
+BusOption = str | int | float | bool
+"""An interface-specific option's value (a YAML scalar)."""
+
+
+@dataclass(frozen=True)
+class BusParams:
+    """The python-can bus of the live daemon, given explicitly (never from ``can.conf``)."""
+
+    interface: str
+    """A python-can interface name: ``socketcan`` in a car, ``virtual`` or
+    ``udp_multicast`` in tests and on a bench."""
+    channel: str
+    """The interface's channel: ``can0``, ``vcan0``, a multicast group, a virtual name."""
+    bitrate_bps: int | None = None
+    """Passed only when given (SocketCAN takes the bitrate set on the link, not this)."""
+    options: tuple[tuple[str, BusOption], ...] = ()
+    """Further keyword arguments of the interface, as (name, value) pairs, passed unchanged."""

@@ -18,6 +18,7 @@ from tireforce.can.profile import Profile
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
 from tireforce.estimator.outputs import (
     FLAG_DEGRADED_NO_TORQUE,
+    HEALTH_BUS_FAULT,
     HEALTH_FRAME_REJECTED,
     VALID_ALL,
     VALID_FX_FRONT,
@@ -63,14 +64,21 @@ class Pipeline:
              channel: str = "") -> str:
         return self.decoder.feed(t_s, arbitration_id, flags, data, channel)
 
-    def step(self, t_s: float, encode: bool = True) -> list[tuple[int, bytearray]]:
+    def step(self, t_s: float, encode: bool = True,
+             bus_fault: bool = False) -> list[tuple[int, bytearray]]:
         """One estimator step at ``t_s`` on the latest inputs; with ``encode`` the estimate
-        frames (the same buffers every step), else no frames (nobody to send them to)."""
+        frames (the same buffers every step), else no frames (nobody to send them to).
+        ``bus_fault`` (the live daemon: the bus had a fault since the previous step) sets
+        HEALTH_BUS_FAULT and flags every output of this step invalid; the estimator runs on
+        as usual (its inputs time out by themselves if frames stop)."""
         rejected = self.decoder.fill(t_s, self.inputs)
         out = self.outputs
         self.estimator.step(t_s, self.inputs, out)
         if rejected:
             out.input_health |= HEALTH_FRAME_REJECTED
+        if bus_fault:
+            out.input_health |= HEALTH_BUS_FAULT
+            out.valid = 0
         self.steps += 1
         valid = out.valid
         if valid & VALID_ALL != VALID_ALL:

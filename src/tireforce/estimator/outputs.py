@@ -72,6 +72,10 @@ HEALTH_TIMING = 1 << 8
 HEALTH_FRAME_REJECTED = 1 << 9
 """Set by the CAN layer: an input frame was rejected (checksum, counter, length, range)
 since the previous step."""
+HEALTH_BUS_FAULT = 1 << 10
+"""Set by the live daemon: the bus had a fault since the previous step (an error frame,
+bus-off, the bus down or being reopened, or input frames dropped by a full receive queue);
+every output of that step is flagged invalid."""
 
 
 class EstimatorOutputs:

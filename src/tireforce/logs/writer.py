@@ -22,5 +22,9 @@ class CandumpWriter:
                 timestamp=t_s, arbitration_id=arbitration_id, data=bytes(buf),
                 is_extended_id=arbitration_id > 0x7FF, channel=self.channel))
 
+    def flush(self) -> None:
+        """Hand what was written to the operating system (it survives the process)."""
+        self.writer.file.flush()
+
     def close(self) -> None:
         self.writer.stop()

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import EstimatorOutputs
 from tireforce.params import TireforceConfig
 from tireforce.replay import load_estimates_db, load_replay_profile, replay_log
@@ -87,11 +88,21 @@ def validate(config: TireforceConfig, scenarios: Sequence[str], cases: Sequence[
     all_cases = [NOMINAL_CASE, *(c for c in cases if c.name != NOMINAL_CASE.name)]
     names = [c.name for c in all_cases]
     if len(set(names)) != len(names):
-        raise ValidationError("two cases named " + next(n for n in names if names.count(n) > 1))
+        twice = next(n for n in names if names.count(n) > 1)
+        raise ConfigError([ConfigProblem("validate", "case", twice, "given twice")])
     configs = [case_config(config, c) for c in all_cases]  # every vehicle checked up front
     estimates_db = load_estimates_db(config)
-    for case_cfg in configs:
-        load_replay_profile(case_cfg)  # the profile's rules with each case's radii
+    sent = {m.name: m.frame_id for m in load_replay_profile(config).database.messages}
+    for case, case_cfg in zip(all_cases, configs, strict=True):
+        profile = load_replay_profile(case_cfg)  # the profile's rules with each case's radii
+        used = {m.layout.message for m in profile.inputs.values()}
+        foreign = sorted(n for n in used
+                         if sent.get(n) != profile.database.get_message_by_name(n).frame_id)
+        if foreign:  # the estimator would see none of its frames
+            raise ConfigError([ConfigProblem(
+                str(case_cfg.profile_path), "inputs", ", ".join(foreign),
+                f"case {case.name}: the simulated car ({config.profile_path}) sends no such "
+                "message: the case's profile must decode the reference car's frames")])
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs_by_scenario: dict[str, ScenarioRun] = {}

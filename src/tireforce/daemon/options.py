@@ -1,0 +1,121 @@
+"""What ``tireforce run`` runs with: the bus from the command line and the configuration,
+the options of a run, and the rules a live run adds to the configuration's."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from tireforce.can.input_frames import EXTENDED_KEY
+from tireforce.can.profile import Profile
+from tireforce.config import RESERVED_BUS_OPTIONS, ConfigError, ConfigProblem
+from tireforce.daemon.reader import QUEUE_SIZE
+from tireforce.daemon.scheduler import step_us
+from tireforce.params import BusOption, BusParams, TireforceConfig
+
+log = logging.getLogger(__name__)
+
+SEND_TIMEOUT_S = 0.002
+"""How long one estimate frame may wait for room in the transmit buffer."""
+STATS_INTERVAL_S = 10.0
+WHERE = "tireforce run"
+"""Names the command line in error lines."""
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    bus: BusParams
+    csv_path: Path | None = None
+    out_log_path: Path | None = None
+    stats_interval_s: float = STATS_INTERVAL_S
+    send_timeout_s: float = SEND_TIMEOUT_S
+    queue_size: int = QUEUE_SIZE
+
+
+def resolve_bus(config: TireforceConfig, interface: str | None, channel: str | None,
+                bitrate_bps: int | None, options: Sequence[str] = ()) -> BusParams:
+    """The bus from the command line over the configuration's ``bus:`` section.
+
+    An ``interface`` other than the section's drops the whole section (its channel,
+    bitrate and options belong to the other interface). ``options`` are ``KEY=VALUE``
+    strings, VALUE a YAML scalar. With neither a section nor ``interface`` and ``channel``
+    there is no bus: a :class:`ConfigError`, one line."""
+    base = config.bus
+    other: BusParams | None = None
+    if base is not None and interface is not None and interface != base.interface:
+        log.info("--interface %s: the bus section of %s (%s) is not used", interface,
+                 config.path, base.interface)
+        base, other = None, base
+    problems: list[ConfigProblem] = []
+    extra: dict[str, BusOption] = dict(base.options) if base is not None else {}
+    for item in options:
+        key, sep, text = item.partition("=")
+        if not sep or not key.isidentifier():
+            problems.append(ConfigProblem(WHERE, "--bus-option", repr(item), "must be KEY=VALUE"))
+            continue
+        if key in RESERVED_BUS_OPTIONS:
+            problems.append(ConfigProblem(WHERE, f"--bus-option {key}", repr(text),
+                                          "set by tireforce (--interface, --channel, "
+                                          "--bitrate), not an option"))
+            continue
+        try:
+            value = yaml.safe_load(text) if text else ""
+        except yaml.YAMLError:
+            value = text
+        if not isinstance(value, str | int | float | bool):
+            problems.append(ConfigProblem(WHERE, f"--bus-option {key}", repr(text),
+                                          "must be a string, number or boolean"))
+            continue
+        extra[key] = value
+    final_interface = interface if interface is not None else (base.interface if base else None)
+    final_channel = channel if channel is not None else (base.channel if base else None)
+    if other is not None and final_channel is None:
+        problems.append(ConfigProblem(
+            WHERE, "--interface", repr(interface), f"the bus section of {config.path} is for "
+            f"{other.interface}: give --channel (and --bitrate, --bus-option) too"))
+    elif final_interface is None or final_channel is None:
+        missing = " and ".join(name for name, v in (("--interface", final_interface),
+                                                    ("--channel", final_channel)) if v is None)
+        problems.append(ConfigProblem(
+            str(config.path), "bus", "missing",
+            f"no bus: give {missing} or a bus: section with interface and channel"))
+    if bitrate_bps is not None and bitrate_bps <= 0:
+        problems.append(ConfigProblem(WHERE, "--bitrate", str(bitrate_bps), "must be > 0"))
+    if problems:
+        raise ConfigError(problems)
+    assert final_interface is not None and final_channel is not None  # noqa: S101 -- checked
+    return BusParams(interface=final_interface, channel=final_channel,
+                     bitrate_bps=bitrate_bps if bitrate_bps is not None
+                     else (base.bitrate_bps if base else None),
+                     options=tuple(extra.items()))
+
+
+def check_runnable(config: TireforceConfig, profile: Profile, estimates_db: Any) -> int:
+    """The rules of a live run; returns the step in whole microseconds.
+
+    :raises ConfigError: the sample time is not a whole number of microseconds, or the
+        profile uses an estimate frame's ID (the daemon would read its own frames)."""
+    problems = []
+    dt_us = step_us(config.tuning.sample_rate_hz)
+    if dt_us is None:
+        problems.append(ConfigProblem(
+            str(config.tuning_path), "sample_rate_hz", f"{config.tuning.sample_rate_hz:g}",
+            "the live daemon needs a sample time of whole microseconds (e.g. 100, 200, 500 Hz)"))
+    own = {m.frame_id | (EXTENDED_KEY if m.is_extended_frame else 0): m.name
+           for m in estimates_db.messages}
+    for message in profile.database.messages:
+        key = message.frame_id | (EXTENDED_KEY if message.is_extended_frame else 0)
+        if key in own and any(m.layout.message == message.name
+                              for m in profile.inputs.values()):
+            problems.append(ConfigProblem(
+                str(profile.path), f"inputs ({message.name})", f"0x{message.frame_id:X}",
+                f"the ID of the estimate frame {own[key]}: the daemon would read its own "
+                "frames"))
+    if problems or dt_us is None:
+        raise ConfigError(problems)
+    return dt_us

@@ -1,0 +1,367 @@
+"""The receiving side of the daemon: a reader thread, a bounded queue, the bus's life.
+
+:class:`FrameReader` owns the bus and a thread that reads it into a bounded queue; the step
+takes the frames received at or before its time (:meth:`FrameReader.collect`). Neither
+side waits for the other beyond a lock held for microseconds: a full queue drops its
+*oldest* frame (the newest values matter most) and counts it (:attr:`FrameReader.dropped`),
+never blocks.
+
+**Time stamps.** Every frame carries its receive time on the daemon's time base
+(:mod:`~tireforce.daemon.scheduler`: the monotonic clock in whole microseconds), by one of
+two modes, chosen by the bus:
+
+* *Polled* (a bus with a file descriptor: ``socketcan``, ``udp_multicast``): the kernel
+  stamps each frame on arrival (``SO_TIMESTAMPNS``, on the wall clock); the stamp is moved
+  to the monotonic clock by the offset between the two clocks (re-measured when the wall
+  clock is stepped). The thread drains the socket twice a step, half a step after each
+  deadline and :data:`POLL_LEAD_US` before the next (:meth:`FrameReader.align`; every
+  :data:`POLL_INTERVAL_S` before that), and the step drains it once more at its deadline,
+  so a step gets exactly the frames that had arrived by its time, however late the thread
+  ran, its own drain is short, and the thread wakes twice a step rather than once per frame
+  (a wake-up costs more CPU than decoding a frame). A stamp that cannot be a kernel's (in
+  the future, or older than :data:`MAX_STAMP_AGE_S`: an interface with a clock of its own)
+  is replaced by the receive time and counted (:attr:`FrameReader.restamped`).
+* *Blocking* (a bus without one: ``virtual``, most vendor drivers): the thread waits in
+  ``recv`` and stamps each frame on receipt under :attr:`FrameReader.lock`, so a frame
+  stamped before a step's time is in the queue when that step looks.
+
+**Losing the bus.** A read that raises (the interface went down or away, a socket error)
+loses the bus: counted (:attr:`FrameReader.lost`), logged, shut down and reopened with
+exponential backoff (:data:`BACKOFF_MIN_S` doubling up to :data:`BACKOFF_MAX_S`, reset once
+frames come again) by the same thread, while the step loop runs on (outputs flagged,
+nothing sent) and keeps the watchdog. :attr:`FrameReader.bus` is the open bus or None; the
+step loop sends through it under :attr:`FrameReader.bus_lock`, which the thread takes to
+swap it.
+"""
+
+from __future__ import annotations
+
+import logging
+import select
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+
+import can
+
+from tireforce.bus import BusError
+from tireforce.daemon.scheduler import monotonic_us
+from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, LogFrame
+
+log = logging.getLogger(__name__)
+
+QUEUE_SIZE = 4096
+"""Frames the queue holds: 0.9 s of a saturated 500 kbit/s bus (about 4,400 frames/s) if
+every frame passed the receive filters, about 6 s of the reference car's inputs; a step
+takes them every 10 ms."""
+RECV_TIMEOUT_S = 0.05
+"""The longest a blocking read waits: how soon the thread sees a stop."""
+POLL_INTERVAL_S = 0.005
+"""How often the thread drains a polled bus until :meth:`FrameReader.align`."""
+POLL_LEAD_US = 500
+"""The thread's last drain before a deadline is this long before it: the step's own drain
+reads only what came since."""
+MAX_DRAIN = 2048
+"""Frames one drain of the thread reads at most (the rest wait in the kernel)."""
+MAX_STEP_DRAIN = 256
+"""Frames the step's own drain reads at most (about 2 ms): should the thread fall behind in
+a flood, the step is not held up; what is left goes to the next step."""
+MAX_STAMP_AGE_S = 5.0
+"""A kernel stamp older than this is not believed (the receive time is used)."""
+CLOCK_STEP_US = 1000
+"""A change of the wall-clock-to-monotonic offset beyond this is a step of the wall clock:
+the offset is measured again (NTP's slewing moves both clocks alike)."""
+BACKOFF_MIN_S = 0.1
+BACKOFF_MAX_S = 5.0
+"""Reopening a lost bus waits BACKOFF_MIN_S, then twice as long after each failure, at
+most BACKOFF_MAX_S."""
+
+BusOpener = Callable[[], can.BusABC]
+"""Opens the bus with the daemon's explicit arguments; raises BusError when it cannot."""
+
+
+def _wall_offset_us() -> int:
+    """Wall clock minus monotonic clock [us]."""
+    return (time.time_ns() - time.monotonic_ns()) // 1000
+
+
+def _fileno(bus: can.BusABC) -> int:
+    """The bus's file descriptor, -1 without one."""
+    try:
+        fd = bus.fileno()
+    except (NotImplementedError, OSError, AttributeError, ValueError):
+        return -1
+    return fd if isinstance(fd, int) else -1
+
+
+class FrameReader:
+    """The bus, its reader thread and the queue of received frames (module docstring)."""
+
+    def __init__(self, opener: BusOpener, *, queue_size: int = QUEUE_SIZE,
+                 recv_timeout_s: float = RECV_TIMEOUT_S,
+                 poll_interval_s: float = POLL_INTERVAL_S,
+                 backoff_min_s: float = BACKOFF_MIN_S,
+                 backoff_max_s: float = BACKOFF_MAX_S,
+                 clock_us: Callable[[], int] = monotonic_us) -> None:
+        if queue_size <= 0:
+            raise ValueError(f"queue_size must be > 0, not {queue_size}")
+        self.opener = opener
+        self.queue_size = queue_size
+        self.recv_timeout_s = recv_timeout_s
+        self.poll_interval_s = poll_interval_s
+        self.backoff_min_s = backoff_min_s
+        self.backoff_max_s = backoff_max_s
+        self.clock_us = clock_us
+        self.queue: deque[LogFrame] = deque(maxlen=queue_size)
+        self.lock = threading.Lock()
+        """Held while frames are stamped and queued, and while the step takes them."""
+        self.read_lock = threading.Lock()
+        """Held while a polled bus is drained (by the thread or by the step)."""
+        self.bus_lock = threading.Lock()
+        """Held to send on :attr:`bus` and to swap it."""
+        self.bus: can.BusABC | None = None
+        self.fd = -1
+        """The bus's file descriptor (polled mode), -1 in blocking mode or without a bus."""
+        self.received = 0
+        """Frames read from the bus (those that passed its receive filters)."""
+        self.dropped = 0
+        """Frames dropped because the queue was full (the oldest in it)."""
+        self.restamped = 0
+        """Polled frames whose kernel stamp was not believed (stamped on receipt)."""
+        self.lost = 0
+        """Times the bus was lost (a read raised)."""
+        self.reopened = 0
+        """Times a lost bus was opened again."""
+        self.failed_opens = 0
+        self.last_error = ""
+        self._offset_us = _wall_offset_us()
+        self._phases_us: tuple[int, ...] = ()
+        self._t0_us = 0
+        self._dt_us = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="tireforce-reader", daemon=True)
+
+    # -- the caller's side --------------------------------------------------------------
+
+    def open(self) -> None:
+        """Open the bus in the caller's thread (start-up: a bus that cannot be opened is
+        the caller's error to report).
+
+        :raises BusError: from the opener."""
+        self._install(self.opener())
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Ask the thread to stop (within RECV_TIMEOUT_S, or its backoff wait)."""
+        self._stop.set()
+
+    def join(self, timeout_s: float | None = None) -> None:
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+
+    def close(self) -> None:
+        """Stop and join the thread, then shut the bus down."""
+        self.stop()
+        self.join()
+        with self.bus_lock:
+            bus, self.bus, self.fd = self.bus, None, -1
+        if bus is not None:
+            _shutdown(bus)
+
+    @property
+    def polled(self) -> bool:
+        return self.fd >= 0
+
+    def align(self, t0_us: int, dt_us: int) -> None:
+        """Drain a polled bus at fixed phases of the steps ``t0_us + k dt_us``: half a step
+        after each deadline and POLL_LEAD_US before the next."""
+        phases = {dt_us // 2, max(dt_us // 2, dt_us - POLL_LEAD_US)}
+        self._t0_us, self._dt_us = t0_us, dt_us
+        self._phases_us = tuple(sorted(phases))
+
+    def _poll_wait(self) -> None:
+        """Sleep until the next drain (see :meth:`align`)."""
+        phases = self._phases_us
+        if not phases:
+            time.sleep(self.poll_interval_s)  # cheaper than an Event's timed wait
+            return
+        now = self.clock_us()
+        dt = self._dt_us
+        base = self._t0_us + (now - self._t0_us) // dt * dt
+        for phase in (*phases, dt + phases[0]):
+            if base + phase > now:
+                time.sleep((base + phase - now) / 1e6)
+                return
+
+    def collect(self, t_s: float, into: list[LogFrame]) -> None:
+        """Move every frame received at or before ``t_s`` to ``into``, in order (a polled
+        bus is drained first); later ones stay for the next step."""
+        bus = self.bus
+        if bus is not None and self.fd >= 0:
+            with self.read_lock:
+                if self.bus is bus:
+                    try:
+                        self._drain(bus, self.fd, MAX_STEP_DRAIN)
+                    except Exception:  # the thread's next drain fails too and reopens
+                        log.debug("drain at the step failed", exc_info=True)
+        self.take(t_s, into)
+
+    def take(self, t_s: float, into: list[LogFrame]) -> None:
+        """Move the queued frames received at or before ``t_s`` to ``into`` (in order)."""
+        queue = self.queue
+        with self.lock:
+            while queue and queue[0][0] <= t_s:
+                into.append(queue.popleft())
+
+    # -- the thread ---------------------------------------------------------------------
+
+    def _install(self, bus: can.BusABC) -> None:
+        fd = _fileno(bus)
+        with self.bus_lock:
+            self.bus = bus
+            self.fd = fd
+        log.debug("reading %s %s", bus.channel_info,
+                  f"polled (fd {fd})" if fd >= 0 else "blocking")
+
+    def _run(self) -> None:
+        stop = self._stop
+        delay = self.backoff_min_s
+        while not stop.is_set():
+            bus = self.bus
+            if bus is None:
+                if not self._reopen(delay):
+                    delay = min(2.0 * delay, self.backoff_max_s)
+                continue
+            try:
+                if self.fd >= 0:
+                    with self.read_lock:
+                        got = self._drain(bus, self.fd, MAX_DRAIN)
+                    self._poll_wait()
+                else:
+                    got = self._read(bus)
+            except Exception as exc:  # any failure of a read loses the bus
+                self._lose(bus, exc, delay)
+                continue
+            if got:
+                delay = self.backoff_min_s  # frames again: the next loss starts short
+
+    def _drain(self, bus: can.BusABC, fd: int, limit: int) -> bool:
+        """Read what the kernel holds (at most ``limit`` frames), each with its kernel
+        stamp on the monotonic clock; True if any frame came. Call with read_lock."""
+        recv = bus.recv
+        ready = select.select
+        fds = [fd]
+        queue = self.queue
+        maxlen = self.queue_size
+        now_us = self.clock_us()
+        offset_us = _wall_offset_us()
+        if abs(offset_us - self._offset_us) > CLOCK_STEP_US:
+            log.warning("the wall clock was stepped by %.3f s", (offset_us - self._offset_us)
+                        / 1e6)
+            self._offset_us = offset_us
+        offset_us = self._offset_us
+        oldest_us = now_us - int(MAX_STAMP_AGE_S * 1e6)
+        got = 0
+        reads = 0
+        while reads < limit and ready(fds, (), (), 0.0)[0]:
+            reads += 1
+            msg = recv(0.0)
+            if msg is None:  # filtered out by python-can's software filters
+                continue
+            t_us = round(msg.timestamp * 1e6) - offset_us
+            if t_us > now_us + CLOCK_STEP_US:  # arrived after the drain began?
+                now_us = self.clock_us()
+            if not oldest_us <= t_us <= now_us + CLOCK_STEP_US:
+                t_us = self.clock_us()
+                self.restamped += 1
+            flags = FLAG_EXTENDED if msg.is_extended_id else 0
+            if msg.is_error_frame:
+                flags |= FLAG_ERROR
+            if msg.is_fd:
+                flags |= FLAG_FD
+            elif msg.is_remote_frame:
+                flags |= FLAG_REMOTE
+            frame = (t_us / 1e6, msg.arbitration_id, flags, bytes(msg.data), "")
+            with self.lock:
+                if len(queue) == maxlen:
+                    self.dropped += 1  # the append drops the oldest
+                queue.append(frame)
+            got += 1
+        self.received += got
+        return got > 0
+
+    def _read(self, bus: can.BusABC) -> bool:
+        """Blocking mode: read until a read times out or the stop; True if any frame came."""
+        recv = bus.recv
+        timeout = self.recv_timeout_s
+        stop = self._stop
+        queue = self.queue
+        lock = self.lock
+        clock = self.clock_us
+        maxlen = self.queue_size
+        got = False
+        while not stop.is_set():
+            msg = recv(timeout)
+            if msg is None:
+                return got
+            got = True
+            flags = FLAG_EXTENDED if msg.is_extended_id else 0
+            if msg.is_error_frame:
+                flags |= FLAG_ERROR
+            if msg.is_fd:
+                flags |= FLAG_FD
+            elif msg.is_remote_frame:
+                flags |= FLAG_REMOTE
+            arbitration_id = msg.arbitration_id
+            data = bytes(msg.data)
+            with lock:
+                t_s = clock() / 1e6  # stamped under the lock: see FrameReader.lock
+                if len(queue) == maxlen:
+                    self.dropped += 1  # the append drops the oldest
+                queue.append((t_s, arbitration_id, flags, data, ""))
+            self.received += 1
+        return got
+
+    def _lose(self, bus: can.BusABC, exc: Exception, delay_s: float) -> None:
+        self.lost += 1
+        self.last_error = _one_line(exc)
+        log.warning("bus %s lost: %s; reopening in %.1f s", bus.channel_info, self.last_error,
+                    delay_s)
+        with self.bus_lock:
+            self.bus = None
+            self.fd = -1
+        with self.read_lock:  # no drain of the step is still on it
+            _shutdown(bus)
+        self._stop.wait(delay_s)
+
+    def _reopen(self, delay_s: float) -> bool:
+        try:
+            bus = self.opener()
+        except BusError as exc:
+            self.failed_opens += 1
+            self.last_error = _one_line(exc)
+            log.warning("bus not reopened: %s; next try in %.1f s", self.last_error, delay_s)
+            self._stop.wait(delay_s)
+            return False
+        if self._stop.is_set():
+            _shutdown(bus)
+            return True
+        self._install(bus)
+        self.reopened += 1
+        log.warning("bus %s reopened (lost %d times so far)", bus.channel_info, self.lost)
+        return True
+
+
+def _shutdown(bus: can.BusABC) -> None:
+    try:
+        bus.shutdown()
+    except Exception as exc:  # a bus that is gone may fail to close
+        log.debug("shutting %s down: %s", bus.channel_info, exc)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

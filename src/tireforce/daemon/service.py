@@ -1,0 +1,362 @@
+"""The live daemon (``tireforce run``): the bus in, the pipeline at a fixed step, estimates out.
+
+One :class:`Daemon` runs the replay's :class:`~tireforce.pipeline.Pipeline` on a live bus:
+
+* **Receiving** (:class:`~tireforce.daemon.reader.FrameReader`): a thread reads the bus,
+  opened with explicit arguments only (:func:`tireforce.bus.open_bus`), receive filters for
+  exactly the profile's IDs (kernel filters on SocketCAN, with a receive buffer of
+  :data:`RECEIVE_BUFFER_BYTES`), each frame with its receive time on the monotonic clock
+  (the kernel's stamp where the bus has one), into a bounded queue (drop-oldest, counted).
+  The profile may not use an estimate frame's ID (checked at start,
+  :func:`~tireforce.daemon.options.check_runnable`), so the daemon's own frames never pass
+  the filters, also where the bus echoes them (``udp_multicast`` delivers a sender's
+  datagrams to its own socket).
+* **Stepping** (:class:`~tireforce.daemon.scheduler.StepSchedule`): step k at the absolute
+  deadline t0 + k dt on the monotonic clock; it takes the queued frames received at or
+  before its time (later ones wait for the next step), feeds them to the decoder (the
+  latest value of each input wins; its timeouts count on the same clock) and steps. A step
+  after a bus fault (error frame, bus-off, the bus lost, frames dropped by the queue) has
+  every output flagged invalid (``HEALTH_BUS_FAULT``).
+* **Sending**: the step's estimate frames, TF_STATUS last (mode, validity, input health),
+  each with a send timeout (:data:`~tireforce.daemon.options.SEND_TIMEOUT_S`); a frame the
+  bus does not take drops the rest of that step's frames (counted) and the next step goes
+  on.
+* ``--csv`` and ``--out-log`` (:class:`~tireforce.daemon.steplogs.StepLogs`) get every
+  step, flushed every :data:`FLUSH_INTERVAL_S` and at the stop.
+* A stop (:meth:`Daemon.request_stop`, which the SIGTERM and SIGINT handlers call) ends
+  the loop after the current step; the bus and the logs are closed. A statistics line
+  every ``stats_interval_s`` (also the systemd STATUS=); READY=1 after the bus is open and
+  the first step ran; WATCHDOG=1 from the step loop; STOPPING=1 on the way out.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable
+from types import FrameType
+from typing import Any
+
+import can
+
+from tireforce.bus import open_bus, receive_filters, set_receive_buffer
+from tireforce.can.profile import Profile
+from tireforce.daemon.notify import Notifier
+from tireforce.daemon.options import WHERE, RunOptions, check_runnable
+from tireforce.daemon.reader import FrameReader
+from tireforce.daemon.scheduler import StepSchedule, monotonic_us, set_timer_slack
+from tireforce.daemon.stats import Counters, Samples, format_stats
+from tireforce.daemon.steplogs import StepLogs
+from tireforce.estimator.outputs import EstimatorOutputs
+from tireforce.logs.frames import FLAG_ERROR, LogFrame
+from tireforce.params import TireforceConfig
+from tireforce.pipeline import Pipeline
+
+log = logging.getLogger(__name__)
+
+RECEIVE_BUFFER_BYTES = 2 * 1024 * 1024
+"""The SocketCAN socket's receive buffer: the kernel charges about 1 KiB a frame, so about
+0.5 s (50 steps) of a saturated 500 kbit/s bus, should the reader thread be held up."""
+FLUSH_INTERVAL_S = 0.1
+"""--csv and --out-log are flushed to the operating system this often (and at the stop)."""
+SWITCH_INTERVAL_S = 0.0005
+"""The interpreter's thread switch interval while the daemon runs (default 5 ms): a busy
+reader thread holds the step back by at most this long."""
+CAN_ERR_BUSOFF = 0x40
+"""Bit of an error frame's class (its ID): the controller went bus-off."""
+CAN_ERR_RESTARTED = 0x100
+"""Bit of an error frame's class: the controller restarted after bus-off."""
+STANDARD_ID_MAX = 0x7FF
+
+
+class Daemon:
+    """See the module docstring. ``opener`` replaces the bus of ``options`` (tests);
+    ``on_frame`` and ``on_step`` see every frame fed and every step's outputs."""
+
+    def __init__(self, config: TireforceConfig, profile: Profile, estimates_db: Any,
+                 options: RunOptions, notifier: Notifier, *,
+                 opener: Callable[[], can.BusABC] | None = None,
+                 on_frame: Callable[[LogFrame], None] | None = None,
+                 on_step: Callable[[EstimatorOutputs], None] | None = None) -> None:
+        self.dt_us = check_runnable(config, profile, estimates_db)
+        self.config = config
+        self.profile = profile
+        self.options = options
+        self.notifier = notifier
+        self.pipeline = Pipeline(config, profile, estimates_db)
+        self.pipeline.decoder.channel = None  # a bus is one channel
+        self.filters = receive_filters(self.pipeline.decoder)
+        self.reader = FrameReader(opener or self._open_bus, queue_size=options.queue_size)
+        self.schedule = StepSchedule(self.dt_us)
+        self.counters = Counters()
+        self.on_frame = on_frame
+        self.on_step = on_step
+        self.stop_reason = ""
+        self._stop = False
+        steps_per_interval = int(options.stats_interval_s * 1e6 / self.dt_us) + 2
+        self._lag = Samples(steps_per_interval)
+        self._latency = Samples(steps_per_interval)
+        self._messages = [can.Message(arbitration_id=aid, data=buf,
+                                      is_extended_id=aid > STANDARD_ID_MAX)
+                          for aid, buf in self.pipeline.encoder.frames]
+        """One python-can message per estimate frame, made once: each carries its
+        encoder buffer (filled in place every step)."""
+        self._last_tx_warning_us = -(1 << 62)
+        self._last_error_warning_us = -(1 << 62)
+
+    # -- bus ----------------------------------------------------------------------------
+
+    def _open_bus(self) -> can.BusABC:
+        p = self.options.bus
+        bus = open_bus(p.interface, p.channel, bitrate=p.bitrate_bps,
+                       receive_own_messages=False, filters=self.filters,
+                       where=WHERE, **dict(p.options))
+        size = set_receive_buffer(bus, RECEIVE_BUFFER_BYTES)
+        if size is not None:
+            log.info("receive buffer of %s: %d bytes", bus.channel_info, size)
+        return bus
+
+    # -- control ------------------------------------------------------------------------
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """End the loop after the current step (safe from a signal handler or a thread)."""
+        if not self._stop:
+            self.stop_reason = reason
+        self._stop = True
+
+    def run(self) -> Counters:
+        """Open the outputs and the bus, step until a stop, close everything; the totals.
+
+        :raises OSError: an output file cannot be opened.
+        :raises BusError: the bus cannot be opened at start (later losses are reopened)."""
+        opts = self.options
+        logs = StepLogs(opts.csv_path, opts.out_log_path, self.profile.log_channel or "can0",
+                        flush_every=max(1, round(FLUSH_INTERVAL_S * 1e6 / self.dt_us)))
+        try:
+            self.reader.open()
+        except BaseException:
+            logs.close()
+            raise
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        gc.collect()
+        gc.freeze()  # start-up's objects out of the collector's way
+        started_us = monotonic_us()
+        try:
+            self.reader.start()
+            self._loop(logs, started_us)
+        finally:
+            self.notifier.stopping()
+            self.reader.close()
+            logs.close()
+            gc.unfreeze()
+            sys.setswitchinterval(switch)
+            self._refresh(logs)
+            log.info("stopped (%s): %s", self.stop_reason or "error",
+                     self._totals(monotonic_us() - started_us))
+        return self.counters
+
+    # -- the loop -----------------------------------------------------------------------
+
+    def _loop(self, logs: StepLogs, started_us: int) -> None:
+        pipeline = self.pipeline
+        out = pipeline.outputs
+        feed = pipeline.decoder.feed
+        reader = self.reader
+        schedule = self.schedule
+        counters = self.counters
+        notifier = self.notifier
+        on_frame = self.on_frame
+        on_step = self.on_step
+        lag_samples = self._lag
+        latency_samples = self._latency
+        stats_every_us = max(1, round(self.options.stats_interval_s * 1e6))
+        pending: list[LogFrame] = []
+        t0_us = monotonic_us()
+        schedule.start(t0_us)
+        reader.align(t0_us, self.dt_us)
+        set_timer_slack()
+        log.info("stepping every %g ms on CLOCK_MONOTONIC from t = %.6f s (wall clock %s); "
+                 "bus %s", self.dt_us / 1000, t0_us / 1e6,
+                 time.strftime("%Y-%m-%dT%H:%M:%S%z"), self.options.bus.interface + ":"
+                 + self.options.bus.channel)
+        next_stats_us = t0_us + stats_every_us
+        stats_from_us = t0_us
+        before = counters.copy()
+        lost = reader.lost
+        dropped = reader.dropped
+        bus_off = False
+        first = True
+        while True:
+            deadline_us = schedule.wait()
+            t_s = deadline_us / 1e6
+            reader.collect(t_s, pending)
+            fault = False
+            if pending:
+                for frame in pending:
+                    flags = frame[2]
+                    if flags & FLAG_ERROR:
+                        fault = True
+                        bus_off = self._error_frame(frame[1], deadline_us, bus_off)
+                    elif bus_off:
+                        bus_off = False  # frames again: the controller is back
+                    feed(*frame)
+                    if on_frame is not None:
+                        on_frame(frame)
+                newest_us = round(pending[-1][0] * 1e6)
+                counters.frames_fed += len(pending)
+                pending.clear()
+            else:
+                newest_us = -1
+            if reader.lost != lost or reader.dropped != dropped:
+                lost = reader.lost
+                dropped = reader.dropped
+                fault = True
+            if bus_off or reader.bus is None:
+                fault = True
+            if fault:
+                counters.fault_steps += 1
+            frames = pipeline.step(t_s, True, fault)
+            self._send(frames, deadline_us)
+            sent_us = monotonic_us()
+            logs.write(out, frames)
+            lag_samples.add(schedule.lag_us)
+            if newest_us >= 0:
+                latency_samples.add(sent_us - newest_us)
+            if on_step is not None:
+                on_step(out)
+            if first:
+                first = False
+                notifier.ready(status=f"running: {self.options.bus.interface}:"
+                                      f"{self.options.bus.channel}, first step done")
+                log.info("ready: the bus is open and the first step ran")
+            notifier.watchdog_if_due(time.monotonic())
+            if deadline_us >= next_stats_us:
+                self._refresh(logs)
+                line = format_stats((deadline_us - stats_from_us) / 1e6, counters, before,
+                                    lag_samples, latency_samples, out.mode, out.valid,
+                                    out.input_health)
+                log.info("stats %s", line)
+                notifier.status(line)
+                before = counters.copy()
+                lag_samples.clear()
+                latency_samples.clear()
+                stats_from_us = deadline_us
+                next_stats_us += stats_every_us * (
+                    1 + max(0, (deadline_us - next_stats_us) // stats_every_us))
+            if self._stop:
+                break
+        self._refresh(logs)
+        if self._lag.n:
+            log.info("stats %s", format_stats(
+                (deadline_us - stats_from_us) / 1e6, counters, before, lag_samples,
+                latency_samples, out.mode, out.valid, out.input_health))
+
+    def _error_frame(self, error_class: int, now_us: int, bus_off: bool) -> bool:
+        """Count an error frame; returns whether the controller is bus-off."""
+        counters = self.counters
+        counters.error_frames += 1
+        if error_class & CAN_ERR_BUSOFF:
+            counters.bus_off += 1
+            bus_off = True
+        elif error_class & CAN_ERR_RESTARTED:
+            bus_off = False
+        if now_us - self._last_error_warning_us >= self.options.stats_interval_s * 1e6:
+            self._last_error_warning_us = now_us
+            log.warning("error frame (class 0x%X%s); outputs flagged invalid (%d error frames "
+                        "so far; further ones are counted in the statistics)", error_class,
+                        ", bus-off" if bus_off else "", counters.error_frames)
+        return bus_off
+
+    def _send(self, frames: list[tuple[int, bytearray]], now_us: int) -> None:
+        counters = self.counters
+        reader = self.reader
+        with reader.bus_lock:
+            bus = reader.bus
+            if bus is None:
+                counters.tx_dropped += len(frames)
+                return
+            send = bus.send
+            timeout = self.options.send_timeout_s
+            messages = self._messages
+            for i in range(len(frames)):
+                try:
+                    send(messages[i], timeout)
+                except (can.CanError, OSError, ValueError) as exc:
+                    counters.tx_dropped += len(frames) - i
+                    counters.tx_frames += i
+                    self._tx_failed(exc, now_us)
+                    return
+        counters.tx_frames += len(frames)
+
+    def _tx_failed(self, exc: Exception, now_us: int) -> None:
+        if now_us - self._last_tx_warning_us >= self.options.stats_interval_s * 1e6:
+            self._last_tx_warning_us = now_us
+            text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            log.warning("estimate frames not sent: %s (%d dropped so far; counted in the "
+                        "statistics)", text, self.counters.tx_dropped)
+
+    # -- numbers ------------------------------------------------------------------------
+
+    def _refresh(self, logs: StepLogs) -> None:
+        c = self.counters
+        s = self.schedule.stats
+        r = self.reader
+        c.steps = s.steps
+        c.late_steps = s.late
+        c.skipped_steps = s.skipped
+        c.invalid_steps = self.pipeline.invalid_steps
+        c.frames_received = r.received
+        c.queue_dropped = r.dropped
+        c.restamped = r.restamped
+        c.bus_lost = r.lost
+        c.bus_reopened = r.reopened
+        c.write_errors = logs.write_errors
+        rejected = 0
+        for dec in self.pipeline.decoder.messages.values():
+            causes = sum(dec.counts.values())
+            rejected += causes
+            c.by_message[dec.name] = dec.used + dec.flagged + causes
+        c.frames_rejected = rejected
+
+    def _totals(self, span_us: int) -> str:
+        c = self.counters
+        return (f"{span_us / 1e6:.1f} s, steps {c.steps} (late {c.late_steps}, skipped "
+                f"{c.skipped_steps}, max lag {self.schedule.stats.max_lag_us / 1000:.2f} ms), "
+                f"invalid {c.invalid_steps}, bus fault {c.fault_steps}; rx {c.frames_received}, "
+                f"fed {c.frames_fed}, rejected {c.frames_rejected}, queue drops "
+                f"{c.queue_dropped}, restamped {c.restamped}; tx {c.tx_frames}, tx dropped "
+                f"{c.tx_dropped}; error frames "
+                f"{c.error_frames} (bus-off {c.bus_off}), bus lost {c.bus_lost}, reopened "
+                f"{c.bus_reopened}; write errors {c.write_errors}")
+
+
+def install_signal_handlers(daemon: Daemon) -> Callable[[], None]:
+    """SIGTERM and SIGINT stop ``daemon`` after its current step (main thread only);
+    returns a function that puts the previous handlers back."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        daemon.request_stop(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+    def restore() -> None:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+    return restore
+
+
+def run_daemon(config: TireforceConfig, profile: Profile, estimates_db: Any,
+               options: RunOptions, notifier: Notifier) -> Counters:
+    """The daemon in the main thread with the signal handlers (the CLI's ``run``)."""
+    daemon = Daemon(config, profile, estimates_db, options, notifier)
+    restore = install_signal_handlers(daemon)
+    try:
+        return daemon.run()
+    finally:
+        restore()
+        notifier.close()

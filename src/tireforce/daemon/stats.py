@@ -1,0 +1,108 @@
+"""The daemon's counters and its one-line statistics.
+
+:class:`Counters` are totals since the start; a statistics line shows what changed over
+its interval (:func:`format_stats`), with the lag and latency percentiles of that
+interval's steps (:class:`Samples`, preallocated: recording a step allocates nothing).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from array import array
+from dataclasses import dataclass, field
+
+from tireforce.estimator.outputs import MODE_NAMES
+
+
+@dataclass
+class Counters:
+    """Totals since the start (the daemon fills them in)."""
+
+    steps: int = 0
+    late_steps: int = 0
+    """Started more than scheduler.LATE_FRACTION of a step after their deadline."""
+    skipped_steps: int = 0
+    """Deadlines passed by a whole step without their step."""
+    invalid_steps: int = 0
+    """Steps after which not every output group was valid."""
+    fault_steps: int = 0
+    """Steps with HEALTH_BUS_FAULT (every output invalid)."""
+    frames_received: int = 0
+    """Frames read from the bus (after its receive filters)."""
+    frames_fed: int = 0
+    queue_dropped: int = 0
+    """Frames dropped by the full receive queue."""
+    restamped: int = 0
+    """Polled frames whose kernel stamp was not believed (stamped on receipt instead)."""
+    frames_rejected: int = 0
+    """Input frames the decoder did not use (checksum, counter, length, range, type)."""
+    error_frames: int = 0
+    bus_off: int = 0
+    """Error frames that reported bus-off."""
+    bus_lost: int = 0
+    """Reads that raised: the bus was shut down and reopened."""
+    bus_reopened: int = 0
+    tx_frames: int = 0
+    """Estimate frames sent."""
+    tx_dropped: int = 0
+    """Estimate frames not sent: a full transmit buffer or a send error (the rest of that
+    step's frames with it), or no bus."""
+    write_errors: int = 0
+    """Failed writes of --csv or --out-log (that output stops)."""
+    by_message: dict[str, int] = field(default_factory=dict)
+    """Input frames fed per message name (used or not)."""
+
+    def copy(self) -> Counters:
+        return dataclasses.replace(self, by_message=dict(self.by_message))
+
+
+class Samples:
+    """Up to ``capacity`` integers (lags, latencies in us) for one interval's percentiles."""
+
+    def __init__(self, capacity: int) -> None:
+        self.values = array("q", bytes(8 * capacity))
+        self.capacity = capacity
+        self.n = 0
+
+    def add(self, value: int) -> None:
+        n = self.n
+        if n < self.capacity:
+            self.values[n] = value
+            self.n = n + 1
+
+    def clear(self) -> None:
+        self.n = 0
+
+    def percentile_ms(self, q: float) -> float:
+        """The ``q`` quantile (nearest rank) in ms; NaN without samples."""
+        if not self.n:
+            return math.nan
+        ordered = sorted(self.values[:self.n])
+        rank = min(self.n - 1, max(0, math.ceil(q * self.n) - 1))
+        return ordered[rank] / 1000.0
+
+    def max_ms(self) -> float:
+        return max(self.values[:self.n]) / 1000.0 if self.n else math.nan
+
+
+def format_stats(span_s: float, now: Counters, before: Counters, lag: Samples,
+                 latency: Samples, mode: int, valid: int, input_health: int) -> str:
+    """The statistics line of an interval of ``span_s`` seconds (``now`` - ``before``)."""
+    d = {f.name: getattr(now, f.name) - getattr(before, f.name)
+         for f in dataclasses.fields(Counters) if f.name != "by_message"}
+    span = span_s if span_s > 0 else math.nan
+    rates = ", ".join(f"{name} {(n - before.by_message.get(name, 0)) / span:.0f}/s"
+                      for name, n in now.by_message.items())
+    mode_name = MODE_NAMES[mode] if 0 <= mode < len(MODE_NAMES) else str(mode)
+    return (
+        f"{span_s:.1f} s: steps {d['steps']} (late {d['late_steps']}, skipped "
+        f"{d['skipped_steps']}; lag p50 {lag.percentile_ms(0.5):.2f} p99 "
+        f"{lag.percentile_ms(0.99):.2f} max {lag.max_ms():.2f} ms; latency p50 "
+        f"{latency.percentile_ms(0.5):.2f} p99 {latency.percentile_ms(0.99):.2f} ms), "
+        f"invalid {d['invalid_steps']}, bus fault {d['fault_steps']}; rx {d['frames_received']}"
+        f" ({rates or 'no inputs'}), rejected {d['frames_rejected']}, queue drops "
+        f"{d['queue_dropped']}; tx {d['tx_frames']}, tx dropped {d['tx_dropped']}; error "
+        f"frames {d['error_frames']} (bus-off {d['bus_off']}), bus lost {d['bus_lost']}, "
+        f"reopened {d['bus_reopened']}; write errors {d['write_errors']}; now {mode_name}, "
+        f"valid 0x{valid:02x}, health 0x{input_health:03x}")

@@ -1,0 +1,102 @@
+"""The daemon's ``--csv`` and ``--out-log``: the replay's formats, flushed every step.
+
+The CSV has the replay's columns and lines (:func:`tireforce.replay.csv_line`), ``t`` the
+step time on the daemon's time base; the out-log is a candump ``-L`` log of every step's
+estimate frames (:class:`~tireforce.logs.writer.CandumpWriter`), sent or not (a frame the
+bus did not take is counted, not left out). Both are flushed to the operating system every
+``flush_every`` steps (the daemon: 0.1 s) and when closed: a stop loses nothing, a kill or
+a crash of the process at most the last 0.1 s (a power cut what the kernel had not yet
+written). A write that fails (a full disk) is logged once and stops that output; the
+daemon goes on.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import TextIO
+
+from tireforce.estimator.outputs import EstimatorOutputs
+from tireforce.logs.writer import CandumpWriter
+from tireforce.replay import CSV_HEADER, csv_line
+
+log = logging.getLogger(__name__)
+
+
+class StepLogs:
+    """Opens the outputs at construction (an OSError if a path cannot be written)."""
+
+    def __init__(self, csv_path: Path | None, out_log_path: Path | None, channel: str,
+                 flush_every: int = 1) -> None:
+        self.csv_path = csv_path
+        self.out_log_path = out_log_path
+        self.flush_every = max(1, flush_every)
+        self.write_errors = 0
+        self._unflushed = 0
+        self._csv: TextIO | None = None
+        self._out_log: CandumpWriter | None = None
+        if csv_path is not None:
+            self._csv = csv_path.open("w", newline="", encoding="utf-8")
+            try:
+                self._csv.write(CSV_HEADER)
+                self._csv.flush()
+            except OSError:
+                self._csv.close()
+                raise
+        if out_log_path is not None:
+            try:
+                self._out_log = CandumpWriter(out_log_path, channel)
+            except OSError:
+                self.close()
+                raise
+
+    def write(self, out: EstimatorOutputs, frames: list[tuple[int, bytearray]]) -> None:
+        """One step: its CSV line and its frames (flushed every ``flush_every`` steps)."""
+        self._unflushed += 1
+        flush = self._unflushed >= self.flush_every
+        if flush:
+            self._unflushed = 0
+        csv_file = self._csv
+        if csv_file is not None:
+            try:
+                csv_file.write(csv_line(out))
+                if flush:
+                    csv_file.flush()
+            except OSError as exc:
+                self._failed("csv", self.csv_path, exc)
+                self._csv = None
+                _close_quietly(csv_file)
+        out_log = self._out_log
+        if out_log is not None:
+            try:
+                out_log.write(out.t_s, frames)
+                if flush:
+                    out_log.flush()
+            except OSError as exc:
+                self._failed("out-log", self.out_log_path, exc)
+                self._out_log = None
+                _close_quietly(out_log)
+
+    def _failed(self, what: str, path: Path | None, exc: OSError) -> None:
+        self.write_errors += 1
+        log.error("--%s %s: %s; no more steps are written to it", what, path, exc)
+
+    def close(self) -> None:
+        """Flush and close both (idempotent)."""
+        csv_file, self._csv = self._csv, None
+        out_log, self._out_log = self._out_log, None
+        for what, path, item in (("csv", self.csv_path, csv_file),
+                                 ("out-log", self.out_log_path, out_log)):
+            if item is None:
+                continue
+            try:
+                item.close()
+            except OSError as exc:
+                self._failed(what, path, exc)
+
+
+def _close_quietly(item: TextIO | CandumpWriter) -> None:
+    try:
+        item.close()
+    except OSError:
+        log.debug("closing after a failed write", exc_info=True)
