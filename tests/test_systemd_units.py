@@ -117,9 +117,6 @@ def _run_command(name: str) -> argparse.Namespace:
     args = [a.replace("%I", "vcan0").replace("%i", "vcan0")
             .replace("${INVOCATION_ID}", "0123456789abcdef0123456789abcdef") for a in argv[1:]]
     parser = _parser()
-    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    if "run" not in commands.choices:
-        pytest.skip("the run command is not in tireforce.cli yet")
     return parser.parse_args(args)
 
 
