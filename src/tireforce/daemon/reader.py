@@ -47,7 +47,8 @@ import can
 
 from tireforce.bus import BusError
 from tireforce.daemon.scheduler import monotonic_us
-from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, LogFrame
+from tireforce.logs.frames import LogFrame
+from tireforce.logs.readers import message_flags
 
 log = logging.getLogger(__name__)
 
@@ -277,13 +278,7 @@ class FrameReader:
             if not oldest_us <= t_us <= now_us + CLOCK_STEP_US:
                 t_us = self.clock_us()
                 self.restamped += 1
-            flags = FLAG_EXTENDED if msg.is_extended_id else 0
-            if msg.is_error_frame:
-                flags |= FLAG_ERROR
-            if msg.is_fd:
-                flags |= FLAG_FD
-            elif msg.is_remote_frame:
-                flags |= FLAG_REMOTE
+            flags = message_flags(msg)
             frame = (t_us / 1e6, msg.arbitration_id, flags, bytes(msg.data), "")
             with self.lock:
                 if len(queue) == maxlen:
@@ -308,13 +303,7 @@ class FrameReader:
             if msg is None:
                 return got
             got = True
-            flags = FLAG_EXTENDED if msg.is_extended_id else 0
-            if msg.is_error_frame:
-                flags |= FLAG_ERROR
-            if msg.is_fd:
-                flags |= FLAG_FD
-            elif msg.is_remote_frame:
-                flags |= FLAG_REMOTE
+            flags = message_flags(msg)
             arbitration_id = msg.arbitration_id
             data = bytes(msg.data)
             with lock:

@@ -49,7 +49,7 @@ from tireforce.logs.frames import (
     LogFrame,
 )
 
-__all__ = ["filter_ids", "iter_log", "message_to_frame"]
+__all__ = ["filter_ids", "iter_log", "message_flags", "message_to_frame"]
 
 _log = logging.getLogger(__name__)
 
@@ -105,13 +105,9 @@ def filter_ids(frames: Iterator[LogFrame], keep: Collection[int],
             dropped[frame[1]] = dropped.get(frame[1], 0) + 1
 
 
-def message_to_frame(msg: can.Message) -> LogFrame:
-    """The :data:`LogFrame` of a python-can message.
-
-    Remote frames get empty data (python-can's BLF reader gives ``dlc`` zero bytes), and a
-    CAN FD frame is never a remote frame (python-can's ASC reader marks FD frames without
-    data as remote). The channel becomes a string, ``''`` if ``None``.
-    """
+def message_flags(msg: can.Message) -> int:
+    """The :data:`LogFrame` flags of a python-can message (a CAN FD frame is never a remote
+    frame: python-can's ASC reader marks FD frames without data as remote)."""
     flags = 0
     if msg.is_extended_id:
         flags |= FLAG_EXTENDED
@@ -125,6 +121,17 @@ def message_to_frame(msg: can.Message) -> LogFrame:
             flags |= FLAG_ESI
     elif msg.is_remote_frame:
         flags |= FLAG_REMOTE
+    return flags
+
+
+def message_to_frame(msg: can.Message) -> LogFrame:
+    """The :data:`LogFrame` of a python-can message.
+
+    Remote frames get empty data (python-can's BLF reader gives ``dlc`` zero bytes); the
+    flags as :func:`message_flags` gives them. The channel becomes a string, ``''`` if
+    ``None``.
+    """
+    flags = message_flags(msg)
     data = b"" if flags & FLAG_REMOTE else bytes(msg.data)
     channel = "" if msg.channel is None else str(msg.channel)
     return (float(msg.timestamp), int(msg.arbitration_id), flags, data, channel)
