@@ -445,7 +445,7 @@ def test_a_polled_bus_gives_the_kernel_stamps_on_the_monotonic_clock() -> None:
 
 
 def test_the_reader_hands_over_only_frames_up_to_the_step_time() -> None:
-    reader = FrameReader(lambda: can.Bus(interface="virtual", channel=_channel()))
+    reader = FrameReader(lambda: open_bus("virtual", _channel()))
     for i, t in enumerate((1.0, 2.0, 2.0, 3.0)):
         reader.queue.append((t, 0x130, 0, bytes([i]), ""))
     taken: list[LogFrame] = []
