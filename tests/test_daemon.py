@@ -30,6 +30,7 @@ import pytest
 import yaml
 
 from conftest import CONFIG, HAND_VEHICLE, REPO, shipped_tuning_data
+from notify_listener import NotifyListener
 from tireforce.bus import BusError, open_bus
 from tireforce.bus_player import FramePlayer
 from tireforce.config import ConfigError, TireforceConfig, load_config
@@ -613,36 +614,22 @@ def test_run_without_a_bus_or_with_a_bad_one_is_one_line_and_exit_2_or_1() -> No
 def test_run_as_a_process_stops_cleanly_with_complete_logs_and_notifies(
         tmp_path: Path, stop: signal.Signals) -> None:
     notify_path = tmp_path / "notify"
-    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-    notify.bind(str(notify_path))
-    notify.settimeout(0.2)
-    messages: list[tuple[int, str]] = []
-    done = threading.Event()
-
-    def listen() -> None:
-        while not done.is_set():
-            with contextlib.suppress(TimeoutError):
-                data = notify.recv(4096)
-                messages.append((time.monotonic_ns() // 1000, data.decode()))
-
-    listener = threading.Thread(target=listen)
-    listener.start()
     env = {**os.environ, "NOTIFY_SOCKET": str(notify_path), "WATCHDOG_USEC": "200000"}
-    proc = _tireforce("run", "--config", str(CONFIG), "--interface", "virtual", "--channel",
-                      _channel(), "--csv", str(tmp_path / "e.csv"), "--out-log",
-                      str(tmp_path / "e.log"), "--stats-interval", "0.5", env=env)
-    try:
-        _wait(lambda: any(m.startswith("READY=1") for _, m in messages), 60.0)
-        time.sleep(1.2)
-        stopped_us = time.monotonic_ns() // 1000
-        proc.send_signal(stop)
-        _, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        done.set()
-        listener.join()
-        notify.close()
+    with NotifyListener(notify_path) as listener:
+        messages = listener.messages
+        proc = _tireforce("run", "--config", str(CONFIG), "--interface", "virtual",
+                          "--channel", _channel(), "--csv", str(tmp_path / "e.csv"),
+                          "--out-log", str(tmp_path / "e.log"), "--stats-interval", "0.5",
+                          env=env)
+        try:
+            _wait(lambda: any(m.startswith("READY=1") for _, m in messages), 60.0)
+            time.sleep(1.2)
+            stopped_us = time.monotonic_ns() // 1000
+            proc.send_signal(stop)
+            _, err = proc.communicate(timeout=20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
     assert proc.returncode == 0, err
     rows = _csv_rows(tmp_path / "e.csv")
     times = [round(float(r.split(",", 1)[0]) * 1e6) for r in rows]

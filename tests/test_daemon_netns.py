@@ -8,17 +8,14 @@ here. Skipped, with the reason, only where a network namespace cannot be created
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import json
 import math
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +25,7 @@ import numpy as np
 import pytest
 
 from conftest import CONFIG, REPO
+from notify_listener import NotifyListener
 from tireforce.can.input_frames import InputDecoder
 from tireforce.config import TireforceConfig
 from tireforce.estimator.outputs import VALID_FY_AXLE, VALID_FZ, EstimatorOutputs
@@ -63,34 +61,17 @@ def bench_run(config: TireforceConfig, tmp_path_factory: pytest.TempPathFactory)
     log_path = tmp / "lane_change.log"
     write_log(simulate("lane_change", config), log_path)
     notify_path = tmp / "notify"
-    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-    notify.bind(str(notify_path))
-    notify.settimeout(0.2)
-    messages: list[tuple[int, str]] = []
-    done = threading.Event()
-
-    def listen() -> None:
-        while not done.is_set():
-            with contextlib.suppress(TimeoutError):
-                data = notify.recv(4096)
-                messages.append((time.monotonic_ns() // 1000, data.decode()))
-
-    listener = threading.Thread(target=listen)
-    listener.start()
     out = tmp / "out"
     env = {k: v for k, v in os.environ.items() if k not in ("WATCHDOG_PID", "JOURNAL_STREAM")}
     env.update(NOTIFY_SOCKET=str(notify_path), WATCHDOG_USEC=str(WATCHDOG_USEC))
-    try:
+    with NotifyListener(notify_path) as listener:
+        messages = listener.messages
         proc = subprocess.run(
             [shutil.which("unshare") or "unshare", "-n", sys.executable, str(DRIVER), "run",
              "--config", str(CONFIG), "--log", str(log_path), "--out", str(out), "--seconds",
              str(FEED_S)], env=env, cwd=REPO, capture_output=True, text=True, timeout=180,
             check=False)
-    finally:
         time.sleep(0.1)
-        done.set()
-        listener.join()
-        notify.close()
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return {"out": out, "log": log_path, "messages": messages,
             "report": json.loads((out / "driver.json").read_text()),
