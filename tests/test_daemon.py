@@ -51,6 +51,7 @@ from tireforce.estimator.outputs import (
     EstimatorOutputs,
 )
 from tireforce.logs.frames import LogFrame
+from tireforce.logs.readers import iter_log
 from tireforce.params import BusParams
 from tireforce.pipeline import Pipeline
 from tireforce.replay import CSV_HEADER, csv_line, load_estimates_db, load_replay_profile
@@ -134,6 +135,7 @@ def _daemon(setup: tuple[TireforceConfig, Any, Any, SimResult], channel: str,
     opts = RunOptions(bus=BusParams("virtual", channel),
                       csv_path=tmp_path / "d.csv" if tmp_path else None,
                       out_log_path=tmp_path / "d.log" if tmp_path else None,
+                      in_log_path=tmp_path / "in.log" if tmp_path else None,
                       stats_interval_s=options.pop("stats_interval_s", 0.5), **options)
     return Daemon(config, profile, db, opts, Notifier(None),
                   on_frame=recorder.on_frame if recorder else None,
@@ -182,6 +184,9 @@ def test_estimates_sent_equal_a_replay_of_the_frames_fed(
         by_step[k].append(frame)
     out_log = (tmp_path / "d.log").read_text().splitlines()
     assert len(out_log) == 6 * len(rows)
+    # --in-log holds the frames fed, on the step clock: the run is reproducible from files.
+    in_log = [f[:4] for f in iter_log(tmp_path / "in.log", lambda bad: pytest.fail(str(bad)))]
+    assert in_log == [f[:4] for _, f in recorder.frames]
     for k, t in enumerate(times):
         for frame in by_step[k]:
             replay.feed(*frame)

@@ -153,6 +153,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="one row per step, the replay's columns (t: the monotonic clock)")
     run.add_argument("--out-log", type=Path, metavar="OUT.log",
                      help="every step's estimate frames as a candump -L log")
+    run.add_argument("--in-log", type=Path, metavar="IN.log",
+                     help="every frame fed to the estimator (after the receive filters), "
+                          "as a candump -L log stamped on the step clock (t of --csv)")
     run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
                      help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
     run.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
@@ -350,6 +353,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
     options = RunOptions(bus=bus, csv_path=args.csv, out_log_path=args.out_log,
+                         in_log_path=args.in_log,
                          stats_interval_s=args.stats_interval)
     try:
         run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ))

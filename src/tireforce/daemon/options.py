@@ -32,6 +32,7 @@ class RunOptions:
     bus: BusParams
     csv_path: Path | None = None
     out_log_path: Path | None = None
+    in_log_path: Path | None = None
     stats_interval_s: float = STATS_INTERVAL_S
     send_timeout_s: float = SEND_TIMEOUT_S
     queue_size: int = QUEUE_SIZE

@@ -134,7 +134,8 @@ class Daemon:
         :raises BusError: the bus cannot be opened at start (later losses are reopened)."""
         opts = self.options
         logs = StepLogs(opts.csv_path, opts.out_log_path, self.profile.log_channel or "can0",
-                        flush_every=max(1, round(FLUSH_INTERVAL_S * 1e6 / self.dt_us)))
+                        flush_every=max(1, round(FLUSH_INTERVAL_S * 1e6 / self.dt_us)),
+                        in_log_path=opts.in_log_path)
         try:
             self.reader.open()
         except BaseException:
@@ -179,10 +180,11 @@ class Daemon:
         schedule.start(t0_us)
         reader.align(t0_us, self.dt_us)
         set_timer_slack()
-        log.info("stepping every %g ms on CLOCK_MONOTONIC from t = %.6f s (wall clock %s); "
-                 "bus %s", self.dt_us / 1000, t0_us / 1e6,
-                 time.strftime("%Y-%m-%dT%H:%M:%S%z"), self.options.bus.interface + ":"
-                 + self.options.bus.channel)
+        log.info("stepping every %g ms on CLOCK_MONOTONIC from t = %.6f s (wall clock %s, "
+                 "%.6f s ahead of CLOCK_MONOTONIC); bus %s", self.dt_us / 1000, t0_us / 1e6,
+                 time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                 (time.time_ns() - time.monotonic_ns()) / 1e9,
+                 self.options.bus.interface + ":" + self.options.bus.channel)
         next_stats_us = t0_us + stats_every_us
         stats_from_us = t0_us
         before = counters.copy()
@@ -208,6 +210,8 @@ class Daemon:
                         on_frame(frame)
                 newest_us = round(pending[-1][0] * 1e6)
                 counters.frames_fed += len(pending)
+                if logs.logs_inputs:
+                    logs.inputs(pending)
                 pending.clear()
             else:
                 newest_us = -1

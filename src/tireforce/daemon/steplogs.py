@@ -1,13 +1,17 @@
-"""The daemon's ``--csv`` and ``--out-log``: the replay's formats, flushed every step.
+"""The daemon's ``--csv``, ``--out-log`` and ``--in-log``: the replay's formats, flushed every
+step.
 
 The CSV has the replay's columns and lines (:func:`tireforce.replay.csv_line`), ``t`` the
 step time on the daemon's time base; the out-log is a candump ``-L`` log of every step's
 estimate frames (:class:`~tireforce.logs.writer.CandumpWriter`), sent or not (a frame the
-bus did not take is counted, not left out). Both are flushed to the operating system every
-``flush_every`` steps (the daemon: 0.1 s) and when closed: a stop loses nothing, a kill or
-a crash of the process at most the last 0.1 s (a power cut what the kernel had not yet
-written). A write that fails (a full disk) is logged once and stops that output; the
-daemon goes on.
+bus did not take is counted, not left out); the in-log is a candump ``-L`` log of every
+frame fed to the estimator, stamped on the same time base as the step that took it (a run
+is reproduced offline by feeding the in-log's frames to a
+:class:`~tireforce.pipeline.Pipeline` and stepping at the CSV's times). All are flushed to
+the operating system every ``flush_every`` steps (the daemon: 0.1 s) and when closed: a
+stop loses nothing, a kill or a crash of the process at most the last 0.1 s (a power cut
+what the kernel had not yet written). A write that fails (a full disk) is logged once and
+stops that output; the daemon goes on.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pathlib import Path
 from typing import TextIO
 
 from tireforce.estimator.outputs import EstimatorOutputs
+from tireforce.logs.frames import LogFrame
 from tireforce.logs.writer import CandumpWriter
 from tireforce.replay import CSV_HEADER, csv_line
 
@@ -27,14 +32,16 @@ class StepLogs:
     """Opens the outputs at construction (an OSError if a path cannot be written)."""
 
     def __init__(self, csv_path: Path | None, out_log_path: Path | None, channel: str,
-                 flush_every: int = 1) -> None:
+                 flush_every: int = 1, in_log_path: Path | None = None) -> None:
         self.csv_path = csv_path
         self.out_log_path = out_log_path
+        self.in_log_path = in_log_path
         self.flush_every = max(1, flush_every)
         self.write_errors = 0
         self._unflushed = 0
         self._csv: TextIO | None = None
         self._out_log: CandumpWriter | None = None
+        self._in_log: CandumpWriter | None = None
         if csv_path is not None:
             self._csv = csv_path.open("w", newline="", encoding="utf-8")
             try:
@@ -49,6 +56,28 @@ class StepLogs:
             except OSError:
                 self.close()
                 raise
+        if in_log_path is not None:
+            try:
+                self._in_log = CandumpWriter(in_log_path, channel)
+            except OSError:
+                self.close()
+                raise
+
+    @property
+    def logs_inputs(self) -> bool:
+        """Whether :meth:`inputs` writes anything (the loop skips the call otherwise)."""
+        return self._in_log is not None
+
+    def inputs(self, frames: list[LogFrame]) -> None:
+        """The frames a step fed (flushed with the step's :meth:`write`)."""
+        in_log = self._in_log
+        if in_log is not None:
+            try:
+                in_log.write_frames(frames)
+            except OSError as exc:
+                self._failed("in-log", self.in_log_path, exc)
+                self._in_log = None
+                _close_quietly(in_log)
 
     def write(self, out: EstimatorOutputs, frames: list[tuple[int, bytearray]]) -> None:
         """One step: its CSV line and its frames (flushed every ``flush_every`` steps)."""
@@ -76,6 +105,14 @@ class StepLogs:
                 self._failed("out-log", self.out_log_path, exc)
                 self._out_log = None
                 _close_quietly(out_log)
+        in_log = self._in_log
+        if in_log is not None and flush:
+            try:
+                in_log.flush()
+            except OSError as exc:
+                self._failed("in-log", self.in_log_path, exc)
+                self._in_log = None
+                _close_quietly(in_log)
 
     def _failed(self, what: str, path: Path | None, exc: OSError) -> None:
         self.write_errors += 1
@@ -85,8 +122,10 @@ class StepLogs:
         """Flush and close both (idempotent)."""
         csv_file, self._csv = self._csv, None
         out_log, self._out_log = self._out_log, None
+        in_log, self._in_log = self._in_log, None
         for what, path, item in (("csv", self.csv_path, csv_file),
-                                 ("out-log", self.out_log_path, out_log)):
+                                 ("out-log", self.out_log_path, out_log),
+                                 ("in-log", self.in_log_path, in_log)):
             if item is None:
                 continue
             try:

@@ -7,6 +7,9 @@ from pathlib import Path
 
 import can
 
+from tireforce.bus import frame_to_message
+from tireforce.logs.frames import LogFrame
+
 
 class CandumpWriter:
     """Frames as a candump ``-L`` log that ``cantools decode`` and ``canplayer`` read."""
@@ -21,6 +24,13 @@ class CandumpWriter:
             self.writer.on_message_received(can.Message(
                 timestamp=t_s, arbitration_id=arbitration_id, data=bytes(buf),
                 is_extended_id=arbitration_id > 0x7FF, channel=self.channel))
+
+    def write_frames(self, frames: Iterable[LogFrame]) -> None:
+        """Frames as they were received, each at its own time, with its flags (error,
+        remote and CAN FD frames as candump writes them); the log channel is the writer's."""
+        on_message = self.writer.on_message_received
+        for t_s, arbitration_id, flags, data, _ in frames:
+            on_message(frame_to_message((t_s, arbitration_id, flags, data, self.channel)))
 
     def flush(self) -> None:
         """Hand what was written to the operating system (it survives the process)."""
