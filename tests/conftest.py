@@ -75,3 +75,24 @@ def tuning(**changes: Any) -> TuningParams:
 @pytest.fixture(scope="session")
 def config() -> TireforceConfig:
     return load_config(CONFIG)
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    """The long runs of issue 7 (reliability): the same tests with more frames or steps."""
+    group = parser.getgroup("tireforce reliability")
+    group.addoption("--fuzz-frames", type=int, default=20_000,
+                    help="random frames per profile in tests/test_fuzz.py (default 20000; "
+                    "the documented long run: 1000000)")
+    group.addoption("--zero-excitation-steps", type=int, default=100_000,
+                    help="steps of zero excitation in tests/test_zero_excitation.py (default "
+                    "100000; the documented long run: 10000000)")
+
+
+@pytest.fixture(scope="session")
+def fuzz_frames(request: pytest.FixtureRequest) -> int:
+    return int(request.config.getoption("--fuzz-frames"))
+
+
+@pytest.fixture(scope="session")
+def zero_excitation_steps(request: pytest.FixtureRequest) -> int:
+    return int(request.config.getoption("--zero-excitation-steps"))

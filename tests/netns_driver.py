@@ -153,6 +153,44 @@ def load(args: argparse.Namespace) -> int:
     return 0
 
 
+def receive_robust(args: argparse.Namespace) -> int:
+    """``receive`` that survives its bus: a read that raises (its socket destroyed) reopens
+    it (every 50 ms until it opens); the estimate frames, with the kernel's stamp on the
+    monotonic clock, and the reopenings, until SIGTERM."""
+    import can
+
+    from tireforce.bus import BusError, open_bus
+
+    signal.signal(signal.SIGTERM, _on_term)
+    filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ESTIMATE_IDS]
+    lines = []
+    reopened = 0
+    offset_us = (time.time_ns() - time.monotonic_ns()) // 1000
+    bus = open_bus("udp_multicast", args.channel, filters=filters, where="receiver")
+    Path(args.ready).touch()
+    while not _stop:
+        try:
+            msg = bus.recv(0.05)
+        except (can.CanError, OSError):
+            bus.shutdown()
+            while not _stop:
+                try:
+                    bus = open_bus("udp_multicast", args.channel, filters=filters,
+                                   where="receiver")
+                    reopened += 1
+                    break
+                except BusError:
+                    time.sleep(0.05)
+            continue
+        if msg is not None:
+            t_us = round(msg.timestamp * 1e6) - offset_us
+            lines.append(f"{t_us} {msg.arbitration_id} {bytes(msg.data).hex()}\n")
+    bus.shutdown()
+    Path(args.out).write_text("".join(lines))
+    Path(args.out + ".json").write_text(json.dumps({"reopened": reopened}))
+    return 0
+
+
 # -- the driver ---------------------------------------------------------------------------
 
 
@@ -229,6 +267,126 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _udp_inodes(ss: str, *extra: str) -> set[str]:
+    out = subprocess.run([ss, *extra, "-u", "-a", "-n", "-e"], capture_output=True, text=True,
+                         check=True).stdout
+    return {w for line in out.splitlines() for w in line.split() if w.startswith("ino:")}
+
+
+def _kill_udp_sockets() -> int:
+    """Destroy every UDP socket the namespace has now (``ss -K``, the kernel's SOCK_DESTROY:
+    a blocked or later read fails with ECONNABORTED, as when a device goes away). ss takes
+    one of several sockets on a port per call: it is called until those are gone (not the
+    ones opened since). Returns how many."""
+    ss = shutil.which("ss")
+    if ss is None:
+        raise SystemExit("no 'ss' command (iproute2)")
+    present = _udp_inodes(ss)
+    for _ in range(10 * len(present) + 10):
+        if not present & _udp_inodes(ss):
+            break
+        _udp_inodes(ss, "-K")
+    return len(present)
+
+
+def _fill(path: Path) -> int:
+    """Write zeros to ``path`` until the file system is full (ENOSPC); the bytes written."""
+    written = 0
+    block = bytes(65536)
+    with path.open("wb", buffering=0) as f:
+        while True:
+            try:
+                n = f.write(block)
+            except OSError:
+                break
+            if not n:
+                break
+            written += n
+    return written
+
+
+def faults(args: argparse.Namespace) -> int:
+    """The daemon through the bus disappearing twice and a full disk, as a subprocess fed at
+    the real rate, its frames received by a third process (``receive-robust``):
+
+    * at ``--down-s`` after the feeding starts, the loopback goes down (its routes with it,
+      the multicast one too): every send fails (ENETUNREACH), no datagram arrives, no bus
+      can be opened; at ``--up-s`` it comes back up and the route is added again;
+    * at ``--kill-s`` every UDP socket of the namespace is destroyed (``ss -K``): reads fail
+      with ECONNABORTED, a new socket opens at once;
+    * with ``--tmpfs-kb`` (run under ``unshare -n -m``) the outputs are on a tmpfs of that
+      size, filled up at ``--fill-s`` (ENOSPC for every later write).
+
+    The report (``driver.json``) has the times of each event on the monotonic clock."""
+    _network()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    logs = out
+    if args.tmpfs_kb:
+        logs = out / "tmpfs"
+        logs.mkdir(exist_ok=True)
+        subprocess.run([shutil.which("mount") or "/bin/mount", "-t", "tmpfs", "-o",
+                        f"size={args.tmpfs_kb}k", "tmpfs", str(logs)], check=True)
+    ip = shutil.which("ip") or "ip"
+    me = [sys.executable, str(Path(__file__).resolve())]
+    report: dict[str, Any] = {}
+    receiver = subprocess.Popen([*me, "receive-robust", "--channel", GROUP, "--out",
+                                 str(out / "received.txt"), "--ready", str(out / "rx.ready")])
+    _wait_for(out / "rx.ready", 20.0)
+    try:
+        with (out / "daemon.err").open("w") as err:
+            daemon = subprocess.Popen(
+                [sys.executable, "-m", "tireforce.cli", "run", "--config", args.config,
+                 "--interface", "udp_multicast", "--channel", GROUP, "--csv",
+                 str(logs / "daemon.csv"), "--out-log", str(logs / "daemon.log"),
+                 "--in-log", str(logs / "in.log"), "--stats-interval",
+                 str(args.stats_interval), "--log-level", "INFO"], stderr=err)
+            _first_step_s(logs / "daemon.csv", 30.0)
+            feeder = subprocess.Popen([*me, "feed", "--log", args.log, "--channel", GROUP,
+                                       "--seconds", str(args.seconds), "--report",
+                                       str(out / "feeder.json")])
+            start = mono_us()
+            report["feed_start_us"] = start
+            events = sorted([(args.down_s, "down"), (args.up_s, "up"), (args.kill_s, "kill")]
+                            + ([(args.fill_s, "fill")] if args.tmpfs_kb else []))
+            for at_s, what in events:
+                wait = (start + at_s * 1e6 - mono_us()) / 1e6
+                if wait > 0:
+                    time.sleep(wait)
+                report[f"{what}_us"] = mono_us()
+                if what == "down":
+                    subprocess.run([ip, "link", "set", "lo", "down"], check=True)
+                elif what == "up":
+                    subprocess.run([ip, "link", "set", "lo", "up"], check=True)
+                    subprocess.run([ip, "route", "add", "224.0.0.0/4", "dev", "lo"],
+                                   check=True)
+                elif what == "kill":
+                    report["killed_sockets"] = _kill_udp_sockets()
+                else:
+                    report["filled_bytes"] = _fill(logs / "filler")
+                report[f"{what}_done_us"] = mono_us()
+            report["feeder_rc"] = feeder.wait(timeout=args.seconds + 60)
+            time.sleep(args.tail_s)
+            report["sigterm_us"] = mono_us()
+            daemon.send_signal(signal.SIGTERM)
+            try:
+                report["daemon_rc"] = daemon.wait(timeout=20.0)
+            except subprocess.TimeoutExpired:
+                daemon.kill()
+                report["daemon_rc"] = "killed after 20 s"
+        time.sleep(0.1)
+        receiver.send_signal(signal.SIGTERM)
+        report["receiver_rc"] = receiver.wait(timeout=20.0)
+    finally:
+        if args.tmpfs_kb:
+            for name in ("daemon.csv", "daemon.log", "in.log"):
+                if (logs / name).exists():
+                    shutil.copy(logs / name, out / name)
+            subprocess.run([shutil.which("umount") or "/bin/umount", str(logs)], check=False)
+    (out / "driver.json").write_text(json.dumps(report))
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command", required=True)
@@ -259,8 +417,25 @@ def main() -> int:
     ld.add_argument("--channel", required=True)
     ld.add_argument("--fps", type=float, required=True)
     ld.add_argument("--report")
+    fa = sub.add_parser("faults")
+    fa.add_argument("--config", required=True)
+    fa.add_argument("--log", required=True, help="the candump log the feeder sends")
+    fa.add_argument("--out", required=True)
+    fa.add_argument("--seconds", type=float, default=6.0)
+    fa.add_argument("--down-s", type=float, default=1.0)
+    fa.add_argument("--up-s", type=float, default=2.0)
+    fa.add_argument("--kill-s", type=float, default=3.5)
+    fa.add_argument("--fill-s", type=float, default=4.5)
+    fa.add_argument("--tmpfs-kb", type=int, default=0)
+    fa.add_argument("--tail-s", type=float, default=0.5)
+    fa.add_argument("--stats-interval", type=float, default=0.5)
+    rr = sub.add_parser("receive-robust")
+    rr.add_argument("--channel", required=True)
+    rr.add_argument("--out", required=True)
+    rr.add_argument("--ready", required=True)
     args = parser.parse_args()
-    return {"run": run, "feed": feed, "receive": receive, "load": load}[args.command](args)
+    return {"run": run, "feed": feed, "receive": receive, "load": load, "faults": faults,
+            "receive-robust": receive_robust}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import math
 import random
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -657,12 +658,14 @@ def test_blf_with_a_broken_object_signature(tmp_path: Path) -> None:
     data[second : second + 4] = b"XXXX"
     path = tmp_path / "broken.blf"
     path.write_bytes(bytes(data))
-    got: list[LogFrame] = []
-    with pytest.raises(LogError, match=r"broken BLF object near byte \d+") as info:
-        got.extend(iter_log(path, no_bad_lines))
+    bad: list[BadLine] = []
+    got = list(iter_log(path, bad.append))  # reported and skipped: the rest is read
+    assert [(b.byte_offset, b.line_no) for b in bad] == [(second, 0)]
+    assert re.fullmatch(r"broken BLF object \(bad object signature b'XXXX'\): resumed at the "
+                        r"next log container, byte \d+", bad[0].reason)
     assert 0 < len(got) < len(want)
-    assert_frames_close(got, want[: len(got)], abs_s=1e-6)
-    assert "BLFParseError" in info.value.reason
+    assert_frames_close(got[:10], want[:10], abs_s=1e-6)
+    assert_frames_close(got[-10:], want[-10:], abs_s=1e-6)
 
 
 def test_blf_truncated_in_the_header_raises_on_the_call(tmp_path: Path) -> None:
@@ -674,7 +677,7 @@ def test_blf_truncated_in_the_header_raises_on_the_call(tmp_path: Path) -> None:
         iter_log(path, no_bad_lines)
 
 
-def test_broken_asc_line_raises_with_its_line_number(tmp_path: Path) -> None:
+def test_broken_asc_line_is_reported_with_its_line_number(tmp_path: Path) -> None:
     plain = tmp_path / "drive.asc"
     writer = can.ASCWriter(plain)
     for i in range(5):
@@ -685,7 +688,8 @@ def test_broken_asc_line_raises_with_its_line_number(tmp_path: Path) -> None:
     broken_at = next(i for i, line in enumerate(lines) if "12 " in line and "Rx" in line)
     lines[broken_at] = lines[broken_at].replace(" d 2 ", " d ZZ ")
     path = _write(tmp_path / "broken.asc", "".join(lines))
-    got: list[LogFrame] = []
-    with pytest.raises(LogError, match=f"line {broken_at + 1} after 2 frames"):
-        got.extend(iter_log(path, no_bad_lines))
-    assert [f[1] for f in got] == [0x10, 0x11]
+    bad: list[BadLine] = []
+    got = list(iter_log(path, bad.append))  # skipped: the lines after it are read
+    assert [f[1] for f in got] == [0x10, 0x11, 0x13, 0x14]
+    assert [b.line_no for b in bad] == [broken_at + 1]
+    assert "python-can's ASCReader cannot read it (ValueError" in bad[0].reason

@@ -86,6 +86,15 @@ def test_bad_profile(tmp_path: Path, edit: str, value: object, key: str, rule: s
     assert any(ln.startswith(f"{path}: {key}: ") and rule in ln for ln in lines), lines
 
 
+def test_a_wrong_signal_is_one_line_not_also_its_fault_key(tmp_path: Path) -> None:
+    path = broken(tmp_path, "inputs.yaw_rate_radps.signal", "IMU_DATA.YAWRATE")
+    with pytest.raises(ConfigError) as err:
+        load_profile(path, hand_vehicle())
+    assert str(err.value).splitlines() == [
+        f"{path}: inputs.yaw_rate_radps.signal: 'IMU_DATA.YAWRATE': no signal 'YAWRATE' in "
+        "message IMU_DATA (did you mean 'YAW_RATE'?)"]
+
+
 def test_an_unloadable_dbc_is_one_line(tmp_path: Path) -> None:
     (tmp_path / "bad.dbc").write_text("BO_ 1 X: 8 Y\n SG_ A : 0|99@1+ (1,0) [0|1] \"\" Y\n")
     path = broken(tmp_path, "dbc", str(tmp_path / "bad.dbc"))

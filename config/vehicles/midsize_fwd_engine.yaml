@@ -46,6 +46,11 @@ roll_stiffness_front_nmprad: 50500.0
 roll_stiffness_rear_nmprad: 30900.0
 # Steering-wheel angle / road-wheel angle, typical 14-16 for the class.
 steering_ratio: 15.0
+# Plausibility limit of the steering-wheel angle (optional; 4 pi rad when absent): full lock
+# of the class, about 1.45 turns (steering ratio 15 x a 35 deg inner road-wheel angle =
+# 525 deg = 9.2 rad), plus 0.3 rad for the sensor's offset. A reading beyond it counts as a
+# missing steering input.
+max_steering_wheel_angle_rad: 9.5
 
 drive:
   layout: front_wheel_drive

@@ -1,7 +1,11 @@
 """The ``tireforce`` command line.
 
 Exit codes: 0 success, 2 a bad configuration or bad arguments (one line per problem on
-stderr, never a traceback), 1 any other failure.
+stderr, never a traceback), 1 any other failure. ``replay``: 2 also for a log that is
+missing, not a log, empty or without frames (no outputs for the first three), or damaged --
+bad lines or broken BLF objects skipped, or broken off -- (the outputs hold everything that
+could be read; each damage is one line with its position); 0 only when every log was
+replayed whole.
 """
 
 from __future__ import annotations
@@ -10,12 +14,21 @@ import argparse
 import logging
 import math
 import os
+import signal
 import sys
 import tempfile
 from pathlib import Path
+from types import FrameType
 
 from tireforce import __version__
-from tireforce.config import ConfigError, check_file, load_config
+from tireforce.config import (
+    CANTOOLS_DATABASE_LOGGER,
+    ConfigError,
+    FrameIdClashFilter,
+    check_file,
+    check_frame_ids,
+    load_config,
+)
 from tireforce.daemon.journal import configure_logging
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
@@ -33,7 +46,13 @@ from tireforce.live_demo import (
     write_plot,
 )
 from tireforce.logs.frames import LogError
-from tireforce.replay import format_summary, load_estimates_db, load_replay_profile, replay_log
+from tireforce.replay import (
+    STOP,
+    format_summary,
+    load_estimates_db,
+    load_replay_profile,
+    replay_log,
+)
 from tireforce.sim import SCENARIOS, simulate, write_log, write_truth_csv
 from tireforce.synthetic import MANOEUVRES
 from tireforce.validation.perturb import (
@@ -309,16 +328,51 @@ def _outputs(path: Path | None, logs: list[Path]) -> list[Path | None]:
     return [path.with_name(f"{path.stem}.{n}{path.suffix}") for n in names]
 
 
-def _cmd_replay(args: argparse.Namespace) -> int:
+def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
+    """SIGTERM and SIGINT stop the replay before its next step: the outputs are complete
+    (whole steps, flushed and closed), the summary says where it stopped, a line on stderr
+    says that it was stopped, and the exit status is that of the replay up to there (0: a
+    requested stop is a normal end, as for ``tireforce run``); a signal after the last step
+    changes nothing. As the process's own command (``own_process``)
+    both signals are ignored once the replay is over (the interpreter's shutdown puts the
+    default action back for Python handlers, and a SIGTERM then would end the process with
+    -15 after it had done everything); called by another program (``main(argv)``, the
+    tests) the previous handlers are put back."""
+    STOP.signum = 0
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        STOP.signum = signum
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        status, cut_short = _replay_logs(args)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.SIG_IGN if own_process else handler)
+    if cut_short:
+        print(f"tireforce replay: stopped by {signal.Signals(STOP.signum).name}; the outputs "
+              "hold every step up to the stop", file=sys.stderr)
+    return status
+
+
+def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
+    """The exit status; whether a signal cut the replay short (a log not replayed whole)."""
     config = load_config(args.config)
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
+    check_frame_ids(config, profile, estimates_db)
     channel = "profile" if args.channel is None else (None if args.channel == "all"
                                                       else args.channel)
     status = EXIT_OK
     csvs = _outputs(args.csv, args.logs)
     out_logs = _outputs(args.out_log, args.logs)
     for log_path, csv_path, out_log in zip(args.logs, csvs, out_logs, strict=True):
+        if STOP.signum:
+            return status, True
+        if _empty_file(log_path):  # nothing to replay: no outputs, like a file that is no log
+            print(f"tireforce replay: {log_path}: empty file (0 bytes)", file=sys.stderr)
+            status = EXIT_CONFIG
+            continue
         try:
             result = replay_log(config, profile, estimates_db, log_path, csv_path, out_log,
                                 args.realtime, progress=True, channel=channel)
@@ -335,11 +389,25 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         for kind, written in (("csv", csv_path), ("estimate frames", out_log)):
             if written is not None:
                 print(f"  {kind}: {written}")
+        if result.stopped_by:  # the outputs hold the steps up to the signal
+            return status, True
         if result.error:
             print(f"tireforce replay: {result.error} (the frames before it were replayed)",
                   file=sys.stderr)
             status = EXIT_CONFIG
-    return status
+        elif not result.frames and not STOP.signum:
+            print(f"tireforce replay: {log_path}: no CAN frames in the log", file=sys.stderr)
+            status = EXIT_CONFIG
+        if result.bad_lines:  # each reported where it was (the first 20), the rest replayed
+            status = EXIT_CONFIG
+    return status, False
+
+
+def _empty_file(path: Path) -> bool:
+    try:
+        return path.is_file() and path.stat().st_size == 0
+    except OSError:
+        return False  # the reader reports it
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -352,6 +420,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     bus = resolve_bus(config, args.interface, args.channel, args.bitrate, args.bus_option or [])
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
+    check_frame_ids(config, profile, estimates_db)
     options = RunOptions(bus=bus, csv_path=args.csv, out_log_path=args.out_log,
                          in_log_path=args.in_log,
                          stats_interval_s=args.stats_interval)
@@ -435,11 +504,14 @@ def main(argv: list[str] | None = None) -> int:
         args.log_level = "INFO" if args.command == "run" else "WARNING"
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(levelname)s %(name)s: %(message)s")
+    cantools_log = logging.getLogger(CANTOOLS_DATABASE_LOGGER)
+    if not any(isinstance(f, FrameIdClashFilter) for f in cantools_log.filters):
+        cantools_log.addFilter(FrameIdClashFilter())  # reported as a configuration error
     try:
         if args.command == "demo":
             return _cmd_demo(args)
         if args.command == "replay":
-            return _cmd_replay(args)
+            return _cmd_replay(args, own_process=argv is None)
         if args.command == "validate":
             return _cmd_validate(args)
         if args.command == "simulate":

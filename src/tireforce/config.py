@@ -12,13 +12,17 @@ Three kinds of file:
 Every problem found is a :class:`ConfigProblem` naming the file, the key (dotted path), the
 value and the rule it breaks; :class:`ConfigError` carries all problems of a load, each
 printed as one line. Nothing here has a default for a physical value: a missing key is an
-error. The only optional key is ``cog_above_roll_axis_m`` (h'), derived when absent.
+error. The optional keys are ``cog_above_roll_axis_m`` (h'), derived when absent, and
+``max_steering_wheel_angle_rad`` (the plausibility limit of the steering-wheel angle, 4 pi
+rad when absent).
 """
 
 from __future__ import annotations
 
 import difflib
+import logging
 import math
+import os
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -28,6 +32,7 @@ from typing import Any
 import yaml
 
 from tireforce.params import (
+    DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
     GRAVITY_MPS2,
     BusOption,
     BusParams,
@@ -55,6 +60,7 @@ __all__ = [
     "VehicleParams",
     "WheelValues",
     "check_file",
+    "check_frame_ids",
     "load_config",
     "load_tuning",
     "load_vehicle",
@@ -193,7 +199,11 @@ class Section:
     def _check_number(self, name: str, raw: Any, rule: Callable[[float], bool] | None,
                       rule_text: str) -> float:
         if isinstance(raw, bool) or not isinstance(raw, int | float):
-            self.problem(name, raw, "must be a number")
+            if isinstance(raw, str) and _NUMBER_IN_TEXT.match(raw):
+                self.problem(name, raw, "must be a number, without quotes or a unit (the "
+                                        "key's suffix gives the unit)")
+            else:
+                self.problem(name, raw, "must be a number")
             return math.nan
         value = float(raw)
         if not math.isfinite(value):
@@ -261,6 +271,9 @@ class Section:
             )
 
 
+_NUMBER_IN_TEXT = re.compile(r"\s*[-+]?(\d|\.\d)")  # "1600", "1600 kg", "2.78m"
+
+
 def _show(value: object) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
@@ -310,6 +323,9 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
     h_r = s.number("roll_centre_height_rear_m")
     h = s.number("cog_height_m", _positive, pos)
     n_st = s.number("steering_ratio", _positive, pos)
+    max_steer = DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD  # optional: the plausibility limit
+    if s.has("max_steering_wheel_angle_rad"):
+        max_steer = s.number("max_steering_wheel_angle_rad", _positive, pos, required=False)
 
     # h': height of the CoG above the roll axis, which joins the two roll centres.
     axis_at_cog = math.nan
@@ -334,6 +350,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
                       f"roll_stiffness_front + rear must exceed m*g*h' ({gravity_moment:.6g} "
                       "Nm/rad), else the body has no static roll equilibrium")
 
+    _check_magnitudes(s, radius)
     drive = _drive(s)
     s.finish()
     if problems or radius is None or drive is None:
@@ -345,8 +362,39 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
         rolling_resistance_offset_m=e, roll_stiffness_front_nmprad=c_f,
         roll_stiffness_rear_nmprad=c_r, roll_centre_height_front_m=h_f,
         roll_centre_height_rear_m=h_r, cog_height_m=h, cog_above_roll_axis_m=h_prime,
-        steering_ratio=n_st, drive=drive,
+        steering_ratio=n_st, drive=drive, max_steering_wheel_angle_rad=max_steer,
     )
+
+
+PLAUSIBLE_MAXIMA: dict[str, tuple[float, str]] = {
+    "mass_kg": (100_000.0, "kg (a mass in g or lb?)"),
+    "wheelbase_m": (10.0, "m (a length in mm or cm?)"),
+    "track_front_m": (5.0, "m (a length in mm or cm?)"),
+    "track_rear_m": (5.0, "m (a length in mm or cm?)"),
+    "cog_height_m": (5.0, "m (a length in mm or cm?)"),
+    "rolling_radius_m": (2.0, "m (a radius in mm or cm, or the diameter?)"),
+}
+"""Upper bounds of road vehicles, far beyond any car: a value above is in the wrong unit."""
+
+
+def _check_magnitudes(s: Section, radius: WheelValues | None) -> None:
+    """Values in the wrong unit (mm for m, g for kg): beyond :data:`PLAUSIBLE_MAXIMA`."""
+    for name, (limit, unit) in PLAUSIBLE_MAXIMA.items():
+        raw = s.data.get(name)
+        if name == "rolling_radius_m":
+            if radius is None:
+                continue
+            values = ([(f"{name}.{w}", getattr(radius, w)) for w in ("fl", "fr", "rl", "rr")]
+                      if isinstance(raw, dict) else [(name, radius.fl)])
+        elif isinstance(raw, int | float) and not isinstance(raw, bool):
+            values = [(name, float(raw))]
+        else:
+            continue
+        for key, value in values:
+            if math.isfinite(value) and value > limit:
+                s.problems.append(ConfigProblem(s.file, key, _show(value),
+                                                f"must be <= {limit:g} {unit}"))
+                break
 
 
 def _wheel_values(s: Section, name: str) -> WheelValues | None:
@@ -559,11 +607,17 @@ def load_config(path: Path) -> TireforceConfig:
             bus = parse_bus(bus_section)
     s.finish()
     loaded: dict[str, Any] = {}
-    for key, loader in (("vehicle", load_vehicle), ("tuning", load_tuning)):
+    for key, parse in (("vehicle", parse_vehicle), ("tuning", parse_tuning)):
         if key not in paths:
             continue
         try:
-            loaded[key] = loader(paths[key])
+            content = read_yaml_mapping(paths[key])
+            kind = file_kind(content)
+            if kind not in (key, None):  # one line, not one per key of the wrong kind
+                s.problem(key, data[key], f"names a {kind} file, not a {key} file "
+                                          f"({paths[key]})")
+                continue
+            loaded[key] = parse(content, str(paths[key]))
         except ConfigError as exc:
             problems.extend(exc.problems)
     if problems:
@@ -588,13 +642,69 @@ def check_combination(config: TireforceConfig) -> None:
             f"{config.tuning.sample_rate_hz:g} in {config.tuning_path})")])
 
 
+def check_frame_ids(config: TireforceConfig, profile: Any, estimates_db: Any) -> None:
+    """Frame ID clashes, which the DBC loader lets through (the last message of an ID
+    wins, so another message's frames would be decoded with its layout): two messages of
+    the input DBC with one ID where the profile uses one of them, and an estimate message
+    with the ID of a message of the input DBC (tireforce's frames would collide with the
+    car's on the bus). Raises :class:`ConfigError`.
+
+    :param profile: the loaded :class:`~tireforce.can.profile.Profile`.
+    :param estimates_db: the estimates DBC (a cantools database).
+    """
+    problems: list[ConfigProblem] = []
+    inputs = profile.database.messages
+    used: dict[str, str] = {}  # message -> the first input that uses it
+    for name, mapping in profile.inputs.items():
+        used.setdefault(mapping.layout.message, name)
+    by_id: dict[tuple[int, bool], Any] = {}
+    for msg in inputs:
+        key = (int(msg.frame_id), bool(msg.is_extended_frame))
+        first = by_id.setdefault(key, msg)
+        if first is msg:
+            continue
+        mine = first if first.name in used else msg if msg.name in used else None
+        if mine is not None:
+            other = msg if mine is first else first
+            problems.append(ConfigProblem(
+                str(profile.path), f"inputs.{used[mine.name]}.signal",
+                _show(f"{mine.name}.{profile.inputs[used[mine.name]].layout.name}"),
+                f"message {mine.name} has the frame ID {key[0]:#x} of message {other.name} "
+                f"in {profile.dbc_path}: their frames cannot be told apart"))
+    if config.estimates_dbc_path is not None:
+        for msg in estimates_db.messages:
+            clash = by_id.get((int(msg.frame_id), bool(msg.is_extended_frame)))
+            if clash is not None:
+                problems.append(ConfigProblem(
+                    str(config.path), "estimates_dbc",
+                    _show(os.path.relpath(config.estimates_dbc_path, config.path.parent)),
+                    f"estimate message {msg.name} has the frame ID {msg.frame_id:#x} of the "
+                    f"car's message {clash.name} in {profile.dbc_path}: they would collide "
+                    "on the bus"))
+    if problems:
+        raise ConfigError(problems)
+
+
+class FrameIdClashFilter(logging.Filter):
+    """Drops cantools' warning about two messages of one frame ID ("Overwriting message
+    ... in the frame id to message dictionary"): :func:`check_frame_ids` reports the clashes
+    that matter as a configuration error, one line each."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "in the frame id to message dictionary" not in str(record.msg)
+
+
+CANTOOLS_DATABASE_LOGGER = "cantools.database.can.database"
+
+
 _TOP_KEYS = frozenset({"vehicle", "tuning", "profile", "estimates_dbc", "bus"})
 _VEHICLE_KEYS = frozenset({
     "name", "mass_kg", "yaw_inertia_kgm2", "wheelbase_m", "cog_to_front_axle_m",
     "track_front_m", "track_rear_m", "drag_area_m2", "air_density_kgpm3", "wheel_inertia_kgm2",
     "rolling_radius_m", "rolling_resistance_offset_m", "roll_stiffness_front_nmprad",
     "roll_stiffness_rear_nmprad", "roll_centre_height_front_m", "roll_centre_height_rear_m",
-    "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive"})
+    "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
+    "max_steering_wheel_angle_rad"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
                           "combined_rls", "modes"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
@@ -626,18 +736,22 @@ def check_file(path: Path) -> str:
         from tireforce.can.profile import load_profile  # noqa: PLC0415
 
         problems: list[ConfigProblem] = []
+        profile: Any = None
         if config.profile_path is not None:
             try:
-                load_profile(config.profile_path, config.vehicle)
+                profile = load_profile(config.profile_path, config.vehicle)
             except ConfigError as exc:
                 problems.extend(exc.problems)
+        estimates: Any = None
         if config.estimates_dbc_path is not None:
             try:
-                load_estimates_database(config.estimates_dbc_path)
+                estimates = load_estimates_database(config.estimates_dbc_path)
             except ConfigError as exc:
                 problems.extend(exc.problems)
         if problems:
             raise ConfigError(problems)
+        if profile is not None:
+            check_frame_ids(config, profile, estimates)
         return kind
     if kind == "signal profile":
         raise ConfigError([ConfigProblem(

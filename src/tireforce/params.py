@@ -6,11 +6,15 @@ YAML loader; :mod:`tireforce.config` reads and validates them from files.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 GRAVITY_MPS2 = 9.80665
 """Standard gravity [m/s^2] (ISO 80000-3)."""
+DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD = 4.0 * math.pi
+"""|steering-wheel angle| limit when the vehicle file gives none: two turns, beyond the
+lock of passenger cars (about 1.5 turns)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +88,10 @@ class VehicleParams:
     steering_ratio: float
     """n_st: steering-wheel angle / road-wheel angle."""
     drive: DriveLayout
+    max_steering_wheel_angle_rad: float = DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD
+    """Plausibility limit of |steering-wheel angle| (optional key): a larger reading is no
+    steering angle this car can have and counts as a missing steering input. Full lock
+    plus a margin for the sensor's offset."""
 
     @property
     def cog_to_rear_axle_m(self) -> float:

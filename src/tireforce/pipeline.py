@@ -42,6 +42,9 @@ VALID_GROUPS = (("Fx1 Fx2", VALID_FX_FRONT), ("FyF FyR", VALID_FY_AXLE), ("FxR",
 MAX_FRAME_GAP_S = 1.0
 """A forward jump of the frame time larger than this is not filled with steps: the clock
 jumps (counted), so an hour-long gap in a log does not become 360,000 steps."""
+MAX_TIMESTAMP_S = 1.0e11
+"""A frame time beyond +-this (about 3,000 years of Unix time) is not a time: a float that
+large cannot count steps of 10 ms (the clock counts it with the non-finite ones)."""
 
 
 class Pipeline:
@@ -103,15 +106,18 @@ class ClockStats:
     and backward ones (the clock restarts at the new time), each counted."""
     skipped_steps: int = 0
     non_finite: int = 0
-    """Frames with an infinite timestamp: fed to no step."""
+    """Frames with a timestamp that is not finite or beyond +-MAX_TIMESTAMP_S: not fed at
+    all (``frame`` returns False), since a value stamped +inf would look fresh forever."""
 
 
 class StepClock:
     """Fixed steps from frame timestamps. Before feeding a frame of time t, call
-    ``frame(t)`` whenever ``t > next_t or t < last_t`` (cheap to test inline; nothing is due
-    otherwise but ``last_t = t``). It runs every step due before t, counts frames older than
-    the last one, and restarts the steps at t after a jump back of more than
-    MAX_FRAME_GAP_S (a clock reset in the log), so no later part of a log is lost.
+    ``frame(t)`` whenever ``t > next_t or t < last_t or t - t != 0.0`` (cheap to test
+    inline; nothing is due otherwise but ``last_t = t``) and feed the frame only if it
+    returns True (False: a non-finite or absurd timestamp, counted). It runs every step due
+    before t, counts frames older than the last one, and restarts the steps at t after a
+    jump back of more than MAX_FRAME_GAP_S (a clock reset in the log), so no later part of
+    a log is lost.
     ``finish()`` runs the steps up to the last frame's time.
 
     The first step is half a step after the first frame. Steps on the first frame's own
@@ -126,27 +132,29 @@ class StepClock:
         self.k = 0
         self.next_t = -math.inf
         """Time of the next step (-inf before the first frame)."""
-        self.last_t = -math.inf
-        """The latest frame time seen."""
+        self.last_t = -MAX_TIMESTAMP_S
+        """The latest frame time seen (before the first: the lowest time accepted, so that
+        the inline test sends a first frame at -inf to ``frame``)."""
         self.stats = ClockStats()
 
-    def frame(self, t_s: float) -> None:
+    def frame(self, t_s: float) -> bool:
+        """Account for a frame of time ``t_s``; False: do not feed it (a bad time)."""
+        if not -MAX_TIMESTAMP_S <= t_s <= MAX_TIMESTAMP_S:  # also NaN
+            self.stats.non_finite += 1
+            return False
         if t_s < self.last_t:
             if self.last_t - t_s <= MAX_FRAME_GAP_S:
                 self.stats.out_of_order += 1
-                return
+                return True
             self.stats.time_jumps += 1  # a jump back: start again from this time
             self.t0 = self.next_t = t_s + 0.5 * self.dt_s
             self.k = 0
             self.last_t = t_s
-            return
-        if t_s == math.inf:
-            self.stats.non_finite += 1
-            return
+            return True
         self.last_t = t_s
         if self.t0 != self.t0:  # first frame: the first step half a step later (class doc)
             self.t0 = self.next_t = t_s + 0.5 * self.dt_s
-            return
+            return True
         dt = self.dt_s
         if t_s - self.next_t > MAX_FRAME_GAP_S:
             skip = math.floor((t_s - self.next_t) / dt)
@@ -158,6 +166,7 @@ class StepClock:
             self.run_step(self.next_t)
             self.k += 1
             self.next_t = self.t0 + self.k * dt  # no accumulated rounding
+        return True
 
     def finish(self) -> None:
         """Run the steps due up to the last frame's time, inclusive."""

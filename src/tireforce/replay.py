@@ -69,10 +69,29 @@ class ReplayResult:
     by_message: dict[str, dict[str, int]] = field(default_factory=dict)
     clock: ClockStats = field(default_factory=ClockStats)
     error: str | None = None
+    stopped_by: int = 0
+    """The signal (SIGTERM, SIGINT) that stopped the replay before its end (:data:`STOP`),
+    0 if it ran to the end."""
 
     @property
     def frames_per_s(self) -> float:
         return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+
+@dataclass
+class StopRequest:
+    """Set by a signal handler (the CLI's, for SIGTERM and SIGINT): a running replay ends
+    before its next step, its outputs complete up to the step before (whole lines, flushed
+    and closed), :attr:`ReplayResult.stopped_by` says why."""
+
+    signum: int = 0
+
+
+STOP = StopRequest()
+
+
+class _StoppedError(Exception):
+    """Raised in the step callback when :data:`STOP` is set (before the step runs)."""
 
 
 def load_estimates_db(config: TireforceConfig) -> Any:
@@ -112,7 +131,7 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
     def on_bad_line(bad: BadLine) -> None:
         result.bad_lines += 1
         if result.bad_lines <= 20:
-            log.warning("%s:%d: %s: %r", bad.path, bad.line_no, bad.reason, bad.text)
+            log.warning("%s", bad)  # FILE:LINE: reason: text, or FILE: byte N: reason
         elif result.bad_lines == 21:
             log.warning("%s: more bad lines; counting them without a report", bad.path)
 
@@ -146,7 +165,11 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
     encode = outlog is not None  # frames only when they go somewhere
     result.encoded = encode
 
+    stop = STOP
+
     def run_step(t_s: float) -> None:
+        if stop.signum:  # checked once a step: a signal never splits a step's lines
+            raise _StoppedError
         frames_out = pipeline.step(t_s, encode)
         if encode and pipeline.encoder.saturated:
             result.saturated_steps += 1
@@ -169,8 +192,10 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
         for t_s, arbitration_id, flags, data, channel in source:
             if pace is not None:
                 pace.wait(t_s)
-            if t_s > clock.next_t or t_s < clock.last_t:
-                on_frame(t_s)
+            if t_s > clock.next_t or t_s < clock.last_t or t_s - t_s != 0.0:
+                if not on_frame(t_s):
+                    n += 1  # read; a non-finite or absurd time: counted by the clock, not fed
+                    continue
             else:
                 clock.last_t = t_s
             feed(t_s, arbitration_id, flags, data, channel)
@@ -179,8 +204,14 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
                 bar(n)
     except LogError as exc:  # broke off: keep what came before
         result.error = str(exc)
+    except _StoppedError:
+        result.stopped_by = stop.signum
     finally:
-        clock.finish()
+        if not result.stopped_by:
+            try:
+                clock.finish()
+            except _StoppedError:  # the signal came at the end: the steps so far stay
+                result.stopped_by = stop.signum
         for key, count in unread.items():
             decoder.unknown[key] = decoder.unknown.get(key, 0) + count
         result.frames = n + sum(unread.values())
@@ -243,7 +274,8 @@ def format_summary(r: ReplayResult) -> list[str]:
              + (f"saturated in {r.saturated_steps}" if r.encoded else "no frames encoded")
              + f"; bad log lines {r.bad_lines}; frames out of "
              f"order {r.clock.out_of_order}; time jumps {r.clock.time_jumps} "
-             f"({r.clock.skipped_steps} steps skipped)"]
+             f"({r.clock.skipped_steps} steps skipped); frames with a bad time "
+             f"{r.clock.non_finite} (not fed)"]
     if r.steps:
         lines.append("  valid steps per output: "
                      + ", ".join(f"{k} {v}" for k, v in r.valid_steps.items()))

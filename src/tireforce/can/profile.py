@@ -266,6 +266,8 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
             else:
                 lo, hi = dmin, dmax
     sec.used.add("valid_value")
+    if layout is None:  # valid/fault name signals of a message that is not known: not checked
+        sec.used.update(("valid", "fault"))
     sec.finish()
     unit_ok = isinstance(sec.data.get("unit"), str) and sec.data["unit"] in units  # "" is one
     if layout is None or not unit_ok or not all(math.isfinite(v)

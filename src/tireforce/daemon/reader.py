@@ -20,22 +20,33 @@ two modes, chosen by the bus:
   ran, its own drain is short, and the thread wakes twice a step rather than once per frame
   (a wake-up costs more CPU than decoding a frame). A stamp that cannot be a kernel's (in
   the future, or older than :data:`MAX_STAMP_AGE_S`: an interface with a clock of its own)
-  is replaced by the receive time and counted (:attr:`FrameReader.restamped`).
+  is replaced by the receive time and counted (:attr:`FrameReader.restamped`). A stamp
+  older than the frame before it (a device clock going back, frames of two messages
+  stamped out of order, the wall clock stepped back by less than MAX_STAMP_AGE_S) is
+  raised to that frame's stamp and counted (:attr:`FrameReader.reordered`): the kernel
+  stamps in the queue stay in time order. Duplicated stamps are kept. (A restamped frame
+  carries its receive time, which may be later than the stamps of the frames read after it
+  in the same drain: they are compared with the last believed stamp only, so one bad stamp
+  does not count its neighbours.) The steps never follow the stamps (they run on the
+  schedule), so no stamp, however wrong, makes a burst of steps or a gap.
 * *Blocking* (a bus without one: ``virtual``, most vendor drivers): the thread waits in
   ``recv`` and stamps each frame on receipt under :attr:`FrameReader.lock`, so a frame
   stamped before a step's time is in the queue when that step looks.
 
-**Losing the bus.** A read that raises (the interface went down or away, a socket error)
-loses the bus: counted (:attr:`FrameReader.lost`), logged, shut down and reopened with
-exponential backoff (:data:`BACKOFF_MIN_S` doubling up to :data:`BACKOFF_MAX_S`, reset once
-frames come again) by the same thread, while the step loop runs on (outputs flagged,
-nothing sent) and keeps the watchdog. :attr:`FrameReader.bus` is the open bus or None; the
-step loop sends through it under :attr:`FrameReader.bus_lock`, which the thread takes to
-swap it.
+**Losing the bus.** A read that raises (the interface went down or away, a socket error:
+in the thread or in the step's own drain) or a send that fails because the network or the
+device is gone (:func:`bus_gone`: ``ENETDOWN``, ``ENETUNREACH``, ``ENODEV``, ...; not a
+full transmit buffer) loses the bus: counted (:attr:`FrameReader.lost`), logged, shut
+down and reopened with exponential backoff (:data:`BACKOFF_MIN_S` doubling up to
+:data:`BACKOFF_MAX_S`, reset once frames come again) by the same thread, while the step
+loop runs on (outputs flagged, nothing sent) and keeps the watchdog.
+:attr:`FrameReader.bus` is the open bus or None; the step loop sends through it under
+:attr:`FrameReader.bus_lock`, which the thread takes to swap it.
 """
 
 from __future__ import annotations
 
+import errno
 import logging
 import select
 import threading
@@ -83,8 +94,42 @@ BusOpener = Callable[[], can.BusABC]
 
 
 def _wall_offset_us() -> int:
-    """Wall clock minus monotonic clock [us]."""
-    return (time.time_ns() - time.monotonic_ns()) // 1000
+    """Wall clock minus monotonic clock [us]: the wall clock read between two readings of
+    the monotonic clock, the tightest of up to three tries (a thread preempted between two
+    readings would otherwise look like a step of the wall clock)."""
+    best_us = 1 << 62
+    offset_ns = 0
+    for _ in range(3):
+        m1 = time.monotonic_ns()
+        w = time.time_ns()
+        m2 = time.monotonic_ns()
+        spread_us = (m2 - m1) // 1000
+        if spread_us < best_us:
+            best_us = spread_us
+            offset_ns = w - (m1 + m2) // 2
+        if spread_us < CLOCK_STEP_US // 10:
+            break
+    return offset_ns // 1000
+
+
+GONE_ERRNOS = frozenset({errno.ENETDOWN, errno.ENETUNREACH, errno.ENODEV, errno.ENXIO,
+                         errno.EBADF, errno.ECONNABORTED, errno.EPIPE, errno.ENOTCONN,
+                         errno.EHOSTUNREACH})
+"""A send failing with one of these means the bus is gone, not busy."""
+
+
+def bus_gone(exc: BaseException) -> bool:
+    """Whether a failed send says the bus is gone (:data:`GONE_ERRNOS`, in the exception,
+    its ``error_code`` (python-can) or its cause), not that it is full for now."""
+    seen: BaseException | None = exc
+    for _ in range(4):
+        if seen is None:
+            return False
+        code = seen.errno if isinstance(seen, OSError) else getattr(seen, "error_code", None)
+        if code in GONE_ERRNOS:
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
 
 
 def _fileno(bus: can.BusABC) -> int:
@@ -104,10 +149,12 @@ class FrameReader:
                  poll_interval_s: float = POLL_INTERVAL_S,
                  backoff_min_s: float = BACKOFF_MIN_S,
                  backoff_max_s: float = BACKOFF_MAX_S,
-                 clock_us: Callable[[], int] = monotonic_us) -> None:
+                 clock_us: Callable[[], int] = monotonic_us, name: str = "") -> None:
         if queue_size <= 0:
             raise ValueError(f"queue_size must be > 0, not {queue_size}")
         self.opener = opener
+        self.name = name
+        """How the log lines name the bus (its ``channel_info`` if empty)."""
         self.queue_size = queue_size
         self.recv_timeout_s = recv_timeout_s
         self.poll_interval_s = poll_interval_s
@@ -130,6 +177,8 @@ class FrameReader:
         """Frames dropped because the queue was full (the oldest in it)."""
         self.restamped = 0
         """Polled frames whose kernel stamp was not believed (stamped on receipt)."""
+        self.reordered = 0
+        """Polled frames stamped before the frame before them (given that frame's stamp)."""
         self.lost = 0
         """Times the bus was lost (a read raised)."""
         self.reopened = 0
@@ -137,6 +186,10 @@ class FrameReader:
         self.failed_opens = 0
         self.last_error = ""
         self._offset_us = _wall_offset_us()
+        self._last_us = -(1 << 62)
+        """The latest kernel stamp believed [us]."""
+        self._fault: tuple[can.BusABC, BaseException] | None = None
+        """A failure the step saw on :attr:`bus` (its drain, a send): the thread loses it."""
         self._phases_us: tuple[int, ...] = ()
         self._t0_us = 0
         self._dt_us = 0
@@ -206,9 +259,16 @@ class FrameReader:
                 if self.bus is bus:
                     try:
                         self._drain(bus, self.fd, MAX_STEP_DRAIN)
-                    except Exception:  # the thread's next drain fails too and reopens
+                    except Exception as exc:  # the error is read once: the thread must know
                         log.debug("drain at the step failed", exc_info=True)
+                        self.report_fault(bus, exc)
         self.take(t_s, into)
+
+    def report_fault(self, bus: can.BusABC, exc: BaseException) -> None:
+        """``bus`` failed in the caller (a drain, a send that says the bus is gone): the
+        thread loses it and reopens (at its next wake-up, within a read timeout)."""
+        if bus is self.bus and self._fault is None:
+            self._fault = (bus, exc)
 
     def take(self, t_s: float, into: list[LogFrame]) -> None:
         """Move the queued frames received at or before ``t_s`` to ``into`` (in order)."""
@@ -236,6 +296,12 @@ class FrameReader:
                 if not self._reopen(delay):
                     delay = min(2.0 * delay, self.backoff_max_s)
                 continue
+            fault = self._fault
+            if fault is not None:
+                self._fault = None
+                if fault[0] is bus:
+                    self._lose(bus, fault[1], delay)
+                    continue
             try:
                 if self.fd >= 0:
                     with self.read_lock:
@@ -278,6 +344,11 @@ class FrameReader:
             if not oldest_us <= t_us <= now_us + CLOCK_STEP_US:
                 t_us = self.clock_us()
                 self.restamped += 1
+            elif t_us < self._last_us:
+                t_us = self._last_us
+                self.reordered += 1
+            else:
+                self._last_us = t_us
             flags = message_flags(msg)
             frame = (t_us / 1e6, msg.arbitration_id, flags, bytes(msg.data), "")
             with self.lock:
@@ -298,7 +369,7 @@ class FrameReader:
         clock = self.clock_us
         maxlen = self.queue_size
         got = False
-        while not stop.is_set():
+        while not stop.is_set() and self._fault is None:
             msg = recv(timeout)
             if msg is None:
                 return got
@@ -314,11 +385,11 @@ class FrameReader:
             self.received += 1
         return got
 
-    def _lose(self, bus: can.BusABC, exc: Exception, delay_s: float) -> None:
+    def _lose(self, bus: can.BusABC, exc: BaseException, delay_s: float) -> None:
         self.lost += 1
         self.last_error = _one_line(exc)
-        log.warning("bus %s lost: %s; reopening in %.1f s", bus.channel_info, self.last_error,
-                    delay_s)
+        log.warning("bus %s lost: %s; reopening in %.1f s", self.name or bus.channel_info,
+                    self.last_error, delay_s)
         with self.bus_lock:
             self.bus = None
             self.fd = -1
@@ -340,7 +411,8 @@ class FrameReader:
             return True
         self._install(bus)
         self.reopened += 1
-        log.warning("bus %s reopened (lost %d times so far)", bus.channel_info, self.lost)
+        log.warning("bus %s reopened (lost %d times so far)", self.name or bus.channel_info,
+                    self.lost)
         return True
 
 
@@ -352,5 +424,16 @@ def _shutdown(bus: can.BusABC) -> None:
 
 
 def _one_line(exc: BaseException) -> str:
+    """The first line of the exception's text, with its cause's (python-can wraps the
+    OSError that says what happened)."""
     text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+    line = text.splitlines()[0] if text else type(exc).__name__
+    cause = exc.__cause__
+    for _ in range(3):
+        if cause is None:
+            break
+        more = str(cause).strip()
+        if more and more.splitlines()[0] not in line:
+            line += f" ({more.splitlines()[0]})"
+        cause = cause.__cause__
+    return line

@@ -20,9 +20,11 @@ One :class:`Daemon` runs the replay's :class:`~tireforce.pipeline.Pipeline` on a
 * **Sending**: the step's estimate frames, TF_STATUS last (mode, validity, input health),
   each with a send timeout (:data:`~tireforce.daemon.options.SEND_TIMEOUT_S`); a frame the
   bus does not take drops the rest of that step's frames (counted) and the next step goes
-  on.
+  on. A send that fails because the bus is gone (:func:`~tireforce.daemon.reader.bus_gone`:
+  the network or the device is down) also loses the bus, which the reader reopens.
 * ``--csv`` and ``--out-log`` (:class:`~tireforce.daemon.steplogs.StepLogs`) get every
-  step, flushed every :data:`FLUSH_INTERVAL_S` and at the stop.
+  step, flushed every :data:`FLUSH_INTERVAL_S` and at the stop; a write that fails (a full
+  disk) stops that output alone (logged, counted), the steps and the sending go on.
 * A stop (:meth:`Daemon.request_stop`, which the SIGTERM and SIGINT handlers call) ends
   the loop after the current step; the bus and the logs are closed. A statistics line
   every ``stats_interval_s`` (also the systemd STATUS=); READY=1 after the bus is open and
@@ -46,7 +48,7 @@ from tireforce.bus import open_bus, receive_filters, set_receive_buffer
 from tireforce.can.profile import Profile
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import WHERE, RunOptions, check_runnable
-from tireforce.daemon.reader import FrameReader
+from tireforce.daemon.reader import FrameReader, bus_gone
 from tireforce.daemon.scheduler import StepSchedule, monotonic_us, set_timer_slack
 from tireforce.daemon.stats import Counters, Samples, format_stats
 from tireforce.daemon.steplogs import StepLogs
@@ -74,14 +76,22 @@ STANDARD_ID_MAX = 0x7FF
 
 class Daemon:
     """See the module docstring. ``opener`` replaces the bus of ``options`` (tests);
-    ``on_frame`` and ``on_step`` see every frame fed and every step's outputs."""
+    ``on_frame`` and ``on_step`` see every frame fed and every step's outputs. ``clock_us``
+    and ``sleep_s`` replace the monotonic clock and the sleep of the schedule, the reader's
+    stamps and the watchdog (the soak test runs an hour of bus time on a simulated clock);
+    ``reader_thread=False`` leaves the bus to the step's own drain (a polled bus only)."""
 
     def __init__(self, config: TireforceConfig, profile: Profile, estimates_db: Any,
                  options: RunOptions, notifier: Notifier, *,
                  opener: Callable[[], can.BusABC] | None = None,
                  on_frame: Callable[[LogFrame], None] | None = None,
-                 on_step: Callable[[EstimatorOutputs], None] | None = None) -> None:
+                 on_step: Callable[[EstimatorOutputs], None] | None = None,
+                 clock_us: Callable[[], int] = monotonic_us,
+                 sleep_s: Callable[[float], None] = time.sleep,
+                 reader_thread: bool = True) -> None:
         self.dt_us = check_runnable(config, profile, estimates_db)
+        self.clock_us = clock_us
+        self.reader_thread = reader_thread
         self.config = config
         self.profile = profile
         self.options = options
@@ -89,8 +99,10 @@ class Daemon:
         self.pipeline = Pipeline(config, profile, estimates_db)
         self.pipeline.decoder.channel = None  # a bus is one channel
         self.filters = receive_filters(self.pipeline.decoder)
-        self.reader = FrameReader(opener or self._open_bus, queue_size=options.queue_size)
-        self.schedule = StepSchedule(self.dt_us)
+        self.reader = FrameReader(opener or self._open_bus, queue_size=options.queue_size,
+                                  clock_us=clock_us,
+                                  name=f"{options.bus.interface}:{options.bus.channel}")
+        self.schedule = StepSchedule(self.dt_us, clock_us=clock_us, sleep_s=sleep_s)
         self.counters = Counters()
         self.on_frame = on_frame
         self.on_step = on_step
@@ -145,9 +157,10 @@ class Daemon:
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         gc.collect()
         gc.freeze()  # start-up's objects out of the collector's way
-        started_us = monotonic_us()
+        started_us = self.clock_us()
         try:
-            self.reader.start()
+            if self.reader_thread:
+                self.reader.start()
             self._loop(logs, started_us)
         finally:
             self.notifier.stopping()
@@ -157,7 +170,7 @@ class Daemon:
             sys.setswitchinterval(switch)
             self._refresh(logs)
             log.info("stopped (%s): %s", self.stop_reason or "error",
-                     self._totals(monotonic_us() - started_us))
+                     self._totals(self.clock_us() - started_us))
         return self.counters
 
     # -- the loop -----------------------------------------------------------------------
@@ -176,7 +189,8 @@ class Daemon:
         latency_samples = self._latency
         stats_every_us = max(1, round(self.options.stats_interval_s * 1e6))
         pending: list[LogFrame] = []
-        t0_us = monotonic_us()
+        clock_us = self.clock_us
+        t0_us = clock_us()
         schedule.start(t0_us)
         reader.align(t0_us, self.dt_us)
         set_timer_slack()
@@ -225,7 +239,7 @@ class Daemon:
                 counters.fault_steps += 1
             frames = pipeline.step(t_s, True, fault)
             self._send(frames, deadline_us)
-            sent_us = monotonic_us()
+            sent_us = clock_us()
             logs.write(out, frames)
             lag_samples.add(schedule.lag_us)
             if newest_us >= 0:
@@ -237,12 +251,12 @@ class Daemon:
                 notifier.ready(status=f"running: {self.options.bus.interface}:"
                                       f"{self.options.bus.channel}, first step done")
                 log.info("ready: the bus is open and the first step ran")
-            notifier.watchdog_if_due(time.monotonic())
+            notifier.watchdog_if_due(sent_us / 1e6)
             if deadline_us >= next_stats_us:
                 self._refresh(logs)
                 line = format_stats((deadline_us - stats_from_us) / 1e6, counters, before,
                                     lag_samples, latency_samples, out.mode, out.valid,
-                                    out.input_health)
+                                    out.input_health, bus_open=reader.bus is not None)
                 log.info("stats %s", line)
                 notifier.status(line)
                 before = counters.copy()
@@ -257,7 +271,8 @@ class Daemon:
         if self._lag.n:
             log.info("stats %s", format_stats(
                 (deadline_us - stats_from_us) / 1e6, counters, before, lag_samples,
-                latency_samples, out.mode, out.valid, out.input_health))
+                latency_samples, out.mode, out.valid, out.input_health,
+                bus_open=self.reader.bus is not None))
 
     def _error_frame(self, error_class: int, now_us: int, bus_off: bool) -> bool:
         """Count an error frame; returns whether the controller is bus-off."""
@@ -293,6 +308,8 @@ class Daemon:
                     counters.tx_dropped += len(frames) - i
                     counters.tx_frames += i
                     self._tx_failed(exc, now_us)
+                    if bus_gone(exc):
+                        reader.report_fault(bus, exc)
                     return
         counters.tx_frames += len(frames)
 
@@ -316,6 +333,7 @@ class Daemon:
         c.frames_received = r.received
         c.queue_dropped = r.dropped
         c.restamped = r.restamped
+        c.reordered = r.reordered
         c.bus_lost = r.lost
         c.bus_reopened = r.reopened
         c.write_errors = logs.write_errors
@@ -332,8 +350,8 @@ class Daemon:
                 f"{c.skipped_steps}, max lag {self.schedule.stats.max_lag_us / 1000:.2f} ms), "
                 f"invalid {c.invalid_steps}, bus fault {c.fault_steps}; rx {c.frames_received}, "
                 f"fed {c.frames_fed}, rejected {c.frames_rejected}, queue drops "
-                f"{c.queue_dropped}, restamped {c.restamped}; tx {c.tx_frames}, tx dropped "
-                f"{c.tx_dropped}; error frames "
+                f"{c.queue_dropped}, restamped {c.restamped}, reordered {c.reordered}; tx "
+                f"{c.tx_frames}, tx dropped {c.tx_dropped}; error frames "
                 f"{c.error_frames} (bus-off {c.bus_off}), bus lost {c.bus_lost}, reopened "
                 f"{c.bus_reopened}; write errors {c.write_errors}")
 

@@ -35,6 +35,8 @@ class Counters:
     """Frames dropped by the full receive queue."""
     restamped: int = 0
     """Polled frames whose kernel stamp was not believed (stamped on receipt instead)."""
+    reordered: int = 0
+    """Polled frames stamped before the frame before them (given that frame's stamp)."""
     frames_rejected: int = 0
     """Input frames the decoder did not use (checksum, counter, length, range, type)."""
     error_frames: int = 0
@@ -87,8 +89,11 @@ class Samples:
 
 
 def format_stats(span_s: float, now: Counters, before: Counters, lag: Samples,
-                 latency: Samples, mode: int, valid: int, input_health: int) -> str:
-    """The statistics line of an interval of ``span_s`` seconds (``now`` - ``before``)."""
+                 latency: Samples, mode: int, valid: int, input_health: int, *,
+                 bus_open: bool = True) -> str:
+    """The statistics line of an interval of ``span_s`` seconds (``now`` - ``before``);
+    the bus's losses and reopenings also as totals since the start, and whether the bus is
+    open now (the systemd STATUS= line: ``systemctl status`` shows the last one)."""
     d = {f.name: getattr(now, f.name) - getattr(before, f.name)
          for f in dataclasses.fields(Counters) if f.name != "by_message"}
     span = span_s if span_s > 0 else math.nan
@@ -102,7 +107,10 @@ def format_stats(span_s: float, now: Counters, before: Counters, lag: Samples,
         f"{latency.percentile_ms(0.5):.2f} p99 {latency.percentile_ms(0.99):.2f} ms), "
         f"invalid {d['invalid_steps']}, bus fault {d['fault_steps']}; rx {d['frames_received']}"
         f" ({rates or 'no inputs'}), rejected {d['frames_rejected']}, queue drops "
-        f"{d['queue_dropped']}; tx {d['tx_frames']}, tx dropped {d['tx_dropped']}; error "
+        f"{d['queue_dropped']}, restamped {d['restamped']}, reordered {d['reordered']}; tx "
+        f"{d['tx_frames']}, tx dropped {d['tx_dropped']}; error "
         f"frames {d['error_frames']} (bus-off {d['bus_off']}), bus lost {d['bus_lost']}, "
-        f"reopened {d['bus_reopened']}; write errors {d['write_errors']}; now {mode_name}, "
-        f"valid 0x{valid:02x}, health 0x{input_health:03x}")
+        f"reopened {d['bus_reopened']} (since start: lost {now.bus_lost}, reopened "
+        f"{now.bus_reopened}); write errors {d['write_errors']} (since start "
+        f"{now.write_errors}); now {mode_name}, valid 0x{valid:02x}, health "
+        f"0x{input_health:03x}, bus {'open' if bus_open else 'lost (reopening)'}")

@@ -11,12 +11,15 @@ is reproduced offline by feeding the in-log's frames to a
 the operating system every ``flush_every`` steps (the daemon: 0.1 s) and when closed: a
 stop loses nothing, a kill or a crash of the process at most the last 0.1 s (a power cut
 what the kernel had not yet written). A write that fails (a full disk) is logged once and
-stops that output; the daemon goes on.
+stops that output; the daemon goes on. The failed file is cut back to its last complete
+flush (a whole number of steps; a full disk may have taken part of a line), so it still
+parses to its end.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 from typing import TextIO
 
@@ -39,6 +42,8 @@ class StepLogs:
         self.flush_every = max(1, flush_every)
         self.write_errors = 0
         self._unflushed = 0
+        self._complete: dict[str, int] = {}
+        """Bytes of each output at its last complete flush (a whole number of lines)."""
         self._csv: TextIO | None = None
         self._out_log: CandumpWriter | None = None
         self._in_log: CandumpWriter | None = None
@@ -47,6 +52,7 @@ class StepLogs:
             try:
                 self._csv.write(CSV_HEADER)
                 self._csv.flush()
+                self._complete["csv"] = self._csv.tell()
             except OSError:
                 self._csv.close()
                 raise
@@ -75,9 +81,8 @@ class StepLogs:
             try:
                 in_log.write_frames(frames)
             except OSError as exc:
-                self._failed("in-log", self.in_log_path, exc)
                 self._in_log = None
-                _close_quietly(in_log)
+                self._give_up("in-log", self.in_log_path, in_log, exc)
 
     def write(self, out: EstimatorOutputs, frames: list[tuple[int, bytearray]]) -> None:
         """One step: its CSV line and its frames (flushed every ``flush_every`` steps)."""
@@ -91,32 +96,49 @@ class StepLogs:
                 csv_file.write(csv_line(out))
                 if flush:
                     csv_file.flush()
+                    self._complete["csv"] = csv_file.tell()
             except OSError as exc:
-                self._failed("csv", self.csv_path, exc)
                 self._csv = None
-                _close_quietly(csv_file)
+                self._give_up("csv", self.csv_path, csv_file, exc)
         out_log = self._out_log
         if out_log is not None:
             try:
                 out_log.write(out.t_s, frames)
                 if flush:
                     out_log.flush()
+                    self._complete["out-log"] = out_log.writer.file.tell()
             except OSError as exc:
-                self._failed("out-log", self.out_log_path, exc)
                 self._out_log = None
-                _close_quietly(out_log)
+                self._give_up("out-log", self.out_log_path, out_log, exc)
         in_log = self._in_log
         if in_log is not None and flush:
             try:
                 in_log.flush()
+                self._complete["in-log"] = in_log.writer.file.tell()
             except OSError as exc:
-                self._failed("in-log", self.in_log_path, exc)
                 self._in_log = None
-                _close_quietly(in_log)
+                self._give_up("in-log", self.in_log_path, in_log, exc)
 
     def _failed(self, what: str, path: Path | None, exc: OSError) -> None:
         self.write_errors += 1
         log.error("--%s %s: %s; no more steps are written to it", what, path, exc)
+
+    def _give_up(self, what: str, path: Path | None, item: TextIO | CandumpWriter,
+                 exc: OSError) -> None:
+        """A failed write: logged, counted, the output closed and cut back to its last
+        complete flush (see the module docstring)."""
+        self._failed(what, path, exc)
+        _close_quietly(item)
+        size = self._complete.get(what, 0)
+        if path is None:
+            return
+        try:
+            if os.path.getsize(path) > size:
+                os.truncate(path, size)
+                log.error("--%s %s: cut back to its last complete step (%d bytes)", what,
+                          path, size)
+        except OSError as cut:
+            log.error("--%s %s: not cut back to its last complete step: %s", what, path, cut)
 
     def close(self) -> None:
         """Flush and close both (idempotent)."""

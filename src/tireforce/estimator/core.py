@@ -43,7 +43,7 @@ from tireforce.estimator.outputs import (
 from tireforce.estimator.planar import PlanarForces
 from tireforce.estimator.vertical import VerticalLoads
 from tireforce.estimator.wheel_forces import FrontWheelForces
-from tireforce.params import TuningParams, VehicleParams
+from tireforce.params import DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD, TuningParams, VehicleParams
 
 MAX_STEP_GAP = 2.5
 """Largest time between steps, in sample times, over which derivatives are still taken."""
@@ -54,14 +54,26 @@ MAX_ACCEL_MPS2 = 30.0
 """|ax|, |ay| [m/s^2]: about 3 g, twice what tyres can give."""
 MAX_YAW_RATE_RADPS = 5.0
 """|r| [rad/s]: about 290 deg/s, beyond a spinning car's."""
-MAX_STEERING_WHEEL_RAD = 4.0 * math.pi
-"""|steering-wheel angle| [rad]: two turns, beyond the lock of passenger cars (about 1.5)."""
+MAX_STEERING_WHEEL_RAD = DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD
+"""|steering-wheel angle| [rad] when the vehicle file has no ``max_steering_wheel_angle_rad``:
+two turns, beyond the lock of passenger cars (about 1.5)."""
 MAX_WHEEL_SPEED_RADPS = 500.0
 """|omega| [rad/s]: 540 km/h on a 0.3 m wheel."""
 MAX_WHEEL_TORQUE_NM = 20000.0
 """|T| per wheel [Nm], measured source."""
 MAX_ENGINE_TORQUE_NM = 3000.0
 """|T_engine| [Nm], engine source."""
+# Rates: a signal that changes faster than this between two steps has jumped (a glitch, a
+# bit error the frame checks missed, a sensor re-zeroing): that step's input counts as
+# missing, and so does the next one's derivative (taken from the jumped value).
+MAX_WHEEL_ACCEL_RADPS2 = 2000.0
+"""|d omega/dt| of a front wheel [rad/s^2]: 600 m/s^2 at the tread of a 0.3 m wheel, about
+4x the fastest ABS or wheel-spin transient (a 20 rad/s jump within one 10 ms step)."""
+MAX_YAW_ACCEL_RADPS2 = 25.0
+"""|dr/dt| [rad/s^2]: about 5x what a passenger car reaches in a limit manoeuvre (a
+0.25 rad/s = 14 deg/s jump within one 10 ms step)."""
+MAX_STEERING_RATE_RADPS = 30.0
+"""|d steering-wheel angle/dt| [rad/s]: 1700 deg/s, beyond a driver's fastest (about 1000)."""
 
 _NAN = math.nan
 _isfinite = math.isfinite
@@ -77,11 +89,13 @@ class Estimator:
         "inv_half_track_r",
         "inv_steering_ratio",
         "max_gap_s",
+        "max_steer_rad",
         "planar",
         "rear_radius_l_m",
         "rear_radius_r_m",
         "rr_rear_l",
         "rr_rear_r",
+        "steer_prev",
         "steps",
         "t_prev",
         "timing_faults",
@@ -125,6 +139,8 @@ class Estimator:
         self.w_fl_prev = _NAN
         self.w_fr_prev = _NAN
         self.yaw_prev = _NAN
+        self.steer_prev = _NAN
+        self.max_steer_rad = vehicle.max_steering_wheel_angle_rad
 
     def _input_faults(self, inp: EstimatorInputs, yaw: float, ax: float, ay: float,
                       steer: float, t_a: float, t_b: float) -> int:
@@ -137,7 +153,8 @@ class Estimator:
             health |= HEALTH_AX
         if not (inp.ay_valid and -MAX_ACCEL_MPS2 <= ay <= MAX_ACCEL_MPS2):
             health |= HEALTH_AY
-        if not (inp.steering_valid and -MAX_STEERING_WHEEL_RAD <= steer <= MAX_STEERING_WHEEL_RAD):
+        lim_s = self.max_steer_rad
+        if not (inp.steering_valid and -lim_s <= steer <= lim_s):
             health |= HEALTH_STEERING
         lim = MAX_WHEEL_SPEED_RADPS
         if not (inp.wheel_speed_valid and -lim <= inp.wheel_speed_fl_radps <= lim
@@ -195,11 +212,12 @@ class Estimator:
         lim_t = self.torque_limit
         lim_w = MAX_WHEEL_SPEED_RADPS
         lim_a = MAX_ACCEL_MPS2
+        lim_s = self.max_steer_rad
         if not (inp.yaw_rate_valid and inp.ax_valid and inp.ay_valid and inp.steering_valid
                 and inp.wheel_speed_valid and inp.torque_valid
                 and -MAX_YAW_RATE_RADPS <= yaw <= MAX_YAW_RATE_RADPS
                 and -lim_a <= ax <= lim_a and -lim_a <= ay_meas <= lim_a
-                and -MAX_STEERING_WHEEL_RAD <= steer <= MAX_STEERING_WHEEL_RAD
+                and -lim_s <= steer <= lim_s
                 and -lim_w <= w_fl <= lim_w and -lim_w <= w_fr <= lim_w
                 and -lim_w <= w_rl <= lim_w and -lim_w <= w_rr <= lim_w
                 and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t):
@@ -210,11 +228,19 @@ class Estimator:
         elif inp.brake_active:
             health |= HEALTH_BRAKING
 
-        # Derivatives: first-order backward differences (NaN when not available).
+        # Derivatives: first-order backward differences (NaN when not available). A rate
+        # beyond MAX_* is a jump: the input counts as missing at this step, and its previous
+        # value is forgotten so that the next step takes no derivative from the jumped one.
+        # (NaN, after a missing value, compares False: no jump.)
         wheels_ok = not health & HEALTH_WHEEL_SPEED
         if timing_ok and wheels_ok:
             dw_fl = (w_fl - self.w_fl_prev) / h  # d(omega_1)/dt
             dw_fr = (w_fr - self.w_fr_prev) / h  # d(omega_2)/dt
+            lim_dw = MAX_WHEEL_ACCEL_RADPS2
+            if dw_fl > lim_dw or dw_fl < -lim_dw or dw_fr > lim_dw or dw_fr < -lim_dw:
+                health |= HEALTH_WHEEL_SPEED
+                wheels_ok = False
+                dw_fl = dw_fr = _NAN
         else:
             dw_fl = dw_fr = _NAN
         if wheels_ok:
@@ -224,7 +250,20 @@ class Estimator:
             self.w_fl_prev = self.w_fr_prev = _NAN
         yaw_ok = not health & HEALTH_YAW_RATE
         yaw_accel = (yaw - self.yaw_prev) / h if timing_ok and yaw_ok else _NAN  # dr/dt
+        if yaw_accel > MAX_YAW_ACCEL_RADPS2 or yaw_accel < -MAX_YAW_ACCEL_RADPS2:
+            health |= HEALTH_YAW_RATE
+            yaw_ok = False
+            yaw_accel = _NAN
         self.yaw_prev = yaw if yaw_ok else _NAN
+        if not health & HEALTH_STEERING:
+            steer_rate = (steer - self.steer_prev) / h if timing_ok else _NAN
+            if steer_rate > MAX_STEERING_RATE_RADPS or steer_rate < -MAX_STEERING_RATE_RADPS:
+                health |= HEALTH_STEERING
+                self.steer_prev = _NAN
+            else:
+                self.steer_prev = steer
+        else:
+            self.steer_prev = _NAN
 
         valid = 0
         # 3. Roll correction and vertical forces (eq. 1-3).

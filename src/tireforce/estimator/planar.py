@@ -63,6 +63,7 @@ class PlanarForces:
         "fyf",
         "fyr",
         "half_track_f_m",
+        "hold_eps_s",
         "lf_m",
         "lr_m",
         "mass_kg",
@@ -107,6 +108,9 @@ class PlanarForces:
         self.ay_threshold_mps2 = m.ay_threshold_mps2
         self.straight_hold_s = m.straight_hold_s
         self.combined_hold_s = m.combined_hold_s
+        # Holds are whole steps: compared with a thousandth of a step of slack, so that the
+        # rounding of t (large after hours of running) cannot add a step to a hold.
+        self.hold_eps_s = 1e-3 / t.sample_rate_hz
         overlap_steps = round(m.overlap_s * t.sample_rate_hz)
         self.blend_rate = 1.0 / overlap_steps if overlap_steps > 0 else 1.0  # of w, per step
         self.warmup_steps = round(t.warmup_s * t.sample_rate_hz)
@@ -191,7 +195,8 @@ class PlanarForces:
             self.quiet_since_s = math.nan
             if self.excited_since_s != self.excited_since_s:  # NaN: excitation starts now
                 self.excited_since_s = t_s
-            if not self.target_combined and t_s - self.excited_since_s >= self.combined_hold_s:
+            if not self.target_combined and t_s - self.excited_since_s >= (
+                    self.combined_hold_s - self.hold_eps_s):
                 self.target_combined = True
                 if self.weight == 0.0:  # from straight driving: restart from its output
                     self.combined.restart(0.0, 0.0, self.straight.theta)
@@ -201,7 +206,8 @@ class PlanarForces:
             self.excited_since_s = math.nan
             if self.quiet_since_s != self.quiet_since_s:
                 self.quiet_since_s = t_s
-            if self.target_combined and t_s - self.quiet_since_s >= self.straight_hold_s:
+            if self.target_combined and t_s - self.quiet_since_s >= (
+                    self.straight_hold_s - self.hold_eps_s):
                 self.target_combined = False
         w = self.weight
         if self.target_combined:

@@ -32,7 +32,8 @@ Errors:
   :func:`iter_candump` is called, before any frame or bad line is delivered; a missing
   file too. An empty file yields nothing;
 * a gzip stream that breaks off: what decompressed is read as above, then
-  :class:`LogError` is raised at the end of the iteration.
+  :class:`LogError` is raised at the end of the iteration, naming the line it broke in
+  (that line is not reported on its own).
 """
 
 from __future__ import annotations
@@ -279,12 +280,12 @@ def _frames(
         yield from _fast_loop(path, rest, total, ids, on_bad_line)
     else:
         yield from _fast_filtered_loop(path, rest, total, ids, on_bad_line, keep, dropped)
+    if late_error is not None:  # the line it broke in is part of this one report
+        raise LogError(path, f"line {total + 1}: {late_error}")
     if partial.strip():
         on_bad_line(
             _bad(path, total + 1, partial, "incomplete last line (no newline at end of file)")
         )
-    if late_error is not None:
-        raise LogError(path, late_error)
 
 
 def _fast_loop(

@@ -61,9 +61,20 @@ class LogError(Exception):
 
 
 class BadLine(NamedTuple):
-    """One malformed line of a text log, skipped by the reader and reported to the caller."""
+    """One malformed line of a text log, or one broken object of a BLF file, skipped by the
+    reader and reported to the caller (the reader goes on after it).
+
+    ``str()`` is the one-line report: ``FILE:LINE: REASON: 'TEXT'`` for a line,
+    ``FILE: byte OFFSET: REASON`` for a BLF object.
+    """
 
     path: str
-    line_no: int  # 1-based
-    text: str  # the line, truncated to 120 characters
+    line_no: int  # 1-based; 0 for a BLF object
+    text: str  # the line, truncated to 120 characters ('' for a BLF object)
     reason: str
+    byte_offset: int | None = None  # BLF: where the broken object starts in the file
+
+    def __str__(self) -> str:
+        if self.byte_offset is not None:
+            return f"{self.path}: byte {self.byte_offset}: {self.reason}"
+        return f"{self.path}:{self.line_no}: {self.reason}: {self.text!r}"

@@ -15,23 +15,31 @@ timestamps are python-can's default: seconds since the start of the measurement 
 absolute start in an ASC file is local wall-clock time to the millisecond only). BLF
 timestamps are epoch seconds (header start time + object offset).
 
-python-can's readers stop at the first broken object or line: the frames before it are
-yielded, then :class:`LogError` is raised naming the position (BLF: byte offset in the
-(decompressed) file; ASC: line number). A BLF file that ends early without python-can
-noticing -- an incomplete object left at the end, or a file shorter than its header
-says -- raises :class:`LogError` after the last frame too. ``on_bad_line`` is only used by
-the candump reader: python-can skips the lines it does not understand silently.
+What is broken is reported and skipped, and the rest read (``on_bad_line``, a
+:class:`BadLine` each): a candump line (:mod:`~tireforce.logs.candump`); an ASC line that
+python-can's ASCReader fails on (a fresh reader with the old one's header state goes on
+after it), a message line with less data than its DLC, a line of binary data, an event line
+cut off at the end of the file (FILE:LINE); a BLF object with a bad signature or size or a
+log container that does not decompress (skipped to the next plausible container header),
+an object inside a container that python-can's parser fails on or that does not advance it
+(skipped to the next object signature) (a byte offset in the (decompressed) file). A file
+that breaks off -- a gzip stream, a BLF object cut off at the end, a file shorter than its
+BLF header says, no container after a broken one -- raises :class:`LogError` with the
+position after the last frame. python-can skips the ASC lines it does not recognise
+silently (comments, statistics, other events).
 """
 
 from __future__ import annotations
 
 import gzip
+import io
 import logging
 import re
+import struct
 import zlib
 from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
-from typing import IO, BinaryIO, TextIO, cast
+from typing import IO, Any, BinaryIO, TextIO, cast
 
 import can
 from can.io.blf import FILE_HEADER_STRUCT
@@ -64,6 +72,9 @@ _ASC_HEADER_WORDS = (
     "no internal events logged",
 )
 _ASC_EVENT = re.compile(r"\d+\.\d+\s+(\d+|CANFD)\s", re.ASCII | re.IGNORECASE)
+_ASC_TIMESTAMP = re.compile(r"\s*\d", re.ASCII)  # an event line starts with its time
+_CONTROL_CHARS = re.compile(r"[\x00-\x08\x0e-\x1f\x7f]")  # binary data in a text line
+_TEXT_MAX = 120  # characters of a bad line kept in BadLine.text
 
 
 def iter_log(path: Path, on_bad_line: Callable[[BadLine], None],
@@ -87,8 +98,10 @@ def iter_log(path: Path, on_bad_line: Callable[[BadLine], None],
     kind, compressed, head = _detect(path)
     if kind == "candump":
         return iter_candump(path, on_bad_line, keep, dropped)
-    frames = _asc_frames(path, compressed) if kind == "asc" else _blf_frames(path, compressed,
-                                                                                head)
+    if kind == "asc":
+        frames = _asc_frames(path, compressed, on_bad_line)
+    else:
+        frames = _blf_frames(path, compressed, head, on_bad_line)
     if keep is None:
         return frames
     return filter_ids(frames, keep, dropped if dropped is not None else {})
@@ -165,15 +178,15 @@ def _detect(path: Path) -> tuple[str, bool, bytes]:
         raise LogError(path, "not a BLF file (no 'LOGG' signature)")
     if ext == ".log":
         return "candump", compressed, head
-    if b"\x00" in head:
-        raise LogError(path, f"binary data of no known log format (extension {ext!r})")
     lines = _head_lines(head)
-    if ext == ".asc":
+    if ext == ".asc":  # binary garbage in its lines is the ASC reader's to report
         if lines and not _looks_like_asc(lines):
             raise LogError(
                 path, f"not an ASC log: no ASC header or event in the first {len(lines)} lines"
             )
         return "asc", compressed, head
+    if b"\x00" in head:
+        raise LogError(path, f"binary data of no known log format (extension {ext!r})")
     if not lines:
         raise LogError(path, f"empty file of unknown format (extension {ext!r})")
     if any(is_candump_line(line) for line in lines):
@@ -202,24 +215,56 @@ def _looks_like_asc(lines: list[str]) -> bool:
     )
 
 
-class _LineCounter:
-    """A text file's line iterator that counts the lines handed out.
+class _ReadFailedError(Exception):
+    """The file itself could not be read on (a gzip stream that breaks off, an I/O error)."""
 
-    python-can's ASCReader only iterates its file (and closes it): this tells the line
-    where it failed.
+
+class _AscLines:
+    """A text file's line iterator for python-can's ASCReader, which only iterates its file.
+
+    It counts the lines handed out (the line where the reader failed), keeps the last one
+    (for the report), reports and withholds lines that python-can would skip silently or
+    misread -- binary data, an event line cut off at the end of the file -- and turns read
+    errors into :class:`_ReadFailedError`. :meth:`push` puts a line back in front (for a resumed
+    reader's header scan).
     """
 
-    def __init__(self, file: IO[str]) -> None:
+    def __init__(self, file: IO[str], path: str, on_bad_line: Callable[[BadLine], None]) -> None:
         self._file = file
+        self._path = path
+        self._on_bad_line = on_bad_line
+        self._pushed: list[str] = []
         self.line_no = 0
+        self.last = ""
 
-    def __iter__(self) -> _LineCounter:
+    def __iter__(self) -> _AscLines:
         return self
 
+    def push(self, line: str) -> None:
+        self._pushed.append(line)
+
+    def bad(self, reason: str, line_no: int | None = None, text: str | None = None) -> None:
+        line = self.last if text is None else text
+        self._on_bad_line(BadLine(self._path, self.line_no if line_no is None else line_no,
+                                  line.rstrip("\r\n")[:_TEXT_MAX], reason))
+
     def __next__(self) -> str:
-        line = next(self._file)
-        self.line_no += 1
-        return line
+        if self._pushed:
+            return self._pushed.pop()
+        while True:
+            try:
+                line = next(self._file)
+            except (OSError, EOFError, zlib.error) as exc:  # gzip: truncated or corrupt
+                raise _ReadFailedError(f"{type(exc).__name__}: {exc}") from exc
+            self.line_no += 1
+            if _CONTROL_CHARS.search(line):
+                self.bad("binary data (control characters) in the line", text=line)
+                continue
+            if not line.endswith("\n") and _ASC_TIMESTAMP.match(line):
+                self.bad("incomplete last line (no newline at end of file)", text=line)
+                raise StopIteration
+            self.last = line
+            return line
 
     def close(self) -> None:
         self._file.close()
@@ -236,93 +281,426 @@ def _open_text(path: Path, compressed: bool) -> IO[str]:
     return path.open(encoding="utf-8", errors="surrogateescape")
 
 
+class _Gunzip:
+    """A gzip file's content, read on as far as it decompresses (``gzip.GzipFile.read``
+    drops what a read decompressed before the stream broke off); a break raises
+    :class:`OSError` on the read after the last good bytes."""
+
+    def __init__(self, raw: BinaryIO) -> None:
+        self._raw = raw
+        self._dec = zlib.decompressobj(wbits=31)
+        self._error = ""
+
+    def read(self, n: int) -> bytes:
+        out: list[bytes] = []
+        size = 0
+        while size < n:
+            if self._dec.eof:  # another member, zero padding, or the end
+                rest = self._dec.unused_data.lstrip(b"\x00") or self._raw.read(_BLF_CHUNK)
+                if not rest:
+                    break
+                if rest[:2] != GZIP_MAGIC:
+                    self._error = f"garbage after the gzip stream ({len(rest)} bytes or more)"
+                    break
+                self._dec = zlib.decompressobj(wbits=31)
+                piece = self._decompress(rest, n - size)
+            else:
+                more = self._dec.unconsumed_tail or self._raw.read(_BLF_CHUNK)
+                if not more:
+                    self._error = "gzip stream truncated"
+                    break
+                piece = self._decompress(more, n - size)
+            if piece is None:
+                break
+            out.append(piece)
+            size += len(piece)
+        if not out and self._error:
+            raise OSError(self._error)
+        return b"".join(out)
+
+    def _decompress(self, data: bytes, limit: int) -> bytes | None:
+        try:
+            return self._dec.decompress(data, limit)
+        except zlib.error as exc:
+            self._error = f"corrupt gzip data ({exc})"
+            return None
+
+    def __enter__(self) -> _Gunzip:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._raw.close()
+
+
 def _open_binary(path: Path, compressed: bool) -> BinaryIO:
     if compressed:
-        return cast(BinaryIO, gzip.open(path, "rb"))
+        return cast(BinaryIO, _Gunzip(path.open("rb")))
     return path.open("rb")
 
 
-def _asc_frames(path: Path, compressed: bool) -> Iterator[LogFrame]:
-    """Frames of an ASC file through python-can's ASCReader."""
+# python-can's ASCReader state that a resumed reader takes over (header: base, start time)
+_ASC_STATE = ("base", "_converted_base", "relative_timestamp", "date", "start_time",
+              "timestamps_format", "internal_events_logged")
+
+
+def _asc_frames(path: Path, compressed: bool,
+                on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
+    """Frames of an ASC file through python-can's ASCReader.
+
+    A line python-can fails on is reported through ``on_bad_line`` and skipped: a new
+    ASCReader takes over the old one's header state and goes on with the next line. A
+    message line whose data is shorter than its DLC is reported and skipped too (python-can
+    yields it short). A read error (a gzip stream that breaks off) raises :class:`LogError`
+    after the frames before it.
+    """
+    name = str(path)
     with _open_text(path, compressed) as file:
-        counter = _LineCounter(file)
-        messages = iter(can.ASCReader(cast(TextIO, counter)))
+        lines = _AscLines(file, name, on_bad_line)
+        reader = can.ASCReader(cast(TextIO, lines))
         count = 0
         while True:
             try:
-                msg = next(messages)
-            except StopIteration:
-                break
+                for msg in reader:
+                    short = _short_data(msg)
+                    if short:
+                        lines.bad(short)
+                        continue
+                    count += 1
+                    yield message_to_frame(msg)
+                return
+            except _ReadFailedError as exc:
+                raise LogError(path, f"line {lines.line_no}: the file breaks off after {count} "
+                                     f"frames ({exc})") from None
             # python-can raises assorted types on a broken line (ValueError, IndexError,
-            # TypeError, ...) and gzip EOFError / OSError: all mean "broken file here".
+            # TypeError, ...): the line is skipped, a fresh reader goes on after it.
             except Exception as exc:
-                raise LogError(
-                    path,
-                    f"python-can's ASCReader failed at line {counter.line_no} "
-                    f"after {count} frames: {type(exc).__name__}: {exc}",
-                ) from exc
-            count += 1
-            yield message_to_frame(msg)
+                lines.bad(f"python-can's ASCReader cannot read it ({type(exc).__name__}: "
+                          f"{exc})"[:200])
+                state = {key: getattr(reader, key) for key in _ASC_STATE if hasattr(reader, key)}
+                reader = can.ASCReader(cast(TextIO, lines))
+                for key, value in state.items():
+                    setattr(reader, key, value)
+                lines.push("\n")  # the header scan of the new reader stops at (and eats) it
 
 
-def _blf_frames(path: Path, compressed: bool, head: bytes) -> Iterator[LogFrame]:
-    """Frames of a BLF file through python-can's BLFReader, with truncation checks.
+def _short_data(msg: can.Message) -> str:
+    """Why a data frame read from ASC has less data than its DLC says ('' if it has not)."""
+    if msg.is_remote_frame or msg.is_error_frame:
+        return ""
+    want = msg.dlc if msg.is_fd else min(msg.dlc, 8)
+    if len(msg.data) < want:
+        return f"{len(msg.data)} data bytes, the DLC says {msg.dlc}"
+    return ""
 
-    :param head: the first bytes of the (decompressed) file, for the header's file size.
+
+# --------------------------------------------------------------------------------------
+# BLF
+# --------------------------------------------------------------------------------------
+
+_BLF_OBJ = struct.Struct("<4sHHLL")  # python-can's OBJ_HEADER_BASE_STRUCT
+_BLF_CONTAINER = struct.Struct("<H6xL4x")  # python-can's LOG_CONTAINER_STRUCT
+_BLF_LOG_CONTAINER = 10
+_BLF_NO_COMPRESSION = 0
+_BLF_ZLIB = 2
+_BLF_CONTAINER_MAX = 1 << 26
+"""Bytes: a top-level object (a log container, 128 KiB of data as written by python-can
+and Vector's tools) declared larger than this is corrupt."""
+_BLF_OBJECT_MAX = 1 << 20
+"""Bytes: an object inside the containers declared larger than this is corrupt (CAN and CAN
+FD objects have about 50-150 bytes)."""
+_BLF_CHUNK = 1 << 20
+
+
+class _StuckError(Exception):
+    """python-can's object parser did not advance (an object size of 0)."""
+
+
+class _ByteStream:
+    """A binary file read forward through a buffer, with going back within what was last
+    read (a resynchronisation scans the bytes of an object that turned out to be bad)."""
+
+    def __init__(self, file: BinaryIO) -> None:
+        self._file = file
+        self._buf = b""
+        self._start = 0  # file offset of _buf[0]
+        self._i = 0
+        self.error = ""  # why the file could not be read on (a gzip stream that breaks off)
+
+    def tell(self) -> int:
+        return self._start + self._i
+
+    def _fill(self, n: int) -> None:
+        """Have ``n`` bytes from the position in the buffer, or all that is left."""
+        while len(self._buf) - self._i < n and not self.error:
+            try:
+                chunk = self._file.read(max(_BLF_CHUNK, n - (len(self._buf) - self._i)))
+            except (OSError, EOFError, zlib.error) as exc:  # gzip: truncated or corrupt
+                self.error = str(exc) or type(exc).__name__
+                return
+            if not chunk:
+                return
+            self._buf = self._buf[self._i:] + chunk
+            self._start += self._i
+            self._i = 0
+
+    def peek(self, n: int) -> bytes:
+        self._fill(n)
+        return self._buf[self._i : self._i + n]
+
+    def read(self, n: int) -> bytes:
+        self._fill(n)
+        out = self._buf[self._i : self._i + n]
+        self._i += len(out)
+        return out
+
+    def seek_back(self, offset: int) -> None:
+        """Go to ``offset``, which must be within the bytes read since the last refill."""
+        if not self._start <= offset <= self._start + len(self._buf):
+            raise ValueError(f"cannot go back to byte {offset}")
+        self._i = offset - self._start
+
+    def find_container(self, offset: int) -> int | None:
+        """Go to the first plausible log container header at or after ``offset``; its
+        offset, or None (and the position at the end) if there is none."""
+        self.seek_back(offset)
+        while True:
+            self._fill(_BLF_OBJ.size)
+            at = self._buf.find(b"LOBJ", self._i)
+            if at < 0:
+                self._i = max(self._i, len(self._buf) - 3)  # a signature across a refill
+                before = len(self._buf) - self._i
+                self._fill(before + _BLF_CHUNK)
+                if len(self._buf) - self._i <= before:  # the end of the file
+                    self._i = len(self._buf)
+                    return None
+                continue
+            self._i = at
+            head = self.peek(_BLF_OBJ.size)
+            if len(head) < _BLF_OBJ.size:
+                self._i = len(self._buf)
+                return None
+            _, _, _, size, kind = _BLF_OBJ.unpack(head)
+            if kind == _BLF_LOG_CONTAINER and _plausible_container(size):
+                return self.tell()
+            self._i += 1
+
+
+def _plausible_container(size: int) -> bool:
+    return _BLF_OBJ.size + _BLF_CONTAINER.size <= size <= _BLF_CONTAINER_MAX
+
+
+def _blf_frames(path: Path, compressed: bool, head: bytes,
+                on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
+    """Frames of a BLF file through python-can's BLF object parser, with recovery.
+
+    :param head: the first bytes of the (decompressed) file, for the header.
     """
     if len(head) < FILE_HEADER_STRUCT.size:
         raise LogError(path, f"truncated BLF file header ({len(head)} bytes)")
-    declared_size = int(FILE_HEADER_STRUCT.unpack_from(head)[_BLF_FILE_SIZE_FIELD])
+    fields = FILE_HEADER_STRUCT.unpack_from(head)
+    header_size = int(fields[1])
+    if not FILE_HEADER_STRUCT.size <= header_size <= len(head):
+        raise LogError(path, f"broken BLF file header (header size {header_size})")
+    declared_size = int(fields[_BLF_FILE_SIZE_FIELD])
     actual_size = None if compressed else path.stat().st_size
-    return _blf_generator(path, compressed, declared_size, actual_size)
+    # python-can's reader, made from the header alone: its object parser and start time
+    reader = can.BLFReader(io.BytesIO(head[:header_size]))
+    return _blf_generator(path, compressed, header_size, declared_size, actual_size, reader,
+                          on_bad_line)
 
 
-def _blf_generator(
-    path: Path, compressed: bool, declared_size: int, actual_size: int | None
-) -> Iterator[LogFrame]:
+def _blf_generator(path: Path, compressed: bool, header_size: int, declared_size: int,
+                   actual_size: int | None, reader: Any,
+                   on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
+    """The log containers of the file, one by one; what is broken is reported and skipped.
+
+    Top level: an object with a bad signature or size, or a container that does not
+    decompress, is skipped to the next plausible log container header. Inside: python-can's
+    parser; an object it cannot parse is skipped to the next object signature. An object
+    cut off by the end of the file raises :class:`LogError` after the frames before it.
+    """
+    name = str(path)
+    where = " of the decompressed content" if compressed else ""
+    objects = _Objects(reader, name, on_bad_line, where)
+
+    def skipped(offset: int, problem: str, stream: _ByteStream) -> bool:
+        """Report a broken top-level object and go to the next container; False if none."""
+        found = stream.find_container(offset + 1)
+        if found is None:
+            return False
+        objects.lost()
+        on_bad_line(BadLine(name, 0, "", f"broken BLF object ({problem}): resumed at the "
+                            f"next log container, byte {found}{where}", offset))
+        return True
+
+    def broke_off(offset: int, what: str) -> LogError:
+        why = f"the gzip stream breaks off ({stream.error})" if stream.error else (
+            "truncated BLF file")
+        return LogError(path, f"byte {offset}{where}: {why}: {what} after {objects.count} "
+                              "frames")
+
     with _open_binary(path, compressed) as file:
-        count = 0
-
-        def broken(exc: Exception) -> LogError:
-            try:
-                where = f"near byte {file.tell()}"
-            except (OSError, ValueError):
-                where = "at an unknown position"
-            what = "decompressed " if compressed else ""
-            return LogError(
-                path,
-                f"broken BLF object {where} of the {what}file after {count} frames: "
-                f"{type(exc).__name__}: {exc}",
-            )
-
-        # python-can raises struct.error, BLFParseError, zlib.error (and gzip EOFError)
-        # on a broken file: all mean "broken file here".
-        try:
-            reader = can.BLFReader(file)
-        except Exception as exc:
-            raise broken(exc) from exc
-        messages = iter(reader)
+        stream = _ByteStream(file)
+        stream.read(header_size)
         while True:
-            try:
-                msg = next(messages)
-            except StopIteration:
+            offset = stream.tell()
+            base = stream.peek(_BLF_OBJ.size)
+            if not base:
+                if stream.error:
+                    raise broke_off(offset, "no more objects")
                 break
-            except Exception as exc:
-                raise broken(exc) from exc
-            count += 1
-            yield message_to_frame(msg)
-        # python-can stops silently at the end of the file: an object cut off at the end is
-        # left in the reader's carry-over buffer (python-can 4.x: ``_tail``).
-        tail = getattr(reader, "_tail", b"")
-        if isinstance(tail, bytes | bytearray) and b"LOBJ" in tail:
-            raise LogError(
-                path,
-                f"truncated BLF file: incomplete object at the end ({len(tail)} bytes) "
-                f"after {count} frames",
-            )
+            if len(base) < _BLF_OBJ.size:
+                raise broke_off(offset, f"incomplete object header ({len(base)} bytes)")
+            signature, _, _, size, kind = _BLF_OBJ.unpack(base)
+            problem = ""
+            if signature != b"LOBJ":
+                problem = f"bad object signature {signature!r}"
+            elif size < _BLF_OBJ.size or (kind == _BLF_LOG_CONTAINER
+                                          and not _plausible_container(size)):
+                problem = f"bad object size {size}"
+            if problem:
+                if not skipped(offset, problem, stream):
+                    raise LogError(path, f"byte {offset}{where}: broken BLF object ({problem}) "
+                                   f"and no log container after it, after {objects.count} "
+                                   "frames")
+                continue
+            # the whole object with its padding (as python-can reads it) from its start:
+            # the stream can go back to any byte of it
+            whole = stream.read(size + size % 4)
+            body = whole[_BLF_OBJ.size : size]
+            cut = len(whole) < size
+            if cut and skipped(offset, f"bad object size {size}: beyond the end of the file",
+                               stream):
+                continue
+            if kind != _BLF_LOG_CONTAINER:  # python-can ignores other top-level objects
+                if cut:
+                    raise broke_off(offset, f"the object is cut off ({len(whole)} of {size} "
+                                            "bytes)")
+                continue
+            data, problem = _container_data(body)
+            if problem and not cut:
+                if not skipped(offset, problem, stream):
+                    raise LogError(path, f"byte {offset}{where}: broken log container "
+                                   f"({problem}) and no log container after it, after "
+                                   f"{objects.count} frames")
+                continue
+            yield from objects.feed(data, offset)
+            if cut:
+                raise broke_off(offset, f"the log container is cut off ({len(whole)} of "
+                                        f"{size} bytes)")
+        # python-can stops silently at the end of the file: an object cut off at the end
+        # is left over in the carry-over buffer.
+        if b"LOBJ" in objects.tail:
+            raise LogError(path, f"truncated BLF file: incomplete object at the end "
+                           f"({len(objects.tail)} bytes) after {objects.count} frames")
         if actual_size is not None and actual_size < declared_size:
-            raise LogError(
-                path,
-                f"truncated BLF file: {actual_size} bytes, the header says {declared_size} "
-                f"(after {count} frames)",
-            )
+            raise LogError(path, f"truncated BLF file: {actual_size} bytes, the header says "
+                           f"{declared_size} (after {objects.count} frames)")
+
+
+def _container_data(body: bytes) -> tuple[bytes, str]:
+    """The (decompressed) data of a log container's body, and '' or what is wrong with it
+    (with what could be decompressed, for a container cut off at the end of the file)."""
+    if len(body) < _BLF_CONTAINER.size:
+        return b"", "log container shorter than its header"
+    method, _ = _BLF_CONTAINER.unpack_from(body)
+    payload = body[_BLF_CONTAINER.size:]
+    if method == _BLF_NO_COMPRESSION:
+        return payload, ""
+    if method != _BLF_ZLIB:
+        return b"", f"unknown compression method {method}"
+    dec = zlib.decompressobj()
+    try:
+        data = dec.decompress(payload)
+    except zlib.error as exc:
+        return b"", f"bad compressed data: {exc}"
+    if not dec.eof:
+        return data, "compressed data incomplete"
+    return data, ""
+
+
+class _Objects:
+    """python-can's parser of the objects in the log containers' data, with recovery.
+
+    Objects run on from one container into the next (python-can's writer splits them): the
+    rest of the last one is carried over (:attr:`tail`). After a container was lost the next
+    one starts inside an object: its data is scanned for the first object signature.
+    """
+
+    def __init__(self, reader: Any, path: str, on_bad_line: Callable[[BadLine], None],
+                 where: str) -> None:
+        self._reader = reader
+        self._where = where
+        self._path = path
+        self._on_bad_line = on_bad_line
+        self.tail = b""
+        self._resync = False
+        self.count = 0
+
+    def lost(self) -> None:
+        """A container was skipped: the carry-over is worthless, the next data starts
+        anywhere."""
+        self.tail = b""
+        self._resync = True
+
+    def _bad(self, offset: int, at: int, size: int, problem: str, resume: int) -> None:
+        then = "the rest of the container skipped" if resume < 0 else f"resumed at byte {resume}"
+        self._on_bad_line(BadLine(
+            self._path, 0, "", f"broken BLF object in the log container's {size} bytes of "
+            f"data at byte {at} ({problem}): {then} (the container at byte {offset}"
+            f"{self._where})", offset))
+
+    def feed(self, data: bytes, offset: int) -> Iterator[LogFrame]:
+        """The frames of one container's data (``offset``: the container's, for reports)."""
+        if self.tail:
+            data = self.tail + data
+            self.tail = b""
+        start = 0
+        if self._resync:
+            self._resync = False
+            start = data.find(b"LOBJ")
+            if start < 0:
+                self._resync = True
+                return
+        reader = self._reader
+        while True:
+            chunk = data[start:] if start else data
+            last = -1
+            try:
+                for msg in reader._parse_data(chunk):
+                    pos = int(reader._pos)  # python-can 4.x: the object just parsed
+                    if pos <= last:
+                        raise _StuckError
+                    last = pos
+                    self.count += 1
+                    yield message_to_frame(msg)
+            except struct.error:  # python-can: not enough data left to unpack a struct
+                pass
+            except Exception as exc:  # BLFParseError, _StuckError, anything of a corrupt object
+                at = start + int(reader._pos)
+                problem = (f"{type(exc).__name__}: {exc}" if str(exc) else
+                           "object size 0" if isinstance(exc, _StuckError) else
+                           f"{type(exc).__name__}")
+                # the object before (if any) may be the broken one (its size led here):
+                # the objects after its start that python-can jumped over are kept
+                after = data.find(b"LOBJ", (start + last if last >= 0 else at) + 1)
+                self._bad(offset, at, len(data), problem, after)
+                if after < 0:
+                    self._resync = True
+                    return
+                start = after
+                continue
+            tail = chunk[int(reader._pos):]  # python-can 4.x: an object continuing
+            if len(tail) >= _BLF_OBJ.size and tail[:4] == b"LOBJ":
+                size = _BLF_OBJ.unpack_from(tail)[3]
+                if size > _BLF_OBJECT_MAX:
+                    at = len(data) - len(tail)
+                    after = data.find(b"LOBJ", at + 1)
+                    self._bad(offset, at, len(data), f"bad object size {size}", after)
+                    if after < 0:
+                        self._resync = True
+                        return
+                    start = after
+                    continue
+            self.tail = tail if len(tail) <= _BLF_OBJECT_MAX else b""
+            return
