@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck unit bench clean
+.PHONY: demo test lint typecheck unit socketcan bench clean
 
 $(BIN)/python:
 	$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11) and "tireforce needs Python >= 3.11")'
@@ -18,7 +18,8 @@ $(STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/tireforce demo --config config/tireforce.yaml --plot build/demo/forces.png
 
-test: lint typecheck unit
+# The host tiers, then the SocketCAN tier (on vcan0, in a VM where there is none).
+test: lint typecheck unit socketcan
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
@@ -27,7 +28,11 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 unit: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not socketcan"
+
+# vcan0 here or in a virtme-ng VM; installs the VM's packages where missing (root, apt).
+socketcan: $(STAMP)
+	$(BIN)/python tests/socketcan_tier.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_estimator.py

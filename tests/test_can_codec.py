@@ -36,6 +36,7 @@ from tireforce.logs.frames import FLAG_ERROR, FLAG_REMOTE
 DBCS = [
     (REPO / "dbc" / "tireforce_inputs.dbc", True),
     (REPO / "dbc" / "tireforce_estimates.dbc", True),
+    (REPO / "dbc" / "tireforce_estimates_fd.dbc", True),
     (REPO / "tests" / "data" / "toyota_rav4" / "toyota_new_mc_pt_generated.dbc", False),
 ]
 
@@ -231,6 +232,42 @@ def test_estimate_frames_decode_with_cantools() -> None:
     first_counter = status[6]
     enc.encode(out)
     assert dict(enc.frames)[0x605][6] == (first_counter + 1) & 0xFF
+
+
+def test_the_fd_variant_carries_the_classic_frames_values_in_one_frame() -> None:
+    """dbc/tireforce_estimates_fd.dbc: the same numbers as the six classic frames decode
+    to, in one 48-byte CAN FD frame with its counter and CRC-8 at the end."""
+    classic_db = cantools.database.load_file(str(REPO / "dbc" / "tireforce_estimates.dbc"),
+                                             strict=True)
+    fd_db = cantools.database.load_file(str(REPO / "dbc" / "tireforce_estimates_fd.dbc"),
+                                        strict=True)
+    classic, fd = EstimateEncoder(classic_db), EstimateEncoder(fd_db)
+    assert (classic.is_fd, fd.is_fd) == (False, True)
+    out = estimate_outputs()
+    out.fy_front_n = 1e6  # saturated in both
+    expected: dict[str, float] = {}
+    for fid, buf in classic.encode(out):
+        expected.update(classic_db.get_message_by_frame_id(fid).decode(
+            bytes(buf), decode_choices=False))
+    [(fid, buf)] = fd.encode(out)
+    message = fd_db.get_message_by_frame_id(fid)
+    assert (fid, len(buf), message.is_fd) == (0x610, 48, True)
+    got = message.decode(bytes(buf), decode_choices=False)
+    assert buf[47] == crc8_sae_j1850(buf, 47) and got["COUNTER"] == 0
+    assert got["SATURATED"] == 1 and expected["SATURATED"] == 0b10  # its one message
+    for name in ("SATURATED", "CHECKSUM", "COUNTER"):
+        del got[name], expected[name]
+    assert got == expected
+    fd.encode(out)
+    assert fd.frames[0][1][46] == 1  # the counter, one per step
+
+
+def test_the_fd_variant_must_be_alone_in_its_dbc(tmp_path: Path) -> None:
+    fd = (REPO / "dbc" / "tireforce_estimates_fd.dbc").read_text()
+    extra = "BO_ 1600 OTHER: 8 TIREFORCE\n SG_ X : 0|8@1+ (1,0) [0|255] \"\" CONSUMER\n\n"
+    (tmp_path / "e.dbc").write_text(fd.replace("BO_ 1552 TF", extra + "BO_ 1552 TF", 1))
+    with pytest.raises(LayoutError, match="must have no other message"):
+        EstimateEncoder(cantools.database.load_file(str(tmp_path / "e.dbc")))
 
 
 def test_encoding_saturates_and_flags_never_wraps() -> None:

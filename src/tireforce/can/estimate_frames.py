@@ -6,7 +6,8 @@ must be a byte-aligned little-endian integer of 8, 16 or 32 bits, so each messag
 as straight-line Python from the DBC at start-up. Values are quantised with the DBC's
 scale and offset and saturated at the signal's range (never wrapped); a saturated message
 sets its bit in TF_STATUS.SATURATED. A non-finite value is sent as 0 and counts as
-saturated. TF_STATUS goes last with the step's counter and its CRC-8 (SAE J1850).
+saturated. TF_STATUS goes last with the step's counter and its CRC-8 (SAE J1850). The CAN FD
+variant (``dbc/tireforce_estimates_fd.dbc``) carries all of it in one 48-byte frame.
 cantools is the test oracle (``tests/test_can_codec.py``).
 """
 
@@ -36,6 +37,12 @@ SOURCES: dict[str, dict[str, str]] = {
                   "SATURATED": ":saturated", "COUNTER": ":counter", "CHECKSUM": ":checksum"},
 }
 """Message -> signal -> the :class:`EstimatorOutputs` attribute it carries (':' = computed)."""
+
+FD_MESSAGE = "TF_ESTIMATES_FD"
+"""The one message of the CAN FD variant (``dbc/tireforce_estimates_fd.dbc``): every signal
+of :data:`SOURCES` in one frame, its counter and CRC-8 in its last two bytes."""
+FD_SOURCES: dict[str, dict[str, str]] = {
+    FD_MESSAGE: {sig: attr for signals in SOURCES.values() for sig, attr in signals.items()}}
 
 _CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
           (32, False): "I", (32, True): "i"}
@@ -85,18 +92,32 @@ class _Message:
 
 class EstimateEncoder:
     """``encode(outputs)`` fills :attr:`frames`: (arbitration ID, data buffer) per message,
-    the same buffers every step (copy them to keep them)."""
+    the same buffers every step (copy them to keep them).
+
+    Two layouts: classic CAN, the six 8-byte messages of :data:`SOURCES` (TF_STATUS last),
+    or CAN FD, the one message :data:`FD_MESSAGE` (a DBC that has it must have no other):
+    :attr:`is_fd` tells which."""
 
     def __init__(self, database: Any) -> None:
         self.messages: list[_Message] = []
-        names = [n for n in SOURCES if n != "TF_STATUS"] + ["TF_STATUS"]
+        names_in_db = {m.name for m in database.messages}
+        if FD_MESSAGE in names_in_db:
+            if len(names_in_db) != 1:
+                raise LayoutError(f"an estimates DBC with {FD_MESSAGE} (the CAN FD variant) "
+                                  "must have no other message")
+            sources, names = FD_SOURCES, [FD_MESSAGE]
+        else:
+            sources = SOURCES
+            names = [n for n in SOURCES if n != "TF_STATUS"] + ["TF_STATUS"]
         for bit, name in enumerate(names):
             try:
                 msg = database.get_message_by_name(name)
             except KeyError:
                 raise LayoutError(f"the estimates DBC has no message {name}") from None
-            self.messages.append(self._compile(msg, SOURCES[name], bit))
+            self.messages.append(self._compile(msg, sources[name], bit))
         self.status = self.messages[-1]
+        self.is_fd = any(len(m.buf) > 8 for m in self.messages)
+        """Frames longer than 8 bytes: the bus must be opened for CAN FD."""
         self.frames: list[tuple[int, bytearray]] = [(m.arbitration_id, m.buf)
                                                     for m in self.messages]
         self.counter = 0
@@ -104,9 +125,10 @@ class EstimateEncoder:
         self.saturated = 0
         """SATURATED bits of the last step."""
         last = self.status.fields[-1]
-        checksum = database.get_message_by_name("TF_STATUS").get_signal_by_name("CHECKSUM")
+        status = self.status.name
+        checksum = database.get_message_by_name(status).get_signal_by_name("CHECKSUM")
         if last.attr != ":checksum" or checksum.start != 8 * (len(self.status.buf) - 1):
-            raise LayoutError("TF_STATUS.CHECKSUM must be the last byte of TF_STATUS")
+            raise LayoutError(f"{status}.CHECKSUM must be the last byte of {status}")
         self._encode = self._generate()
 
     @staticmethod
@@ -154,8 +176,8 @@ class EstimateEncoder:
             for i, f in enumerate(msg.fields):
                 r = f"r{m}_{i}"
                 names.append(r)
-                if f.attr == ":saturated":
-                    lines.append(f"    {r} = saturated")
+                if f.attr == ":saturated":  # the messages before, and this one's so far
+                    lines.append(f"    {r} = saturated | sat << {msg.saturated_bit}")
                     continue
                 if f.attr == ":counter":
                     lines.append(f"    {r} = counter")

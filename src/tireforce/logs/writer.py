@@ -19,11 +19,14 @@ class CandumpWriter:
         self.channel = channel
 
     def write(self, t_s: float, frames: Iterable[tuple[int, bytes | bytearray]]) -> None:
-        """Frames sent at ``t_s``; an ID above 0x7FF is written as an extended frame."""
+        """Frames sent at ``t_s``; an ID above 0x7FF is written as an extended frame, data
+        over 8 bytes as a CAN FD frame with bit rate switch (as the daemon sends it)."""
         for arbitration_id, buf in frames:
+            fd = len(buf) > 8
             self.writer.on_message_received(can.Message(
                 timestamp=t_s, arbitration_id=arbitration_id, data=bytes(buf),
-                is_extended_id=arbitration_id > 0x7FF, channel=self.channel))
+                is_extended_id=arbitration_id > 0x7FF, is_fd=fd, bitrate_switch=fd,
+                channel=self.channel))
 
     def write_frames(self, frames: Iterable[LogFrame]) -> None:
         """Frames as they were received, each at its own time, with its flags (error,

@@ -1,0 +1,614 @@
+"""The SocketCAN tier (marker ``socketcan``): the daemon on a real ``vcan0``, as the systemd
+unit starts it, with can-utils as the bench's peers.
+
+Runs where ``vcan0`` exists: on a machine with vcan directly, on this project's CI inside a
+small virtual machine whose kernel has it (``tests/socketcan_tier.py``, ``make socketcan``).
+Everything else skips it with the reason. Two daemon runs, one process each (a process
+start costs ~25 s under the VM's software emulation, so the checks share them):
+
+* **Run A** (the drive): ``candump -L vcan0`` records the bus; the daemon starts from
+  ``systemd/tireforce@.service``'s ExecStart (``--in-log`` added), without capabilities,
+  the unit's watchdog period and a notify socket; background frames of other IDs
+  (``cangen``) and ``canplayer -I`` playing a simulated lane change at its real rate; a
+  SIGTERM while the frames flow.
+* **Run B** (the faults): a saturated burst, an error frame (bus-off), the interface down
+  and up, the interface deleted and made again, each while ``canplayer`` loops the drive.
+
+The timings under emulation are loose on purpose: Python runs 15-20x slower there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+import os
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools
+import numpy as np
+import pytest
+
+from conftest import CONFIG, REPO
+from notify_listener import NotifyListener
+from tireforce.bus import open_bus
+from tireforce.can.signals import compile_signal
+from tireforce.config import TireforceConfig
+from tireforce.estimator.outputs import (
+    HEALTH_BUS_FAULT,
+    VALID_FY_AXLE,
+    VALID_FZ,
+    EstimatorOutputs,
+)
+from tireforce.logs.frames import FLAG_ERROR, LogFrame
+from tireforce.logs.readers import iter_log
+from tireforce.pipeline import Pipeline
+from tireforce.replay import (
+    CSV_COLUMNS,
+    csv_line,
+    load_estimates_db,
+    load_replay_profile,
+    replay_log,
+)
+from tireforce.sim import simulate, write_log
+from tireforce.sim.sensors import CHANNEL as SIM_CHANNEL
+
+pytestmark = pytest.mark.socketcan
+
+VCAN = os.environ.get("TIREFORCE_VCAN", "vcan0")
+UNIT = REPO / "systemd" / "tireforce@.service"
+ESTIMATE_IDS = tuple(range(0x600, 0x606))
+BACKGROUND = (("7A5", False, 10), ("1ABCDE00", True, 20))
+"""cangen's background frames: ID, extended, gap [ms] (100 + 50 frames/s: under the VM's
+emulation more starves the guest's CPU; the kernel filters' work does not depend on it)."""
+PLAY_S = 5.0
+"""Run A: seconds of the lane change played before the SIGTERM (the turn is in them)."""
+BURST = 2000
+"""Run B: frames sent at once (2.9 s of the reference car's inputs; the default receive
+buffer of 212 KB keeps about 280)."""
+BURST_ID = 0x130
+RECEIVE_BUFFER = 2 * 1024 * 1024
+"""What the daemon asks for; without capabilities only up to net.core.rmem_max."""
+RMEM_OK = int(Path("/proc/sys/net/core/rmem_max").read_text()) >= RECEIVE_BUFFER
+"""The units' sysctl drop-in (systemd/60-tireforce-rmem.conf) is in force (the VM applies
+it; a bench machine should have it)."""
+START_TIMEOUT_S = 180.0
+"""The daemon's READY=1 (imports take ~25 s under emulation, longer on a cold cache)."""
+
+
+def _tool(name: str) -> str:
+    path = shutil.which(name)
+    assert path is not None, name
+    return path
+
+
+def _problem() -> str | None:
+    if not Path("/sys/class/net", VCAN).exists():
+        return (f"no {VCAN}: the SocketCAN tier runs in a VM (`make socketcan`, "
+                "tests/socketcan_tier.py) or where vcan0 exists")
+    for tool in ("candump", "canplayer", "cangen", "ip", "setpriv"):
+        if shutil.which(tool) is None:
+            return f"{tool} not found (can-utils, iproute2, util-linux)"
+    return None
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _need_vcan() -> None:
+    problem = _problem()
+    if problem is not None:
+        pytest.skip(problem)
+
+
+# -- the unit's command -------------------------------------------------------------------
+
+
+def unit_command(out: Path, invocation: str, notify: Path) -> tuple[list[str], dict[str, str]]:
+    """The instance ``tireforce@vcan0``'s ExecStart and environment, moved to this checkout:
+    its binary, configuration and directories replaced (each replacement must apply, so a
+    change of the unit shows here), WATCHDOG_USEC from WatchdogSec=."""
+    text = UNIT.read_text().replace("\\\n", " ")
+    exec_start = next(ln.split("=", 1)[1] for ln in text.splitlines()
+                      if ln.startswith("ExecStart="))
+    watchdog = next(ln.split("=", 1)[1] for ln in text.splitlines()
+                    if ln.startswith("WatchdogSec="))
+    match = re.fullmatch(r"(\d+)s", watchdog.strip())
+    assert match is not None, watchdog
+    replacements = {
+        "%I": VCAN, "${INVOCATION_ID}": invocation,
+        "/opt/tireforce/bin/tireforce": str(Path(sys.executable).parent / "tireforce"),
+        f"/etc/tireforce/{VCAN}.yaml": str(CONFIG),
+        "/var/log/tireforce/": f"{out}/log/", "/var/lib/tireforce/": f"{out}/lib/",
+    }
+    for old, new in replacements.items():
+        assert old in exec_start, (old, exec_start)
+        exec_start = exec_start.replace(old, new)
+    (out / "log").mkdir()
+    (out / "lib").mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("WATCHDOG_PID", "JOURNAL_STREAM")}
+    env.update(WATCHDOG_USEC=str(int(match.group(1)) * 1_000_000), INVOCATION_ID=invocation,
+               NOTIFY_SOCKET=str(notify), PYTHONDONTWRITEBYTECODE="1")
+    return shlex.split(exec_start), env
+
+
+NO_CAPABILITIES = ["setpriv", "--inh-caps=-all", "--bounding-set=-all", "--no-new-privs"]
+"""The unit's CapabilityBoundingSet= (empty) and NoNewPrivileges=yes: SO_RCVBUFFORCE is
+refused, the receive buffer is capped by net.core.rmem_max (the sysctl drop-in raises it)."""
+
+
+class Bench:
+    """One daemon run on vcan0 with candump recording the bus."""
+
+    def __init__(self, out: Path, sockets: Path) -> None:
+        self.out = out
+        self.invocation = uuid.uuid4().hex
+        self.notify = sockets / "notify"  # a socket: not on the VM's 9p results directory
+        self.argv, self.env = unit_command(out, self.invocation, self.notify)
+        self.argv += ["--in-log", str(out / "in.log")]
+        self.procs: list[subprocess.Popen[bytes]] = []
+        self.daemon: subprocess.Popen[bytes] | None = None
+        self.listener: NotifyListener | None = None
+        self.rc: int | None = None
+
+    @property
+    def csv(self) -> Path:
+        return self.out / "lib" / f"{VCAN}-{self.invocation}.csv"
+
+    @property
+    def out_log(self) -> Path:
+        return self.out / "log" / f"{VCAN}-{self.invocation}.log"
+
+    def start(self, stack: contextlib.ExitStack) -> None:
+        recording = (self.out / "bus.log").open("wb")
+        stack.callback(recording.close)
+        self.spawn(["candump", "-L", "-r", str(8 << 20), VCAN], stdout=recording)
+        self.listener = stack.enter_context(NotifyListener(self.notify))
+        err = (self.out / "daemon.err").open("wb")
+        stack.callback(err.close)
+        self.daemon = subprocess.Popen([*NO_CAPABILITIES, *self.argv], env=self.env,
+                                       stdout=err, stderr=subprocess.STDOUT)
+        stack.callback(self._kill_daemon)
+        self.wait_for(lambda: self.notified("READY=1"), START_TIMEOUT_S, "READY=1")
+
+    def spawn(self, argv: list[str], **kwargs: Any) -> subprocess.Popen[bytes]:
+        proc = subprocess.Popen(argv, **kwargs)
+        self.procs.append(proc)
+        return proc
+
+    def notified(self, text: str) -> bool:
+        assert self.listener is not None
+        return any(m.split("\n")[0] == text for _, m in self.listener.messages)
+
+    def wait_for(self, condition: Any, timeout_s: float, what: str) -> None:
+        end = time.monotonic() + timeout_s
+        while not condition():
+            assert self.daemon is not None
+            if self.daemon.poll() is not None:
+                pytest.fail(f"the daemon exited ({self.daemon.returncode}) waiting for {what}:"
+                            f"\n{(self.out / 'daemon.err').read_text()}")
+            if time.monotonic() > end:
+                pytest.fail(f"timed out waiting for {what}:\n"
+                            f"{(self.out / 'daemon.err').read_text()}")
+            time.sleep(0.05)
+
+    def stop(self) -> None:
+        """SIGTERM the daemon (while the peers still run), then the peers."""
+        assert self.daemon is not None
+        self.daemon.send_signal(signal.SIGTERM)
+        self.rc = self.daemon.wait(120)
+        time.sleep(1.0)  # candump reads the last frames (it drops what is queued at SIGINT)
+        for proc in self.procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)  # candump flushes its output on SIGINT
+        for proc in self.procs:
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+    def _kill_daemon(self) -> None:
+        for proc in (self.daemon, *self.procs):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+    def err(self) -> str:
+        return (self.out / "daemon.err").read_text()
+
+    def totals(self) -> dict[str, int]:
+        """The numbers of the daemon's last line ("stopped (...): ...")."""
+        line = next(ln for ln in self.err().splitlines() if "stopped (" in ln)
+        fields = {}
+        for key in ("steps", "skipped", "rx", "fed", "rejected", "queue drops", "tx",
+                    "tx dropped", "error frames", "bus-off", "bus lost", "reopened",
+                    "write errors", "bus fault"):
+            match = re.search(rf"(?:^|[ (,;]){key} (\d+)", line.split(": ", 1)[1])
+            assert match is not None, (key, line)
+            fields[key] = int(match.group(1))
+        return fields
+
+    def rows(self) -> list[list[str]]:
+        lines = self.csv.read_text().splitlines()
+        assert lines[0] == ",".join(CSV_COLUMNS)
+        rows = [ln.split(",") for ln in lines[1:]]
+        assert all(len(r) == len(CSV_COLUMNS) for r in rows)
+        return rows
+
+
+def bus_frames(path: Path) -> list[LogFrame]:
+    """candump's recording, each frame with its kernel stamp (wall clock)."""
+    return list(iter_log(path, lambda bad: pytest.fail(f"{path}: {bad}")))
+
+
+def replay_channel_map(log_path: Path) -> str:
+    """canplayer's ``-I log`` interface assignment: the log's channel onto vcan0."""
+    del log_path  # every log played here is the simulator's or in its channel
+    return f"{VCAN}={SIM_CHANNEL}"
+
+
+# -- run A: the drive ---------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def drive_log(config: TireforceConfig, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The simulated lane change as a candump log (made by the tier's runner on the host,
+    where the simulator is 20x faster, else here)."""
+    given = os.environ.get("TIREFORCE_SOCKETCAN_LOG")
+    if given:
+        return Path(given)
+    path = tmp_path_factory.mktemp("drive") / "lane_change.log"
+    write_log(simulate("lane_change", config), path)
+    return path
+
+
+def bench_dir(name: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run's files: under TIREFORCE_SOCKETCAN_OUT when set (the VM's results directory,
+    kept for a look after a failure), else a temporary directory."""
+    base = os.environ.get("TIREFORCE_SOCKETCAN_OUT")
+    if not base:
+        return tmp_path_factory.mktemp(name)
+    out = Path(base, name)
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def run_a(drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> Bench:
+    out = bench_dir("run_a", tmp_path_factory)
+    bench = Bench(out, tmp_path_factory.mktemp("run_a_sockets"))
+    with contextlib.ExitStack() as stack:
+        bench.start(stack)
+        for ident, extended, gap_ms in BACKGROUND:
+            bench.spawn(["cangen", VCAN, "-I", ident, "-L", "8", "-D", "i", "-g", str(gap_ms),
+                         *(["-e"] if extended else [])])
+        bench.spawn(["canplayer", "-I", str(drive_log), replay_channel_map(drive_log)])
+        time.sleep(PLAY_S)
+        bench.stop()
+    return bench
+
+
+def test_the_units_daemon_stops_on_sigterm_with_complete_logs(run_a: Bench) -> None:
+    assert run_a.rc == 0, run_a.err()
+    err = run_a.err()
+    assert "stopped (SIGTERM)" in err and "Traceback" not in err
+    rows = run_a.rows()
+    times = [round(float(r[0]) * 1e6) for r in rows]
+    gaps = [b - a for a, b in itertools.pairwise(times)]
+    assert all(g > 0 and g % 10_000 == 0 for g in gaps)  # the 100 Hz grid
+    totals = run_a.totals()
+    # Only a stall skips a deadline, and it is counted (also one before the first step).
+    match = re.search(r"from t = ([\d.]+) s", err)
+    assert match is not None, err
+    before_first = (times[0] - round(float(match.group(1)) * 1e6)) // 10_000
+    assert before_first + sum(g // 10_000 - 1 for g in gaps) == totals["skipped"]
+    # Under the VM's emulation a step can take longer than 10 ms: deadlines are skipped
+    # (counted above), never bunched.
+    assert len(rows) == totals["steps"] >= PLAY_S * 100 * 0.2
+    out_log = run_a.out_log.read_text().splitlines()
+    assert len(out_log) == 6 * len(rows)  # every step's frames, the last step's too
+    assert [ln.split(")")[0][1:] for ln in out_log[5::6]] == [r[0] for r in rows]
+    # Capabilities none, the buffer as asked: net.core.rmem_max from the sysctl drop-in.
+    match = re.search(r"receive buffer of .*?: (\d+) bytes", err)
+    assert match is not None, err
+    if RMEM_OK:
+        assert int(match.group(1)) >= RECEIVE_BUFFER and "raise net.core.rmem_max" not in err
+    else:  # said, not hidden
+        assert "raise net.core.rmem_max" in err
+
+
+def test_notify_ready_watchdog_stopping(run_a: Bench) -> None:
+    assert run_a.listener is not None
+    messages = run_a.listener.messages
+    kinds = [m.split("\n")[0] for _, m in messages]
+    assert kinds[0] == "READY=1" and kinds.count("READY=1") == 1
+    assert kinds[-1] == "STOPPING=1"
+    watchdog = [t for t, m in messages if m == "WATCHDOG=1"]
+    period_us = int(run_a.env["WATCHDOG_USEC"]) // 2
+    assert len(watchdog) >= PLAY_S * 1e6 / period_us - 1
+    gaps = [b - a for a, b in itertools.pairwise(watchdog)]
+    assert all(0.8 * period_us <= g < 2 * period_us for g in gaps), gaps
+
+
+def test_kernel_filters_keep_other_ids_away_and_no_frame_is_lost(
+        run_a: Bench, drive_log: Path, config: TireforceConfig) -> None:
+    profile_ids = load_replay_profile_ids(config)
+    bus = bus_frames(run_a.out / "bus.log")
+    background = {int(i, 16) for i, _, _ in BACKGROUND}
+    assert not background & profile_ids
+    on_bus = sum(1 for f in bus if f[1] in background)
+    assert on_bus > PLAY_S * 100  # the background was there...
+    fed = [f for f in bus_frames(run_a.out / "in.log")]
+    assert not [f for f in fed if f[1] not in profile_ids]  # ... and never reached it
+    totals = run_a.totals()
+    assert totals["fed"] == len(fed)
+    assert totals["queue drops"] == 0 and totals["tx dropped"] == 0
+    # The frames the daemon received are the inputs canplayer put on the bus, in order,
+    # every one of them (the last few after the last step were received, not fed).
+    played = [(f[1], f[3]) for f in bus if f[1] in profile_ids]
+    assert [(f[1], f[3]) for f in fed] == played[:len(fed)]
+    assert 0 <= totals["rx"] - totals["fed"] <= 50 and totals["rx"] <= len(played)
+    drive = [f for f in bus_frames(drive_log) if f[1] in profile_ids]
+    assert played == [(f[1], f[3]) for f in drive[:len(played)]]  # the log as it is
+    assert len(fed) >= sum(1 for f in drive if f[0] < drive[0][0] + 0.8 * PLAY_S)
+
+
+def load_replay_profile_ids(config: TireforceConfig) -> set[int]:
+    pipeline = Pipeline(config, load_replay_profile(config), load_estimates_db(config))
+    return set(pipeline.decoder.frame_ids)
+
+
+def test_the_run_is_reproduced_exactly_from_its_in_log(
+        run_a: Bench, config: TireforceConfig) -> None:
+    """The frames fed (``--in-log``, on the step clock) through a fresh pipeline at the
+    CSV's step times give every CSV line and every frame that went onto the bus."""
+    pipeline = Pipeline(config, load_replay_profile(config), load_estimates_db(config))
+    pipeline.decoder.channel = None
+    rows = run_a.csv.read_text().splitlines(keepends=True)[1:]
+    fed = iter(bus_frames(run_a.out / "in.log"))
+    sent = [(f[1], f[3]) for f in bus_frames(run_a.out / "bus.log") if f[1] in ESTIMATE_IDS]
+    pending = next(fed, None)
+    expected: list[tuple[int, bytes]] = []
+    for k, row in enumerate(rows):
+        t_s = float(row.split(",", 1)[0])
+        while pending is not None and pending[0] <= t_s:
+            pipeline.feed(*pending[:4])
+            pending = next(fed, None)
+        fault = bool(int(row.split(",")[CSV_COLUMNS.index("input_health")]) & HEALTH_BUS_FAULT)
+        frames = pipeline.step(t_s, True, fault)
+        assert csv_line(pipeline.outputs) == row, k
+        expected += [(i, bytes(b)) for i, b in frames]
+    assert pending is None
+    assert sent == expected  # candump saw every estimate frame, in order
+    rejected = sum(sum(d.counts.values()) for d in pipeline.decoder.messages.values())
+    assert run_a.totals()["rejected"] == rejected  # the same frames rejected, by cause
+
+
+def test_the_frames_decode_alike_with_cantools_and_our_decoder(
+        run_a: Bench, config: TireforceConfig) -> None:
+    estimates = run_a.out / "estimates.log"
+    estimates.write_text("".join(
+        ln + "\n" for ln in (run_a.out / "bus.log").read_text().splitlines()
+        if int(ln.split()[2].split("#")[0], 16) in ESTIMATE_IDS))
+    cli = subprocess.run(
+        [str(Path(sys.executable).parent / "cantools"), "decode", "--single-line",
+         "--no-decode-choices", str(config.estimates_dbc_path)],
+        stdin=estimates.open("rb"), capture_output=True, text=True, check=True, timeout=300)
+    db = cantools.database.load_file(str(config.estimates_dbc_path), strict=True)
+    layouts = {m.frame_id: [compile_signal(m, s) for s in m.signals] for m in db.messages}
+    decoded_lines = cli.stdout.splitlines()
+    frames = bus_frames(estimates)
+    assert len(decoded_lines) == len(frames) == 6 * len(run_a.rows())
+    ours: list[dict[str, float]] = []
+    for line, frame in zip(decoded_lines, frames, strict=True):
+        match = re.search(r":: (\w+)\((.*)\)$", line)
+        assert match is not None, line
+        theirs = {k: float(v.split()[0]) for k, v in
+                  (item.split(": ") for item in match.group(2).split(", "))}
+        mine = {lay.name: lay.physical(frame[3]) for lay in layouts[frame[1]]}
+        assert mine == pytest.approx(theirs, abs=1e-9), line
+        ours.append(mine)
+    # And they are the CSV's numbers, to the DBC's resolution.
+    rows = run_a.rows()
+    col = {c: i for i, c in enumerate(CSV_COLUMNS)}
+    for k, row in enumerate(rows):
+        fz, status = ours[6 * k + 3], ours[6 * k + 5]
+        assert abs(fz["FZ_FL"] - float(row[col["fz_fl"]])) <= 0.5 + 1e-9
+        assert (status["MODE"], status["VALID"], status["INPUT_HEALTH"]) == (
+            int(row[col["mode"]]), int(row[col["valid"]]), int(row[col["input_health"]]))
+        assert status["COUNTER"] == k % 256
+
+
+def test_the_estimates_agree_with_tireforce_replay_of_the_played_log(
+        run_a: Bench, drive_log: Path, config: TireforceConfig) -> None:
+    """The daemon steps on its own clock, at another phase of the frames' cycle than a
+    replay: the same numbers within the step phase's effect (host netns tier: 0.07 % Fz,
+    0.5 % FyF)."""
+    rec: dict[str, list[float]] = {"t": [], "fz": [], "fy": [], "valid": []}
+
+    def on_step(o: EstimatorOutputs) -> None:
+        rec["t"].append(o.t_s)
+        rec["fz"].append(o.fz_fl_n)
+        rec["fy"].append(o.fy_front_n)
+        rec["valid"].append(o.valid)
+
+    profile = load_replay_profile(config)
+    replay_log(config, profile, load_estimates_db(config), drive_log, on_step=on_step)
+    # Step times to the drive's clock: the daemon's offset of the wall clock, the first
+    # frame's kernel stamp (wall clock) against its time in the log.
+    match = re.search(r"([\d.]+) s ahead of CLOCK_MONOTONIC", run_a.err())
+    assert match is not None
+    offset_s = float(match.group(1))
+    ids = load_replay_profile_ids(config)
+    first_on_bus = next(f for f in bus_frames(run_a.out / "bus.log") if f[1] in ids)
+    first_in_log = next(f for f in bus_frames(drive_log) if f[1] in ids)
+    shift_s = offset_s - first_on_bus[0] + first_in_log[0]
+    t_replay = np.asarray(rec["t"])
+    valid_replay = np.asarray(rec["valid"], dtype=np.int64)
+    col = {c: i for i, c in enumerate(CSV_COLUMNS)}
+    rows = run_a.rows()
+    for column, bit, key, tolerance in (("fz_fl", VALID_FZ, "fz", 0.02),
+                                        ("fy_front", VALID_FY_AXLE, "fy", 0.06)):
+        t_live, live = [], []
+        for r in rows:
+            t = float(r[0]) + shift_s
+            if int(r[col["valid"]]) & bit and t_replay[0] < t < first_in_log[0] + PLAY_S - 0.2:
+                t_live.append(t)
+                live.append(float(r[col[column]]))
+        ok = valid_replay & bit != 0
+        reference = np.interp(t_live, t_replay[ok], np.asarray(rec[key])[ok])
+        rms = math.sqrt(float(np.mean(reference ** 2)))
+        error = math.sqrt(float(np.mean((np.asarray(live) - reference) ** 2)))
+        assert len(live) > 50, column
+        assert error < tolerance * rms, (column, error / rms)
+
+
+# -- run B: the faults --------------------------------------------------------------------
+
+
+def _ip(*args: str) -> None:
+    subprocess.run([_tool("ip"), "link", *args], check=True, timeout=30)
+
+
+def _make_vcan() -> None:
+    _ip("add", "dev", VCAN, "type", "vcan")
+    _ip("set", VCAN, "mtu", "72")
+    _ip("set", VCAN, "up")
+
+
+@pytest.fixture(scope="module")
+def run_b(drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = bench_dir("run_b", tmp_path_factory)
+    bench = Bench(out, tmp_path_factory.mktemp("run_b_sockets"))
+    marks: dict[str, Any] = {"bench": bench}
+    burst_log = out / "burst.log"
+    burst_log.write_text("".join(f"(0.{k:06d}) {SIM_CHANNEL} {BURST_ID:03X}#{k:016X}\n"
+                                 for k in range(BURST)))
+    player = ["canplayer", "-I", str(drive_log), "-l", "i", replay_channel_map(drive_log)]
+
+    def wait_valid_after(t_mono_s: float, what: str) -> None:
+        def valid() -> bool:
+            lines = bench.csv.read_text().splitlines()[1:] if bench.csv.exists() else []
+            return any(float(ln.split(",")[0]) > t_mono_s and int(ln.split(",")[13]) != 0
+                       for ln in lines if ln.count(",") == len(CSV_COLUMNS) - 1)
+        bench.wait_for(valid, 120.0, what)
+
+    with contextlib.ExitStack() as stack:
+        bench.start(stack)
+        looping = bench.spawn(player)
+        wait_valid_after(0.0, "valid estimates")
+        # A burst of BURST frames at once, the drive stopped; a socket with the default
+        # receive buffer, reading nothing meanwhile, shows how many a burst costs it.
+        looping.kill()
+        time.sleep(0.5)
+        with open_bus("socketcan", VCAN, filters=[{"can_id": BURST_ID, "can_mask": 0x7FF,
+                                                   "extended": False}]) as control:
+            subprocess.run([_tool("canplayer"), "-t", "-I", str(burst_log),
+                            replay_channel_map(burst_log)], check=True, timeout=300)
+            time.sleep(1.0)
+            got = 0
+            while control.recv(0.2) is not None:
+                got += 1
+            marks["control_got"] = got
+        looping = bench.spawn(player)
+        # An error frame: the controller is bus-off, the outputs invalid until frames come.
+        marks["error_at"] = time.monotonic()
+        with open_bus("socketcan", VCAN) as tx:
+            tx.send(can.Message(arbitration_id=0x40, is_error_frame=True, data=bytes(8),
+                                is_extended_id=False))
+        wait_valid_after(marks["error_at"] + 0.05, "valid estimates after the error frame")
+        # The interface down and up (canplayer gives up on a down interface: restarted).
+        marks["down_at"] = time.monotonic()
+        _ip("set", VCAN, "down")
+        time.sleep(1.5)
+        _ip("set", VCAN, "up")
+        marks["up_at"] = time.monotonic()
+        looping.kill()
+        looping = bench.spawn(player)
+        wait_valid_after(marks["up_at"], "valid estimates after down/up")
+        # The interface gone (an unplugged adapter) and made again.
+        marks["gone_at"] = time.monotonic()
+        looping.kill()
+        _ip("delete", VCAN)
+        time.sleep(2.0)
+        _make_vcan()
+        marks["back_at"] = time.monotonic()
+        looping = bench.spawn(player)
+        wait_valid_after(marks["back_at"], "valid estimates after the interface came back")
+        with open_bus("socketcan", VCAN, filters=[{"can_id": 0x605, "can_mask": 0x7FF,
+                                                   "extended": False}]) as rx:
+            marks["status_after"] = sum(1 for _ in range(20) if rx.recv(5.0) is not None)
+        bench.stop()
+    return marks
+
+
+def test_a_saturated_burst_loses_no_frame(run_b: dict[str, Any]) -> None:
+    if not RMEM_OK:
+        pytest.skip("net.core.rmem_max < 2 MiB: install systemd/60-tireforce-rmem.conf")
+    bench: Bench = run_b["bench"]
+    burst = [f for f in bus_frames(bench.out / "in.log") if f[1] == BURST_ID
+             and len(f[3]) == 8 and f[3][:2] == b"\x00\x00"
+             and int.from_bytes(f[3], "big") < BURST]
+    assert [int.from_bytes(f[3], "big") for f in burst] == list(range(BURST))
+    assert run_b["control_got"] < BURST / 2  # the default buffer would have lost most
+    assert bench.totals()["queue drops"] == 0
+
+
+def _rows_between(bench: Bench, a_mono_s: float, b_mono_s: float) -> list[list[str]]:
+    return [r for r in bench.rows() if a_mono_s <= float(r[0]) <= b_mono_s]
+
+
+def test_error_frames_and_a_lost_interface_flag_the_outputs_and_the_daemon_recovers(
+        run_b: dict[str, Any]) -> None:
+    bench: Bench = run_b["bench"]
+    assert bench.rc == 0, bench.err()
+    totals = bench.totals()
+    assert totals["error frames"] >= 1 and totals["bus-off"] >= 1
+    assert totals["bus lost"] >= 2 and totals["reopened"] >= 2  # down/up, gone/back
+    assert totals["bus fault"] > 0 and totals["tx dropped"] > 0
+    health = CSV_COLUMNS.index("input_health")
+    valid = CSV_COLUMNS.index("valid")
+    err = bench.err()
+    assert "error frame (class 0x40, bus-off)" in err and "Traceback" not in err
+    for a, b in (("down_at", "up_at"), ("gone_at", "back_at")):
+        # Steps well inside the outage: every output invalid, the inputs' health bits set;
+        # the loss itself (and every step without a bus) flagged as a bus fault.
+        rows = _rows_between(bench, run_b[a], run_b[b])
+        inside = _rows_between(bench, run_b[a] + 0.3, run_b[b] - 0.1)
+        assert len(inside) > 20, (a, b)
+        assert all(int(r[valid]) == 0 and int(r[health]) != 0 for r in inside), (
+            a, b, [(r[0], r[valid], r[health]) for r in rows])
+        assert any(int(r[health]) & HEALTH_BUS_FAULT for r in rows), (a, b)
+    after = _rows_between(bench, run_b["back_at"], float("inf"))
+    assert any(int(r[valid]) != 0 for r in after)
+    assert run_b["status_after"] == 20  # TF_STATUS on the bus again, every step
+
+
+def test_the_watchdog_never_paused_through_the_faults(run_b: dict[str, Any]) -> None:
+    bench: Bench = run_b["bench"]
+    assert bench.listener is not None
+    watchdog = [t for t, m in bench.listener.messages if m == "WATCHDOG=1"]
+    period_us = int(bench.env["WATCHDOG_USEC"]) // 2
+    gaps = [b - a for a, b in itertools.pairwise(watchdog)]
+    # Within WatchdogSec (2 periods): systemd would not have killed it. (Under the VM's
+    # emulation a burst's thousands of frames take a second of a step.)
+    assert len(watchdog) > 5 and all(g < 2 * period_us for g in gaps), gaps
+    assert any(run_b["down_at"] * 1e6 < t < run_b["up_at"] * 1e6 for t in watchdog)
+    assert any(run_b["gone_at"] * 1e6 < t < run_b["back_at"] * 1e6 for t in watchdog)
+
+
+def test_the_error_frame_is_in_the_in_log(run_b: dict[str, Any]) -> None:
+    # python-can's candump writer gives every error frame the class CAN_ERR_BUSERROR (0x80):
+    # the in-log keeps that there was one and when, not its class (the daemon's log has it).
+    errors = [f for f in bus_frames(run_b["bench"].out / "in.log") if f[2] & FLAG_ERROR]
+    assert len(errors) == 1
+
