@@ -17,12 +17,15 @@ through :func:`open_bus`).
 from __future__ import annotations
 
 import logging
+import select
 import socket
+import sys
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import can
 from can.interfaces import VALID_INTERFACES
+from can.interfaces.socketcan import SocketcanBus
 from can.typechecking import CanFilter
 
 from tireforce.can.input_frames import EXTENDED_KEY, InputDecoder
@@ -42,6 +45,7 @@ __all__ = [
     "EXTENDED_ID_MASK",
     "STANDARD_ID_MASK",
     "BusError",
+    "FixedFrames",
     "frame_to_message",
     "message_to_frame",
     "open_bus",
@@ -54,6 +58,7 @@ log = logging.getLogger(__name__)
 
 STANDARD_ID_MASK = 0x7FF
 EXTENDED_ID_MASK = 0x1FFFFFFF
+_LITTLE = sys.byteorder == "little"
 SO_RCVBUFFORCE = 33
 """Linux's socket option (not in Python's socket module): SO_RCVBUF beyond rmem_max."""
 
@@ -170,3 +175,73 @@ def set_receive_buffer(bus: can.BusABC, size_bytes: int) -> int | None:
         log.warning("receive buffer of %s: %d bytes, asked for %d (raise net.core.rmem_max)",
                     bus.channel_info, got, size_bytes)
     return got
+
+
+CAN_EFF_FLAG = 0x80000000
+"""Linux <linux/can.h>: the can_id bit of a 29-bit identifier."""
+CANFD_BRS = 0x01
+CANFD_FDF = 0x04
+"""canfd_frame.flags: bit rate switch; "this is a CAN FD frame" (set by the kernel too)."""
+CAN_MTU = 16
+CANFD_MTU = 72
+FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+
+
+class FixedFrames:
+    """A fixed set of frames sent again and again (the daemon's estimate frames: the same
+    IDs and lengths every step, the data filled in place by the encoder): ``send(bus, i,
+    timeout_s)`` sends frame ``i``.
+
+    On SocketCAN the kernel's ``can_frame``/``canfd_frame`` of each frame is built once and
+    only its data is copied in at each send, then one ``select`` for room and one ``send``:
+    python-can's ``send`` builds the struct anew each time (a generator to find the length,
+    a logger lookup, a new ``bytes``), 1.9 us of the ~10 us per frame here and about 1 ms
+    under the SocketCAN tier's emulated CPU, where it was 41 % of the daemon's step loop.
+    python-can's ``build_can_frame`` is the oracle (``tests/test_bus.py``); any other bus
+    gets python-can's ``send`` of messages made once. Errors as python-can's:
+    :class:`can.CanOperationError`, its ``error_code`` the errno."""
+
+    def __init__(self, frames: list[tuple[int, bytearray]]) -> None:
+        self.data = [buf for _, buf in frames]
+        self.messages = [can.Message(arbitration_id=aid, data=buf,
+                                     is_extended_id=aid > STANDARD_ID_MASK,
+                                     is_fd=len(buf) > 8, bitrate_switch=len(buf) > 8)
+                         for aid, buf in frames]
+        """One python-can message per frame, carrying its buffer (any bus but SocketCAN)."""
+        self.raw: list[bytearray] = []
+        """The kernel struct of each frame (SocketCAN); its data at bytes 8.."""
+        for aid, buf in frames:
+            fd = len(buf) > 8
+            if len(buf) not in FD_LENGTHS or not 0 <= aid <= EXTENDED_ID_MASK:
+                raise ValueError(f"frame 0x{aid:X} of {len(buf)} bytes: not a CAN frame")
+            raw = bytearray(CANFD_MTU if fd else CAN_MTU)
+            can_id = aid | CAN_EFF_FLAG if aid > STANDARD_ID_MASK else aid
+            raw[0:4] = can_id.to_bytes(4, "little" if _LITTLE else "big")
+            raw[4] = len(buf)
+            raw[5] = CANFD_FDF | CANFD_BRS if fd else 0
+            raw[7] = len(buf)  # len8_dlc: python-can writes the DLC (the kernel ignores 8)
+            self.raw.append(raw)
+
+    def send(self, bus: can.BusABC, i: int, timeout_s: float) -> None:
+        """Frame ``i`` with its buffer's current data, waiting at most ``timeout_s`` for
+        room in the transmit queue."""
+        sock = getattr(bus, "socket", None)
+        if isinstance(bus, SocketcanBus) and isinstance(sock, socket.socket):
+            self.send_raw(sock, i, timeout_s)
+        else:
+            bus.send(self.messages[i], timeout_s)
+
+    def send_raw(self, sock: socket.socket, i: int, timeout_s: float) -> None:
+        """Frame ``i`` as the kernel's struct on a SocketCAN raw socket."""
+        raw = self.raw[i]
+        buf = self.data[i]
+        raw[8:8 + len(buf)] = buf
+        try:
+            if not select.select((), (sock,), (), timeout_s)[1]:
+                raise can.CanOperationError("Transmit buffer full")
+            sent = sock.send(raw)
+        except OSError as exc:
+            raise can.CanOperationError(f"Failed to transmit: {exc.strerror}",
+                                        exc.errno) from exc
+        if sent != len(raw):
+            raise can.CanOperationError(f"Failed to transmit: {sent} of {len(raw)} bytes")

@@ -96,12 +96,26 @@ def resolve_bus(config: TireforceConfig, interface: str | None, channel: str | N
                      options=tuple(extra.items()))
 
 
-def check_runnable(config: TireforceConfig, profile: Profile, estimates_db: Any) -> int:
+def check_runnable(config: TireforceConfig, profile: Profile, estimates_db: Any,
+                   bus: BusParams | None = None) -> int:
     """The rules of a live run; returns the step in whole microseconds.
 
-    :raises ConfigError: the sample time is not a whole number of microseconds, or the
-        profile uses an estimate frame's ID (the daemon would read its own frames)."""
+    :raises ConfigError: the sample time is not a whole number of microseconds, the
+        profile uses an estimate frame's ID (the daemon would read its own frames), or the
+        estimates are CAN FD frames on a SocketCAN bus not opened for CAN FD (``fd``)."""
     problems = []
+    if bus is not None and bus.interface == "socketcan" and dict(bus.options).get("fd") is not True:
+        used = {m.layout.message for m in profile.inputs.values()}
+        for what, frames in (
+                (f"the estimates DBC {config.estimates_dbc_path}",
+                 [m.name for m in estimates_db.messages if m.length > 8 or m.is_fd]),
+                (f"the profile {profile.path}",
+                 [m.name for m in profile.database.messages if m.is_fd and m.name in used])):
+            if frames:
+                problems.append(ConfigProblem(
+                    str(config.path), "bus.options.fd", repr(dict(bus.options).get("fd")),
+                    f"{what} has CAN FD frames ({', '.join(frames)}): the SocketCAN bus must "
+                    "be opened with fd: true (bus.options, or --bus-option fd=true)"))
     dt_us = step_us(config.tuning.sample_rate_hz)
     if dt_us is None:
         problems.append(ConfigProblem(

@@ -74,8 +74,11 @@ POLL_INTERVAL_S = 0.005
 POLL_LEAD_US = 500
 """The thread's last drain before a deadline is this long before it: the step's own drain
 reads only what came since."""
-MAX_DRAIN = 2048
-"""Frames one drain of the thread reads at most (the rest wait in the kernel)."""
+MAX_DRAIN = 64
+"""Frames one drain of the thread reads under :attr:`FrameReader.read_lock` at most: a full
+drain is followed at once by the next, so a burst is read in chunks and the step's own
+drain (which takes the same lock) waits for one chunk, not for the whole burst (2,000
+frames held a step 1.2 s under the SocketCAN tier's emulated CPU, ~30 ms on this one)."""
 MAX_STEP_DRAIN = 256
 """Frames the step's own drain reads at most (about 2 ms): should the thread fall behind in
 a flood, the step is not held up; what is left goes to the next step."""
@@ -171,6 +174,8 @@ class FrameReader:
         self.bus: can.BusABC | None = None
         self.fd = -1
         """The bus's file descriptor (polled mode), -1 in blocking mode or without a bus."""
+        self._reads = 0
+        """Reads of the last drain (frames and python-can's filtered ones)."""
         self.received = 0
         """Frames read from the bus (those that passed its receive filters)."""
         self.dropped = 0
@@ -306,7 +311,8 @@ class FrameReader:
                 if self.fd >= 0:
                     with self.read_lock:
                         got = self._drain(bus, self.fd, MAX_DRAIN)
-                    self._poll_wait()
+                    if self._reads < MAX_DRAIN:  # else more waits: the next chunk at once
+                        self._poll_wait()
                 else:
                     got = self._read(bus)
             except Exception as exc:  # any failure of a read loses the bus
@@ -315,9 +321,9 @@ class FrameReader:
             if got:
                 delay = self.backoff_min_s  # frames again: the next loss starts short
 
-    def _drain(self, bus: can.BusABC, fd: int, limit: int) -> bool:
+    def _drain(self, bus: can.BusABC, fd: int, limit: int) -> int:
         """Read what the kernel holds (at most ``limit`` frames), each with its kernel
-        stamp on the monotonic clock; True if any frame came. Call with read_lock."""
+        stamp on the monotonic clock; the number of frames read. Call with read_lock."""
         recv = bus.recv
         ready = select.select
         fds = [fd]
@@ -355,9 +361,10 @@ class FrameReader:
                 if len(queue) == maxlen:
                     self.dropped += 1  # the append drops the oldest
                 queue.append(frame)
+                self.received += 1  # here: a read that raises later keeps the count right
             got += 1
-        self.received += got
-        return got > 0
+        self._reads = reads
+        return got
 
     def _read(self, bus: can.BusABC) -> bool:
         """Blocking mode: read until a read times out or the stop; True if any frame came."""

@@ -44,7 +44,7 @@ from typing import Any
 
 import can
 
-from tireforce.bus import open_bus, receive_filters, set_receive_buffer
+from tireforce.bus import FixedFrames, open_bus, receive_filters, set_receive_buffer
 from tireforce.can.profile import Profile
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import WHERE, RunOptions, check_runnable
@@ -62,6 +62,9 @@ log = logging.getLogger(__name__)
 RECEIVE_BUFFER_BYTES = 2 * 1024 * 1024
 """The SocketCAN socket's receive buffer: the kernel charges about 1 KiB a frame, so about
 0.5 s (50 steps) of a saturated 500 kbit/s bus, should the reader thread be held up."""
+LONG_FEED = 512
+"""A step feeding more frames than this (a burst after a stall) keeps the watchdog going
+while it feeds (on a slow CPU thousands of frames can take longer than WatchdogSec)."""
 FLUSH_INTERVAL_S = 0.1
 """--csv and --out-log are flushed to the operating system this often (and at the stop)."""
 SWITCH_INTERVAL_S = 0.0005
@@ -71,7 +74,6 @@ CAN_ERR_BUSOFF = 0x40
 """Bit of an error frame's class (its ID): the controller went bus-off."""
 CAN_ERR_RESTARTED = 0x100
 """Bit of an error frame's class: the controller restarted after bus-off."""
-STANDARD_ID_MAX = 0x7FF
 
 
 class Daemon:
@@ -89,7 +91,7 @@ class Daemon:
                  clock_us: Callable[[], int] = monotonic_us,
                  sleep_s: Callable[[float], None] = time.sleep,
                  reader_thread: bool = True) -> None:
-        self.dt_us = check_runnable(config, profile, estimates_db)
+        self.dt_us = check_runnable(config, profile, estimates_db, options.bus)
         self.clock_us = clock_us
         self.reader_thread = reader_thread
         self.config = config
@@ -111,11 +113,10 @@ class Daemon:
         steps_per_interval = int(options.stats_interval_s * 1e6 / self.dt_us) + 2
         self._lag = Samples(steps_per_interval)
         self._latency = Samples(steps_per_interval)
-        self._messages = [can.Message(arbitration_id=aid, data=buf,
-                                      is_extended_id=aid > STANDARD_ID_MAX)
-                          for aid, buf in self.pipeline.encoder.frames]
-        """One python-can message per estimate frame, made once: each carries its
-        encoder buffer (filled in place every step)."""
+        self._frames = FixedFrames(self.pipeline.encoder.frames)
+        """The estimate frames, made once: each carries its encoder buffer (filled in place
+        every step); a frame over 8 bytes (the CAN FD estimates DBC) is sent as CAN FD
+        with bit rate switch; on SocketCAN the kernel's struct is built once."""
         self._last_tx_warning_us = -(1 << 62)
         self._last_error_warning_us = -(1 << 62)
 
@@ -212,6 +213,7 @@ class Daemon:
             reader.collect(t_s, pending)
             fault = False
             if pending:
+                long_feed = len(pending) > LONG_FEED
                 for frame in pending:
                     flags = frame[2]
                     if flags & FLAG_ERROR:
@@ -222,6 +224,8 @@ class Daemon:
                     feed(*frame)
                     if on_frame is not None:
                         on_frame(frame)
+                    if long_feed:  # a burst after a stall: the loop is busy, not hung
+                        notifier.watchdog_if_due(clock_us() / 1e6)
                 newest_us = round(pending[-1][0] * 1e6)
                 counters.frames_fed += len(pending)
                 if logs.logs_inputs:
@@ -298,12 +302,11 @@ class Daemon:
             if bus is None:
                 counters.tx_dropped += len(frames)
                 return
-            send = bus.send
+            send = self._frames.send
             timeout = self.options.send_timeout_s
-            messages = self._messages
             for i in range(len(frames)):
                 try:
-                    send(messages[i], timeout)
+                    send(bus, i, timeout)
                 except (can.CanError, OSError, ValueError) as exc:
                     counters.tx_dropped += len(frames) - i
                     counters.tx_frames += i
