@@ -52,7 +52,7 @@ from tireforce.estimator.outputs import (
 from tireforce.logs.frames import LogFrame
 from tireforce.params import TireforceConfig
 from tireforce.pipeline import Pipeline, StepClock
-from tireforce.replay import load_estimates_db, load_replay_profile
+from tireforce.replay import load_estimates_db, load_replay_profile, replay_log
 from tireforce.sim import simulate
 
 REPO = Path(__file__).resolve().parent.parent
@@ -388,20 +388,47 @@ def test_a_silent_sender_times_out() -> None:
     check(run, HEALTH_STEERING, PLANAR, (WINDOW[0] + 0.06, WINDOW[1]), WINDOW[0])
 
 
-def test_a_stuck_value_behind_a_live_counter_is_not_detected_but_does_not_poison() -> None:
-    """A yaw rate sensor that freezes its value while its frames (counter, checksum) go
-    on: nothing in a single signal tells it from a steady yaw rate (quantised signals are
-    constant for seconds on a straight road), so the estimates of the window are wrong and
-    flagged valid (a known limitation, README "Reliability"); after it they come back to
-    the clean run's."""
-    frames = reencode(setup()[3], "IMU_DATA", {"YAW_RATE": 0.0}, hold=True)
+@pytest.mark.parametrize(("signal", "health_bit"), [("YAW_RATE", HEALTH_YAW_RATE),
+                                                    ("ACCEL_Y", HEALTH_AY)])
+def test_a_value_frozen_behind_a_live_counter_is_flagged_after_stuck_s(
+        signal: str, health_bit: int) -> None:
+    """A sensor that freezes its value while its frames (counter, checksum) go on: the
+    profile's ``stuck_s`` (0.2 s for the reference car's IMU signals) flags the input once
+    the value has not changed for that long; before, the estimates are wrong and flagged
+    valid (the detection's latency); after it they come back to the clean run's."""
+    _, profile, _, _ = setup()
+    stuck_s = {"YAW_RATE": profile.inputs["yaw_rate_radps"].stuck_s,
+               "ACCEL_Y": profile.inputs["ay_mps2"].stuck_s}[signal]
+    assert stuck_s == 0.2
+    frames = reencode(setup()[3], "IMU_DATA", {signal: 0.0}, hold=True)
     run = drive(frames)
     ref = clean()
-    w = (run.t >= WINDOW[0]) & (run.t < WINDOW[1])
-    assert np.mean(run.valid[w] & VALID_FY_AXLE > 0) > 0.9  # not flagged
-    err = np.max(np.abs(run.forces["fy_front_n"][w] - ref.forces["fy_front_n"][w]))
-    assert err > 500.0  # and wrong
+    flagged = (run.t >= WINDOW[0] + stuck_s + 0.011) & (run.t < WINDOW[1])
+    assert flagged.sum() >= 25
+    assert np.all(run.health[flagged] & health_bit)
+    assert not np.any(run.valid[flagged] & VALID_FY_AXLE)
+    early = (run.t >= WINDOW[0]) & (run.t < WINDOW[0] + stuck_s - 0.011)
+    assert not np.any(run.health[early] & health_bit)  # frozen for less than stuck_s
+    # Outside the window nothing was flagged for it, and the estimates recover.
+    outside = (run.t < WINDOW[0]) | (run.t > WINDOW[1] + 0.05)
+    assert not np.any(run.health[outside] & health_bit)
     assert recovery_s(run, ref, WINDOW[1]) <= RECOVERY_LIMIT_S
+
+
+def test_stuck_detection_never_fires_on_the_clean_drives() -> None:
+    """The reference car's simulated scenarios and the real RAV4 drive (ax, ay with
+    stuck_s 0.5 s) never trip it: their noise moves the signals every few frames."""
+    assert not np.any(clean().health & (HEALTH_YAW_RATE | HEALTH_AX | HEALTH_AY))
+    rav4 = load_config(REPO / "config" / "toyota_rav4.yaml")
+    profile = load_replay_profile(rav4)
+    assert profile.inputs["ax_mps2"].stuck_s == 0.5
+    assert profile.inputs["yaw_rate_radps"].stuck_s == math.inf
+    health: list[int] = []
+    replay_log(rav4, profile, load_estimates_db(rav4),
+               REPO / "tests" / "data" / "toyota_rav4" / "toyota_rav4_2017_comma2k19_seg40.log",
+               on_step=lambda o: health.append(o.input_health))
+    moving = np.asarray(health[200:])  # after the start-up's timeouts
+    assert len(moving) > 5000 and not np.any(moving & (HEALTH_AX | HEALTH_AY))
 
 
 def test_a_float_signal_is_refused(tmp_path: Path) -> None:

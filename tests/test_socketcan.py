@@ -317,9 +317,10 @@ def test_the_units_daemon_stops_on_sigterm_with_complete_logs(run_a: Bench) -> N
     assert match is not None, err
     before_first = (times[0] - round(float(match.group(1)) * 1e6)) // 10_000
     assert before_first + sum(g // 10_000 - 1 for g in gaps) == totals["skipped"]
-    # Under the VM's emulation a step can take longer than 10 ms: deadlines are skipped
-    # (counted above), never bunched.
-    assert len(rows) == totals["steps"] >= PLAY_S * 100 * 0.2
+    # Under the VM's emulation a step can take longer than 10 ms (74-211 of 500 ran, with
+    # the host busy or not): deadlines are skipped (counted above), never bunched.
+    assert len(rows) == totals["steps"] >= 20
+    assert (times[-1] - times[0]) // 10_000 + 1 == len(rows) + totals["skipped"] - before_first
     out_log = run_a.out_log.read_text().splitlines()
     assert len(out_log) == 6 * len(rows)  # every step's frames, the last step's too
     assert [ln.split(")")[0][1:] for ln in out_log[5::6]] == [r[0] for r in rows]

@@ -11,12 +11,14 @@ messages:
   BRAKE: {counter: COUNTER, checksum: {signal: CHECKSUM, algorithm: crc8_sae_j1850}}
 
 # Timeouts: 5 periods of the 100 Hz messages.
+# stuck_s: the IMU's noise moves each of its signals every frame or two (at most 2 equal
+# values in a row over the simulated scenarios): 20 equal frames are a frozen sensor.
 inputs:
-  yaw_rate_radps: {signal: IMU_DATA.YAW_RATE, unit: deg/s, sign: 1, timeout_s: 0.05,
+  yaw_rate_radps: {signal: IMU_DATA.YAW_RATE, unit: deg/s, sign: 1, timeout_s: 0.05, stuck_s: 0.2,
                    fault: IMU_DATA.IMU_FAULT}
-  ax_mps2: {signal: IMU_DATA.ACCEL_X, unit: m/s^2, sign: 1, timeout_s: 0.05,
+  ax_mps2: {signal: IMU_DATA.ACCEL_X, unit: m/s^2, sign: 1, timeout_s: 0.05, stuck_s: 0.2,
             fault: IMU_DATA.IMU_FAULT}
-  ay_mps2: {signal: IMU_DATA.ACCEL_Y, unit: m/s^2, sign: 1, timeout_s: 0.05,
+  ay_mps2: {signal: IMU_DATA.ACCEL_Y, unit: m/s^2, sign: 1, timeout_s: 0.05, stuck_s: 0.2,
             fault: IMU_DATA.IMU_FAULT}
   steering_wheel_angle_rad: {signal: STEERING.STEER_ANGLE, unit: deg, sign: 1, timeout_s: 0.05,
                              fault: STEERING.STEER_FAULT}

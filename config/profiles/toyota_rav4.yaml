@@ -16,12 +16,15 @@ log_channel: can0
 # (0.5 s minus 5 s moving averages: ay = -0.99 v r, correlation -0.84; ACCEL_X opposes dv/dt, -0.63);
 # STEER_ANGLE is positive left (it follows the yaw rate, 0.83). KINEMATICS' DBC ranges [0|65535] are raw, not physical: explicit ranges.
 # Timeouts: the 83 Hz messages' longest gap in the recording is 29 ms; 5 periods = 60 ms.
+# stuck_s: ax and ay change every few frames (at most 6 equal in a row while moving in the
+# recorded drive); not the yaw rate (13 distinct values in 60 s, 98 equal frames in a row)
+# nor the steering angle (781): constant for seconds on a straight road.
 inputs:
   yaw_rate_radps: {signal: KINEMATICS.YAW_RATE, unit: deg/s, sign: 1, timeout_s: 0.06,
                    range: [-125, 124.8]}
-  ax_mps2: {signal: KINEMATICS.ACCEL_X, unit: m/s^2, sign: -1, timeout_s: 0.06,
+  ax_mps2: {signal: KINEMATICS.ACCEL_X, unit: m/s^2, sign: -1, timeout_s: 0.06, stuck_s: 0.5,
             range: [-18.375, 18.34]}
-  ay_mps2: {signal: KINEMATICS.ACCEL_Y, unit: m/s^2, sign: -1, timeout_s: 0.06,
+  ay_mps2: {signal: KINEMATICS.ACCEL_Y, unit: m/s^2, sign: -1, timeout_s: 0.06, stuck_s: 0.5,
             range: [-18.375, 18.34]}
   steering_wheel_angle_rad: {signal: STEER_ANGLE_SENSOR.STEER_ANGLE, unit: deg, sign: 1,
                              timeout_s: 0.06}

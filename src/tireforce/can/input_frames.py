@@ -5,8 +5,8 @@
 frame of the wrong length, with a bad checksum, a repeated rolling counter or a value
 outside its signal's range is not used at all; each cause is counted per message. Nothing
 raises. ``fill`` copies the latest values into :class:`EstimatorInputs` and sets each
-validity flag: the input's last frame is younger than its timeout and its validity/fault
-signal said valid.
+validity flag: the input's last frame is younger than its timeout, its validity/fault
+signal said valid, and (with the profile's ``stuck_s``) its value changed within that time.
 
 Rolling counters: a repeated value means a stuck sender and the frame is dropped; a jump
 means frames were lost on the way and is counted (``counter_jumps``), the frame is used.
@@ -49,9 +49,9 @@ FLAGGED = "flagged_invalid"
 class _Slot:
     """One input: how to get it out of its frame, and its latest value."""
 
-    __slots__ = ("big", "factor", "flag_big", "flag_mask", "flag_ok", "flag_shift", "hi",
-                 "length", "lo", "mask", "name", "offset", "ok", "phys_offset", "scale",
-                 "shift", "signed", "t", "timeout", "value")
+    __slots__ = ("big", "changed", "factor", "flag_big", "flag_mask", "flag_ok", "flag_shift",
+                 "hi", "length", "lo", "mask", "name", "offset", "ok", "phys_offset", "scale",
+                 "shift", "signed", "stuck", "t", "timeout", "value")
 
     def __init__(self, m: InputMapping) -> None:
         lay = m.layout
@@ -68,6 +68,9 @@ class _Slot:
         self.offset = m.offset
         self.factor = m.factor
         self.timeout = m.timeout_s
+        self.stuck = m.stuck_s
+        self.changed = -math.inf
+        """When the value last changed (only kept with a finite :attr:`stuck`)."""
         self.flag_big = m.flag.big_endian if m.flag else False
         self.flag_shift = m.flag.shift if m.flag else 0
         self.flag_mask = m.flag.mask if m.flag else 0
@@ -244,8 +247,13 @@ class InputDecoder:
                 oks.append(f"ok{i}")
             else:
                 code.append(f"    ok{i} = True")
-            code += [f"    s{i}.value = (p{i} - {sl.offset!r}) * {sl.factor!r}  # SI, ISO 8855",
-                     f"    s{i}.t = t", f"    s{i}.ok = ok{i}"]
+            si = f"(p{i} - {sl.offset!r}) * {sl.factor!r}  # SI, ISO 8855"
+            if math.isfinite(sl.stuck):  # a frozen value: when did it last change?
+                code += [f"    x{i} = {si}", f"    if x{i} != s{i}.value:",
+                         f"        s{i}.changed = t", f"        s{i}.value = x{i}"]
+            else:
+                code.append(f"    s{i}.value = {si}")
+            code += [f"    s{i}.t = t", f"    s{i}.ok = ok{i}"]
         if oks:
             code += [f"    if not ({' and '.join(oks)}):", "        dec.flagged += 1",
                      "        return USED"]
@@ -302,7 +310,9 @@ class InputDecoder:
             if slots is None:  # an input the profile does not map: missing for good
                 code.append(f"    inp.{flag} = False")
                 continue
-            terms = [f"({names[sl.name]}.ok and t - {names[sl.name]}.t <= {sl.timeout!r})"
+            terms = [f"({names[sl.name]}.ok and t - {names[sl.name]}.t <= {sl.timeout!r}"
+                     + (f" and t - {names[sl.name]}.changed <= {sl.stuck!r})"
+                        if math.isfinite(sl.stuck) else ")")
                      for sl in slots]
             code.append(f"    inp.{flag} = {' and '.join(terms)}")
         source = "\n".join(code) + "\n"

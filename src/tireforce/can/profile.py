@@ -17,7 +17,11 @@ input's SI unit; linear wheel speeds go through the vehicle's rolling radius of 
 optionally ``offset`` (in the signal's unit, subtracted before conversion), ``range``
 ([lo, hi] in the signal's unit; default the DBC's range, ``none`` for no check), ``valid``
 (a signal of the same message that is ``valid_value``, default 1, when the value is valid)
-or ``fault`` (a signal of the same message that is non-zero on a fault).
+or ``fault`` (a signal of the same message that is non-zero on a fault), and ``stuck_s``: the
+input counts as missing once its decoded value has not changed for that long while its
+frames keep coming (a sensor frozen behind a live counter and checksum). Only for signals
+whose noise moves them every few frames (an IMU's accelerations): a coarse steering angle
+or a quantised yaw rate is constant for seconds on a straight road.
 
 value_SI = sign * (raw * scale + dbc_offset - offset) * unit_factor
 
@@ -96,6 +100,9 @@ class InputMapping:
     """The validity or fault signal, if any."""
     flag_ok_value: int | None
     """Raw value of ``flag`` meaning valid; None: ``flag`` is a fault signal (0 = ok)."""
+    stuck_s: float = math.inf
+    """The input counts as missing once its value has not changed for this long while its
+    frames keep coming (a sensor frozen behind a live counter); inf: not checked."""
 
 
 @dataclass(frozen=True)
@@ -235,6 +242,8 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
     sign = sec.number("sign", lambda v: v in (1.0, -1.0), "must be 1 or -1")
     timeout = sec.number("timeout_s", lambda v: 0.0 < v <= 10.0, "must be in (0, 10] s")
     offset = sec.number("offset", required=False) if sec.has("offset") else 0.0
+    stuck = (sec.number("stuck_s", lambda v: 0.0 < v <= 600.0, "must be in (0, 600] s")
+             if sec.has("stuck_s") else math.inf)
     lo = hi = math.nan
     if sec.has("range"):
         raw_range = sec.get("range")
@@ -271,14 +280,16 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
     sec.finish()
     unit_ok = isinstance(sec.data.get("unit"), str) and sec.data["unit"] in units  # "" is one
     if layout is None or not unit_ok or not all(math.isfinite(v)
-                                                 for v in (sign, timeout, offset)):
+                                                 for v in (sign, timeout, offset)) \
+            or math.isnan(stuck):
         return None
     factor = sign * units[unit]
     if quantity == "wheel speed" and unit in _LINEAR_SPEED:
         wheel = name.split("_")[2]  # wheel_speed_fl_radps -> fl
         factor /= getattr(vehicle.rolling_radius_m, wheel)  # omega = v / Re
     return InputMapping(name=name, layout=layout, factor=factor, offset=offset, range_lo=lo,
-                        range_hi=hi, timeout_s=timeout, flag=flag, flag_ok_value=ok_value)
+                        range_hi=hi, timeout_s=timeout, flag=flag, flag_ok_value=ok_value,
+                        stuck_s=stuck)
 
 
 def _message_checks(sec: Section, name: str, database: Any) -> MessageChecks | None:
