@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -96,3 +98,10 @@ def fuzz_frames(request: pytest.FixtureRequest) -> int:
 @pytest.fixture(scope="session")
 def zero_excitation_steps(request: pytest.FixtureRequest) -> int:
     return int(request.config.getoption("--zero-excitation-steps"))
+
+
+def without_stuck_checks(profile: Any) -> Any:
+    """The profile without its ``stuck_s`` checks: noise-free synthetic inputs repeat their
+    values exactly (a real sensor's, and the simulator's, noise never does for long)."""
+    return dataclasses.replace(profile, inputs={
+        name: dataclasses.replace(m, stuck_s=math.inf) for name, m in profile.inputs.items()})

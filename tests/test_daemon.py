@@ -33,6 +33,7 @@ from conftest import CONFIG, HAND_VEHICLE, REPO, shipped_tuning_data
 from notify_listener import NotifyListener
 from tireforce.bus import BusError, open_bus
 from tireforce.bus_player import FramePlayer
+from tireforce.cli import main as cli_main
 from tireforce.config import ConfigError, TireforceConfig, load_config
 from tireforce.daemon.journal import JournalFormatter, stderr_is_journal
 from tireforce.daemon.notify import Notifier
@@ -203,6 +204,12 @@ def test_estimates_sent_equal_a_replay_of_the_frames_fed(
     assert times[-1] >= recorder.frames[-1][1][0]
     assert c.invalid_steps < c.steps  # the inputs came: most steps valid
     assert c.invalid_steps > 0
+    # And through the command line: its in-log replayed at its steps gives its files again.
+    assert cli_main(["replay", str(tmp_path / "in.log"), "--config", str(CONFIG),
+                     "--steps-from", str(tmp_path / "d.csv"), "--csv", str(tmp_path / "r.csv"),
+                     "--out-log", str(tmp_path / "r.log")]) == 0
+    assert (tmp_path / "r.csv").read_text() == (tmp_path / "d.csv").read_text()
+    assert (tmp_path / "r.log").read_text() == (tmp_path / "d.log").read_text()
 
 
 def test_an_input_that_stops_flips_health_and_validity_and_recovers(

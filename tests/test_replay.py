@@ -14,7 +14,7 @@ import cantools
 import numpy as np
 import pytest
 
-from conftest import CONFIG, REPO
+from conftest import CONFIG, REPO, without_stuck_checks
 from tireforce.can.profile import load_profile
 from tireforce.can.vehicle_frames import VehicleFrameEncoder
 from tireforce.cli import main
@@ -49,7 +49,8 @@ STEP_FIELDS = ("t_s", "mode", "valid", "input_health", "fy_front_n", "fy_rear_n"
 
 def run(config_path: Path, log: Path, frames: list[LogFrame] | None = None,
         out_log: Path | None = None, channel: str | None = "profile",
-        ) -> tuple[Any, str, np.ndarray]:
+        noise_free: bool = False) -> tuple[Any, str, np.ndarray]:
+    """``noise_free``: synthetic frames, without the profile's stuck-signal checks."""
     cfg = load_config(config_path)
     steps: list[tuple[float, ...]] = []
 
@@ -57,7 +58,10 @@ def run(config_path: Path, log: Path, frames: list[LogFrame] | None = None,
         steps.append(tuple(float(getattr(o, f)) for f in STEP_FIELDS))
 
     buf = io.StringIO()
-    result = replay_log(cfg, load_replay_profile(cfg), load_estimates_db(cfg), log, buf,
+    profile = load_replay_profile(cfg)
+    if noise_free:
+        profile = without_stuck_checks(profile)
+    result = replay_log(cfg, profile, load_estimates_db(cfg), log, buf,
                         out_log=out_log, frames=iter(frames) if frames is not None else None,
                         on_step=on_step, channel=channel)
     return result, buf.getvalue(), np.array(steps)
@@ -184,7 +188,7 @@ def test_synthetic_drive_through_frames_matches_the_estimator() -> None:
     """Frames encoded with dbc/tireforce_inputs.dbc, decoded by the profile: in steady
     cornering the replay gives the truth to 0.5 % despite the DBC's quantisation."""
     frames, syn = synthetic_frames(steady_circle())
-    _, text, _steps = run(CONFIG, Path("synthetic.log"), frames=frames)
+    _, text, _steps = run(CONFIG, Path("synthetic.log"), frames=frames, noise_free=True)
     rows = list(csv.DictReader(io.StringIO(text)))
     last = rows[-1]
     k = len(syn.t_s) - 1
@@ -197,7 +201,7 @@ def test_synthetic_drive_through_frames_matches_the_estimator() -> None:
 
 def test_synthetic_demo_through_frames_follows_the_direct_run() -> None:
     frames, syn = synthetic_frames(demo_drive())
-    _, _, steps = run(CONFIG, Path("synthetic.log"), frames=frames)
+    _, _, steps = run(CONFIG, Path("synthetic.log"), frames=frames, noise_free=True)
     cfg = load_config(CONFIG)
     est, inp, out = Estimator(cfg.vehicle, cfg.tuning), EstimatorInputs(), EstimatorOutputs()
     direct = []
@@ -239,7 +243,7 @@ def test_not_a_log_is_one_line_and_exit_2(tmp_path: Path) -> None:
 
 
 def _steps_of(frames: list[LogFrame]) -> tuple[Any, np.ndarray]:
-    result, _, steps = run(CONFIG, Path("jumps.log"), frames=frames)
+    result, _, steps = run(CONFIG, Path("jumps.log"), frames=frames, noise_free=True)
     assert np.all(np.isfinite(steps))
     return result, steps
 

@@ -45,6 +45,7 @@ from notify_listener import NotifyListener
 from tireforce.bus import open_bus
 from tireforce.can.checksums import crc8_sae_j1850
 from tireforce.can.signals import compile_signal
+from tireforce.cli import main as cli_main
 from tireforce.config import TireforceConfig
 from tireforce.estimator.outputs import (
     HEALTH_BUS_FAULT,
@@ -57,9 +58,9 @@ from tireforce.logs.readers import iter_log
 from tireforce.pipeline import Pipeline
 from tireforce.replay import (
     CSV_COLUMNS,
-    csv_line,
     load_estimates_db,
     load_replay_profile,
+    read_step_times,
     replay_log,
 )
 from tireforce.sim import simulate, write_log
@@ -377,28 +378,22 @@ def load_replay_profile_ids(config: TireforceConfig) -> set[int]:
 
 def test_the_run_is_reproduced_exactly_from_its_in_log(
         run_a: Bench, config: TireforceConfig) -> None:
-    """The frames fed (``--in-log``, on the step clock) through a fresh pipeline at the
-    CSV's step times give every CSV line and every frame that went onto the bus."""
-    pipeline = Pipeline(config, load_replay_profile(config), load_estimates_db(config))
-    pipeline.decoder.channel = None
-    rows = run_a.csv.read_text().splitlines(keepends=True)[1:]
-    fed = iter(bus_frames(run_a.out / "in.log"))
-    sent = [(f[1], f[3]) for f in bus_frames(run_a.out / "bus.log") if f[1] in ESTIMATE_IDS]
-    pending = next(fed, None)
-    expected: list[tuple[int, bytes]] = []
-    for k, row in enumerate(rows):
-        t_s = float(row.split(",", 1)[0])
-        while pending is not None and pending[0] <= t_s:
-            pipeline.feed(*pending[:4])
-            pending = next(fed, None)
-        fault = bool(int(row.split(",")[CSV_COLUMNS.index("input_health")]) & HEALTH_BUS_FAULT)
-        frames = pipeline.step(t_s, True, fault)
-        assert csv_line(pipeline.outputs) == row, k
-        expected += [(i, bytes(b)) for i, b in frames]
-    assert pending is None
-    assert sent == expected  # candump saw every estimate frame, in order
-    rejected = sum(sum(d.counts.values()) for d in pipeline.decoder.messages.values())
-    assert run_a.totals()["rejected"] == rejected  # the same frames rejected, by cause
+    """``tireforce replay`` of the frames fed (``--in-log``, on the step clock) at the CSV's
+    step times (``--steps-from``) gives the daemon's CSV and out-log byte for byte, and the
+    frames candump saw on the bus are those."""
+    out = run_a.out
+    assert cli_main(["replay", str(out / "in.log"), "--config", str(CONFIG), "--steps-from",
+                     str(run_a.csv), "--csv", str(out / "replay.csv"), "--out-log",
+                     str(out / "replay.log")]) == 0
+    assert (out / "replay.csv").read_text() == run_a.csv.read_text()
+    assert (out / "replay.log").read_text() == run_a.out_log.read_text()
+    sent = [(f[1], f[3]) for f in bus_frames(out / "bus.log") if f[1] in ESTIMATE_IDS]
+    assert sent == [(f[1], f[3]) for f in bus_frames(out / "replay.log")]  # all, in order
+    result = replay_log(config, load_replay_profile(config), load_estimates_db(config),
+                        out / "in.log", steps=read_step_times(run_a.csv))
+    rejected = sum(n for counts in result.by_message.values() for cause, n in counts.items()
+                   if cause not in ("used", "flagged_invalid", "counter_jumps"))
+    assert run_a.totals()["rejected"] == rejected  # the same frames rejected
 
 
 def test_the_frames_decode_alike_with_cantools_and_our_decoder(

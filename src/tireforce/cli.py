@@ -24,6 +24,7 @@ from tireforce import __version__
 from tireforce.config import (
     CANTOOLS_DATABASE_LOGGER,
     ConfigError,
+    ConfigProblem,
     FrameIdClashFilter,
     check_file,
     check_frame_ids,
@@ -51,6 +52,7 @@ from tireforce.replay import (
     format_summary,
     load_estimates_db,
     load_replay_profile,
+    read_step_times,
     replay_log,
 )
 from tireforce.sim import SCENARIOS, simulate, write_log, write_truth_csv
@@ -142,6 +144,10 @@ def _parser() -> argparse.ArgumentParser:
                         help="the estimate frames as a candump -L log (likewise per log)")
     replay.add_argument("--realtime", action="store_true",
                         help="pace the replay with the log's timing")
+    replay.add_argument("--steps-from", type=Path, metavar="RUN.csv",
+                        help="step at the times of a `tireforce run --csv` (with its bus "
+                             "faults) instead of the fixed grid: that run's --in-log "
+                             "replayed so gives its CSV and estimate frames again (one log)")
     replay.add_argument("--channel", metavar="NAME",
                         help="replay the frames of this channel only (default: the profile's "
                              "log_channel; 'all' for every channel). ASC and BLF logs number "
@@ -363,6 +369,13 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
     check_frame_ids(config, profile, estimates_db)
     channel = "profile" if args.channel is None else (None if args.channel == "all"
                                                       else args.channel)
+    steps = None
+    if args.steps_from is not None:
+        if len(args.logs) != 1:
+            raise ConfigError([ConfigProblem("tireforce replay", "--steps-from",
+                                             str(args.steps_from),
+                                             "takes one log (the run's --in-log)")])
+        steps = read_step_times(args.steps_from)
     status = EXIT_OK
     csvs = _outputs(args.csv, args.logs)
     out_logs = _outputs(args.out_log, args.logs)
@@ -375,7 +388,7 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
             continue
         try:
             result = replay_log(config, profile, estimates_db, log_path, csv_path, out_log,
-                                args.realtime, progress=True, channel=channel)
+                                args.realtime, progress=True, channel=channel, steps=steps)
         except LogError as exc:
             print(f"tireforce replay: {exc}", file=sys.stderr)
             status = EXIT_CONFIG

@@ -176,3 +176,46 @@ class StepClock:
             self.run_step(self.next_t)
             self.k += 1
             self.next_t = self.t0 + self.k * self.dt_s
+
+
+class GivenSteps:
+    """Steps at given times instead of a fixed grid, each with its bus-fault flag: a live
+    run reproduced offline (``tireforce replay --steps-from``: the daemon's ``--csv`` gives
+    its step times and its HEALTH_BUS_FAULT, its ``--in-log`` the frames it fed). The same
+    interface as :class:`StepClock`: a step takes the frames stamped at or before its time,
+    as the daemon's did; ``finish()`` runs the steps after the last frame."""
+
+    def __init__(self, times_s: list[float], faults: list[bool],
+                 run_step: Callable[[float, bool], None]) -> None:
+        self.times_s = times_s
+        self.faults = faults
+        self.run_step = run_step
+        self.k = 0
+        self.next_t = times_s[0] if times_s else math.inf
+        self.t0 = self.next_t
+        self.last_t = -MAX_TIMESTAMP_S
+        self.stats = ClockStats()
+
+    def frame(self, t_s: float) -> bool:
+        """As :meth:`StepClock.frame`; a frame older than the last is fed (counted)."""
+        if not -MAX_TIMESTAMP_S <= t_s <= MAX_TIMESTAMP_S:  # also NaN
+            self.stats.non_finite += 1
+            return False
+        if t_s < self.last_t:
+            self.stats.out_of_order += 1
+            return True
+        self.last_t = t_s
+        times = self.times_s
+        while self.next_t < t_s:
+            self.run_step(self.next_t, self.faults[self.k])
+            self.k += 1
+            self.next_t = times[self.k] if self.k < len(times) else math.inf
+        return True
+
+    def finish(self) -> None:
+        """Run the remaining steps (the run went on after its last frame)."""
+        times = self.times_s
+        while self.k < len(times):
+            self.run_step(times[self.k], self.faults[self.k])
+            self.k += 1
+        self.next_t = math.inf

@@ -21,12 +21,12 @@ from tqdm import tqdm
 from tireforce.can.estimate_frames import load_estimates_database
 from tireforce.can.profile import Profile, load_profile
 from tireforce.config import ConfigError, ConfigProblem
-from tireforce.estimator.outputs import EstimatorOutputs
+from tireforce.estimator.outputs import HEALTH_BUS_FAULT, EstimatorOutputs
 from tireforce.logs.frames import BadLine, LogError, LogFrame
 from tireforce.logs.readers import filter_ids, iter_log
 from tireforce.logs.writer import CandumpWriter
 from tireforce.params import TireforceConfig
-from tireforce.pipeline import MAX_FRAME_GAP_S, ClockStats, Pipeline, StepClock
+from tireforce.pipeline import MAX_FRAME_GAP_S, ClockStats, GivenSteps, Pipeline, StepClock
 
 log = logging.getLogger(__name__)
 
@@ -114,14 +114,17 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
                realtime: bool = False, progress: bool = False,
                frames: Iterator[LogFrame] | None = None,
                on_step: Callable[[EstimatorOutputs], None] | None = None,
-               channel: str | None = "profile") -> ReplayResult:
+               channel: str | None = "profile",
+               steps: tuple[list[float], list[bool]] | None = None) -> ReplayResult:
     """Replay one log with a fresh estimator; returns counts and timing.
 
     ``csv_out`` (a path is opened only once the log has been found readable) and
     ``out_log`` receive the steps. ``channel``: frames of other channels are dropped;
     "profile" = the profile's ``log_channel``, None = all channels. A log that breaks off
     (a truncated gzip or BLF) keeps everything before the break: the steps up to there run,
-    the outputs are complete up to there, and ``result.error`` says what broke."""
+    the outputs are complete up to there, and ``result.error`` says what broke. ``steps``
+    (times and bus-fault flags, :func:`read_step_times`) replaces the fixed step grid: a
+    live run's in-log replayed at its step times gives its CSV and frames again."""
     result = ReplayResult(path=path)
     pipeline = Pipeline(config, profile, estimates_db)
     decoder = pipeline.decoder
@@ -147,7 +150,7 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
         csv_file = csv_out
     try:
         return _run(pipeline, result, source, unread, csv_file, out_log, realtime, progress,
-                    on_step, config.tuning.sample_time_s, profile)
+                    on_step, config.tuning.sample_time_s, profile, steps)
     finally:
         if opened is not None:
             opened.close()
@@ -156,7 +159,8 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
 def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
          unread: dict[int, int], csv_file: TextIO | None, out_log: Path | None,
          realtime: bool, progress: bool, on_step: Callable[[EstimatorOutputs], None] | None,
-         dt_s: float, profile: Profile) -> ReplayResult:
+         dt_s: float, profile: Profile,
+         steps: tuple[list[float], list[bool]] | None = None) -> ReplayResult:
     write_csv = csv_file.write if csv_file is not None else None
     if write_csv is not None:
         write_csv(CSV_HEADER)
@@ -167,10 +171,10 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
 
     stop = STOP
 
-    def run_step(t_s: float) -> None:
+    def run_step(t_s: float, bus_fault: bool = False) -> None:
         if stop.signum:  # checked once a step: a signal never splits a step's lines
             raise _StoppedError
-        frames_out = pipeline.step(t_s, encode)
+        frames_out = pipeline.step(t_s, encode, bus_fault)
         if encode and pipeline.encoder.saturated:
             result.saturated_steps += 1
         if write_csv is not None:
@@ -180,7 +184,8 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
         if on_step is not None:
             on_step(out)
 
-    clock = StepClock(dt_s, run_step)
+    clock: StepClock | GivenSteps = (StepClock(dt_s, run_step) if steps is None
+                                     else GivenSteps(steps[0], steps[1], run_step))
     decoder = pipeline.decoder
     bar = _progress(result.path) if progress else None
     pace = _Pacer() if realtime else None
@@ -293,3 +298,35 @@ def format_summary(r: ReplayResult) -> list[str]:
     if r.error:
         lines.append(f"  the log broke off: {r.error}")
     return lines
+
+
+def read_step_times(path: Path) -> tuple[list[float], list[bool]]:
+    """The step times of a CSV of replay's columns (``tireforce run --csv``) and whether
+    each step had a bus fault (INPUT_HEALTH bit 10), for ``replay --steps-from``.
+
+    :raises ConfigError: not such a CSV, or times not increasing (one line)."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError([ConfigProblem(str(path), "--steps-from", "(file)",
+                                         f"cannot be read: {exc}")]) from None
+    if not lines or lines[0] != CSV_HEADER.strip():
+        raise ConfigError([ConfigProblem(str(path), "--steps-from", "(header)",
+                                         "not a CSV of replay's columns (tireforce run --csv)")])
+    health = CSV_COLUMNS.index("input_health")
+    times: list[float] = []
+    faults: list[bool] = []
+    for number, line in enumerate(lines[1:], start=2):
+        fields = line.split(",")
+        try:
+            if len(fields) != len(CSV_COLUMNS):
+                raise ValueError(f"{len(fields)} fields, not {len(CSV_COLUMNS)}")
+            t_s = float(fields[0])
+            if times and not t_s > times[-1]:
+                raise ValueError(f"t {fields[0]} not after {times[-1]:.6f}")
+            faults.append(bool(int(fields[health]) & HEALTH_BUS_FAULT))
+        except ValueError as exc:
+            raise ConfigError([ConfigProblem(f"{path}:{number}", "--steps-from", line[:40],
+                                             str(exc))]) from None
+        times.append(t_s)
+    return times, faults
