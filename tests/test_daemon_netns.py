@@ -38,15 +38,19 @@ FEED_S = 3.0
 WATCHDOG_USEC = 400_000
 
 
-def _namespace_problem() -> str | None:
+def namespace_problem(flags: tuple[str, ...] = ("-n",),
+                      tools: tuple[str, ...] = ("ip",)) -> str | None:
+    """Why ``unshare FLAGS`` cannot make the namespaces a tier needs here (None: it can)."""
     unshare = shutil.which("unshare")
     if unshare is None:
         return "no unshare command (util-linux): cannot create a network namespace"
-    if shutil.which("ip") is None:
-        return "no ip command (iproute2): cannot bring a namespace's loopback up"
-    proc = subprocess.run([unshare, "-n", "true"], capture_output=True, text=True, check=False)
+    for tool in tools:
+        if shutil.which(tool) is None:
+            return f"no {tool} command: cannot set the namespace up"
+    proc = subprocess.run([unshare, *flags, "true"], capture_output=True, text=True,
+                          check=False)
     if proc.returncode != 0:
-        return ("cannot create a network namespace (unshare -n: "
+        return (f"cannot create the namespaces (unshare {' '.join(flags)}: "
                 f"{proc.stderr.strip() or proc.returncode}); needs root or CAP_SYS_ADMIN")
     return None
 
@@ -54,7 +58,7 @@ def _namespace_problem() -> str | None:
 @pytest.fixture(scope="module")
 def bench_run(config: TireforceConfig, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """One run of the driver: its files, its report and the notify datagrams."""
-    problem = _namespace_problem()
+    problem = namespace_problem()
     if problem is not None:
         pytest.skip(problem)
     tmp = tmp_path_factory.mktemp("netns")

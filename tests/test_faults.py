@@ -18,7 +18,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import json
 import os
@@ -31,7 +30,7 @@ import threading
 import time
 import uuid
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import can
@@ -40,6 +39,8 @@ import pytest
 
 from conftest import CONFIG, REPO
 from notify_listener import NotifyListener
+from test_daemon import running
+from test_daemon_netns import namespace_problem
 from tireforce.bus import open_bus
 from tireforce.config import TireforceConfig
 from tireforce.daemon.notify import Notifier
@@ -60,18 +61,7 @@ CANDUMP_LINE = re.compile(r"^\(\d+\.\d{6}\) \w+ [0-9A-F]{3,8}#[0-9A-F]*( [RT])?$
 
 
 def _namespace_problem() -> str | None:
-    unshare = shutil.which("unshare")
-    if unshare is None:
-        return "no unshare command (util-linux): cannot create a network namespace"
-    for tool in ("ip", "ss", "mount"):
-        if shutil.which(tool) is None:
-            return f"no {tool} command: cannot make the faults"
-    proc = subprocess.run([unshare, "-n", "-m", "true"], capture_output=True, text=True,
-                          check=False)
-    if proc.returncode != 0:
-        return ("cannot create a network and mount namespace (unshare -n -m: "
-                f"{proc.stderr.strip() or proc.returncode}); needs root or CAP_SYS_ADMIN")
-    return None
+    return namespace_problem(("-n", "-m"), ("ip", "ss", "mount"))  # the tmpfs: a mount one
 
 
 @pytest.fixture(scope="module")
@@ -231,31 +221,6 @@ class StampedBus(can.BusABC):
         self.w.close()
 
 
-@contextlib.contextmanager
-def _running(daemon: Daemon) -> Iterator[None]:
-    errors: list[BaseException] = []
-
-    def target() -> None:
-        try:
-            daemon.run()
-        except BaseException as exc:
-            errors.append(exc)
-
-    thread = threading.Thread(target=target, name="daemon-under-test")
-    thread.start()
-    end = time.monotonic() + 10.0
-    while daemon.schedule.stats.steps == 0 and not errors and time.monotonic() < end:
-        time.sleep(0.005)
-    try:
-        yield
-    finally:
-        daemon.request_stop("test")
-        thread.join(20.0)
-    assert not thread.is_alive()
-    if errors:
-        raise errors[0]
-
-
 class _Recorder:
     def __init__(self) -> None:
         self.frames: list[tuple[int, LogFrame]] = []
@@ -301,7 +266,7 @@ def test_live_stamps_an_hour_off_two_seconds_back_duplicated_or_reordered(
     daemon = _live_daemon(config, lambda: bus, recorder)
     frames = _sim_frames(config, 2.0)
     expected = {"restamped": 0, "reordered": 0, "pushed": 0}
-    with _running(daemon):
+    with running(daemon):
         t_first, wall0 = frames[0][0], time.time()
         last_stamp = wall0
         for i, (t, ident, _, data, _) in enumerate(frames):
@@ -341,7 +306,7 @@ def test_virtual_bus_stamps_from_the_sender_are_not_believed(config: TireforceCo
     recorder = _Recorder()
     daemon = _live_daemon(config, lambda: open_bus("virtual", channel), recorder)
     frames = _sim_frames(config, 1.5)
-    with _running(daemon), can.Bus(interface="virtual", channel=channel,
+    with running(daemon), can.Bus(interface="virtual", channel=channel,
                                    preserve_timestamps=True) as tx:
         t_first, wall0 = frames[0][0], time.monotonic()
         for i, (t, ident, _, data, _) in enumerate(frames):
