@@ -538,8 +538,8 @@ def run_b(drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str
                                 is_extended_id=False))
         wait_valid_after(marks["error_at"] + 0.05, "valid estimates after the error frame")
         # The interface down and up (canplayer gives up on a down interface: restarted).
-        marks["down_at"] = time.monotonic()
         _ip("set", VCAN, "down")
+        marks["down_at"] = time.monotonic()  # once down (starting ip takes 0.3 s here)
         time.sleep(1.5)
         _ip("set", VCAN, "up")
         marks["up_at"] = time.monotonic()
@@ -547,9 +547,9 @@ def run_b(drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str
         looping = bench.spawn(player)
         wait_valid_after(marks["up_at"], "valid estimates after down/up")
         # The interface gone (an unplugged adapter) and made again.
-        marks["gone_at"] = time.monotonic()
         looping.kill()
         _ip("delete", VCAN)
+        marks["gone_at"] = time.monotonic()
         time.sleep(2.0)
         _make_vcan()
         marks["back_at"] = time.monotonic()
