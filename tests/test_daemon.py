@@ -307,6 +307,18 @@ def test_a_lost_bus_is_reopened_with_backoff_and_the_steps_go_on(
     assert "lost" in text and "not reopened" in text and "reopened" in text
 
 
+def test_frames_that_missed_their_step_are_fed_with_the_next_stamped_after_the_one_before(
+        setup: tuple[TireforceConfig, Any, Any, SimResult]) -> None:
+    daemon = _daemon(setup, _channel())
+    pending: list[LogFrame] = [(0.995, 1, 0, b"a", ""), (1.0, 2, 0, b"b", ""),
+                               (1.004, 3, 0, b"c", "")]
+    daemon._restamp_late(pending, 1.0)
+    assert pending == [(1.000001, 1, 0, b"a", ""), (1.000001, 2, 0, b"b", ""),
+                       (1.004, 3, 0, b"c", "")]
+    assert daemon.counters.fed_late == 2
+    assert f"{pending[0][0]:.6f}" == "1.000001"  # the in-log's stamp: after the step at 1.0
+
+
 def test_error_frames_flag_the_outputs_and_bus_off_lasts_until_frames_return(
         setup: tuple[TireforceConfig, Any, Any, SimResult]) -> None:
     _, _, _, sim = setup

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import math
 import signal
 import sys
 import time
@@ -207,12 +208,15 @@ class Daemon:
         dropped = reader.dropped
         bus_off = False
         first = True
+        prev_t_s = -math.inf
         while True:
             deadline_us = schedule.wait()
             t_s = deadline_us / 1e6
             reader.collect(t_s, pending)
             fault = False
             if pending:
+                if pending[0][0] <= prev_t_s:  # some missed their step (read too late)
+                    self._restamp_late(pending, prev_t_s)
                 long_feed = len(pending) > LONG_FEED
                 for frame in pending:
                     flags = frame[2]
@@ -242,6 +246,7 @@ class Daemon:
             if fault:
                 counters.fault_steps += 1
             frames = pipeline.step(t_s, True, fault)
+            prev_t_s = t_s
             self._send(frames, deadline_us)
             sent_us = clock_us()
             logs.write(out, frames)
@@ -277,6 +282,18 @@ class Daemon:
                 (deadline_us - stats_from_us) / 1e6, counters, before, lag_samples,
                 latency_samples, out.mode, out.valid, out.input_health,
                 bus_open=self.reader.bus is not None))
+
+    def _restamp_late(self, pending: list[LogFrame], prev_t_s: float) -> None:
+        """Frames stamped at or before the previous step that only reach this one (not read
+        from the kernel in time): stamped 1 us after the previous step, as if received
+        then, and counted. So each step's frames are those stamped after the step before
+        it: ``--in-log`` replayed at the CSV's times (``replay --steps-from``) feeds every
+        frame to the step that had it."""
+        late_s = prev_t_s + 1e-6
+        for i, frame in enumerate(pending):
+            if frame[0] <= prev_t_s:
+                pending[i] = (late_s, frame[1], frame[2], frame[3], frame[4])
+                self.counters.fed_late += 1
 
     def _error_frame(self, error_class: int, now_us: int, bus_off: bool) -> bool:
         """Count an error frame; returns whether the controller is bus-off."""
@@ -356,7 +373,7 @@ class Daemon:
                 f"{c.queue_dropped}, restamped {c.restamped}, reordered {c.reordered}; tx "
                 f"{c.tx_frames}, tx dropped {c.tx_dropped}; error frames "
                 f"{c.error_frames} (bus-off {c.bus_off}), bus lost {c.bus_lost}, reopened "
-                f"{c.bus_reopened}; write errors {c.write_errors}")
+                f"{c.bus_reopened}; write errors {c.write_errors}; fed late {c.fed_late}")
 
 
 def install_signal_handlers(daemon: Daemon) -> Callable[[], None]:

@@ -31,6 +31,9 @@ class Counters:
     frames_received: int = 0
     """Frames read from the bus (after its receive filters)."""
     frames_fed: int = 0
+    fed_late: int = 0
+    """Frames a step found stamped at or before the step before it (they had not been read
+    from the kernel in time): fed with it, stamped 1 us after that earlier step."""
     queue_dropped: int = 0
     """Frames dropped by the full receive queue."""
     restamped: int = 0
