@@ -18,6 +18,7 @@ from test_daemon import running
 from tireforce.bus import open_bus
 from tireforce.bus_player import FramePlayer
 from tireforce.config import ConfigError, load_config
+from tireforce.daemon import options as options_module
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import RunOptions, check_runnable
 from tireforce.daemon.service import Daemon
@@ -104,3 +105,21 @@ def test_fd_estimates_on_socketcan_need_a_bus_opened_for_fd() -> None:
         "has CAN FD frames (TF_ESTIMATES_FD): the SocketCAN bus must be opened with fd: true "
         "(bus.options, or --bus-option fd=true)")
     check_runnable(config, profile, db, BusParams("virtual", "x"))  # any frame goes there
+
+
+def test_fd_on_socketcan_needs_an_fd_mtu(monkeypatch: pytest.MonkeyPatch) -> None:
+    config = load_config(FD_CONFIG)
+    profile, db = load_replay_profile(config), load_estimates_db(config)
+    assert config.bus is not None
+    one = dataclasses.replace(config.bus, options=(("fd", 1),))  # truthy, as python-can takes
+    mtu = options_module._mtu
+    assert mtu("lo") is not None and mtu("no-such-if") is None
+    monkeypatch.setattr(options_module, "_mtu", lambda channel: 72)
+    check_runnable(config, profile, db, one)
+    monkeypatch.setattr(options_module, "_mtu", lambda channel: 16)
+    with pytest.raises(ConfigError) as err:
+        check_runnable(config, profile, db, config.bus)
+    assert str(err.value) == (
+        f"tireforce run: --channel: can0: the estimates DBC {config.estimates_dbc_path} has "
+        "CAN FD frames (TF_ESTIMATES_FD): the interface's MTU is 16, CAN FD needs 72 (ip "
+        "link set can0 mtu 72)")

@@ -63,6 +63,8 @@ CASES = [
      "must be in (0, 600] s"),
     ("inputs.yaw_rate_radps.stuck_s", "1 s", "inputs.yaw_rate_radps.stuck_s",
      "must be a number"),
+    ("inputs.yaw_rate_radps.stuck_s", 0.05, "inputs.yaw_rate_radps.stuck_s",
+     "must be > timeout_s (0.05): a value holds until its next frame"),
     ("inputs.yaw_rate", {"signal": "IMU_DATA.YAW_RATE"}, "inputs.yaw_rate",
      "unknown key (did you mean 'yaw_rate_radps'?)"),
     ("inputs.torque_fr_nm", None, "inputs.torque_fr_nm",

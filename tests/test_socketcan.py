@@ -15,7 +15,7 @@ start costs ~25 s under the VM's software emulation, so the checks share them):
   saturated burst, an error frame (bus-off), the interface down and up, the interface
   deleted and made again, each while ``canplayer`` loops the drive.
 
-The timings under emulation are loose on purpose: Python runs 15-20x slower there.
+The timings under emulation are loose on purpose: Python runs about 50x slower there.
 """
 
 from __future__ import annotations
@@ -212,15 +212,32 @@ class Bench:
         assert self.daemon is not None
         self.daemon.send_signal(signal.SIGTERM)
         self.rc = self.daemon.wait(120)
-        time.sleep(1.0)  # candump reads the last frames (it drops what is queued at SIGINT)
-        for proc in self.procs:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)  # candump flushes its output on SIGINT
-        for proc in self.procs:
-            try:
-                proc.wait(20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        candump, peers = self.procs[0], self.procs[1:]
+        for group in (peers, [candump]):
+            for proc in group:
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)  # candump flushes its output on SIGINT
+            for proc in group:
+                try:
+                    proc.wait(20)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+            if group is peers:
+                self._settle(self.out / "bus.log")
+
+    @staticmethod
+    def _settle(path: Path, quiet_s: float = 3.0, timeout_s: float = 120.0) -> None:
+        """Wait until candump has read what is queued for it (it drops that at SIGINT; under
+        emulation it lags by seconds): its file has not grown for ``quiet_s``."""
+        end = time.monotonic() + timeout_s
+        size, since = -1, time.monotonic()
+        while time.monotonic() < end:
+            now_size = path.stat().st_size
+            if now_size != size:
+                size, since = now_size, time.monotonic()
+            elif time.monotonic() - since >= quiet_s:
+                return
+            time.sleep(0.1)
 
     def _kill_daemon(self) -> None:
         for proc in (self.daemon, *self.procs):
@@ -354,7 +371,7 @@ def test_kernel_filters_keep_other_ids_away_and_no_frame_is_lost(
     background = {int(i, 16) for i, _, _ in BACKGROUND}
     assert not background & profile_ids
     on_bus = sum(1 for f in bus if f[1] in background)
-    assert on_bus > PLAY_S * 100  # the background was there...
+    assert on_bus > PLAY_S * 10  # the background was there (cangen is slow when emulated)...
     fed = [f for f in bus_frames(run_a.out / "in.log")]
     assert not [f for f in fed if f[1] not in profile_ids]  # ... and never reached it
     totals = run_a.totals()

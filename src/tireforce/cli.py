@@ -379,6 +379,10 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
     status = EXIT_OK
     csvs = _outputs(args.csv, args.logs)
     out_logs = _outputs(args.out_log, args.logs)
+    inputs: dict[str, Path | None] = {"--config": args.config, "--steps-from": args.steps_from}
+    inputs.update({f"LOG {log}": log for log in args.logs})
+    for csv_path, out_log in zip(csvs, out_logs, strict=True):
+        _check_distinct("tireforce replay", {**inputs, "--csv": csv_path, "--out-log": out_log})
     for log_path, csv_path, out_log in zip(args.logs, csvs, out_logs, strict=True):
         if STOP.signum:
             return status, True
@@ -404,6 +408,12 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
                 print(f"  {kind}: {written}")
         if result.stopped_by:  # the outputs hold the steps up to the signal
             return status, True
+        after_last = result.clock.after_last_step
+        if after_last:
+            print(f"tireforce replay: {log_path}: {after_last} frames after the last step of "
+                  f"--steps-from {args.steps_from} (fed, never stepped): the steps are not "
+                  "this log's run", file=sys.stderr)
+            status = EXIT_CONFIG
         if result.error:
             print(f"tireforce replay: {result.error} (the frames before it were replayed)",
                   file=sys.stderr)
@@ -423,12 +433,28 @@ def _empty_file(path: Path) -> bool:
         return False  # the reader reports it
 
 
+def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
+    """No output may be an input or another output (the file would be overwritten or
+    interleaved): a ConfigError, one line, naming both."""
+    seen: dict[Path, str] = {}
+    for name, path in files.items():
+        if path is None:
+            continue
+        key = path.resolve()
+        if key in seen:
+            raise ConfigError([ConfigProblem(where, name, str(path),
+                                             f"the same file as {seen[key]}")])
+        seen[key] = name
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     configure_logging(args.log_level, os.environ, sys.stderr)
     if not args.stats_interval > 0:
         print(f"tireforce run: --stats-interval: {args.stats_interval}: must be > 0",
               file=sys.stderr)
         return EXIT_CONFIG
+    _check_distinct("tireforce run", {"--config": args.config, "--csv": args.csv,
+                                      "--out-log": args.out_log, "--in-log": args.in_log})
     config = load_config(args.config)
     bus = resolve_bus(config, args.interface, args.channel, args.bitrate, args.bus_option or [])
     profile = load_replay_profile(config)

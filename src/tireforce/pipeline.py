@@ -105,6 +105,9 @@ class ClockStats:
     """Forward jumps over MAX_FRAME_GAP_S (the clock moves on without the missing steps)
     and backward ones (the clock restarts at the new time), each counted."""
     skipped_steps: int = 0
+    after_last_step: int = 0
+    """:class:`GivenSteps`: frames stamped after the last given step. A run's in-log has
+    none (each of its frames was fed at a step): these say the steps are not its run."""
     non_finite: int = 0
     """Frames with a timestamp that is not finite or beyond +-MAX_TIMESTAMP_S: not fed at
     all (``frame`` returns False), since a value stamped +inf would look fresh forever."""
@@ -206,10 +209,13 @@ class GivenSteps:
             return True
         self.last_t = t_s
         times = self.times_s
-        while self.next_t < t_s:
+        while self.k < len(times) and self.next_t < t_s:
             self.run_step(self.next_t, self.faults[self.k])
             self.k += 1
-            self.next_t = times[self.k] if self.k < len(times) else math.inf
+            # After the last step next_t stays at its time: later frames still come here.
+            self.next_t = times[self.k] if self.k < len(times) else times[-1]
+        if self.k == len(times) and t_s > times[-1]:
+            self.stats.after_last_step += 1
         return True
 
     def finish(self) -> None:
@@ -218,4 +224,3 @@ class GivenSteps:
         while self.k < len(times):
             self.run_step(times[self.k], self.faults[self.k])
             self.k += 1
-        self.next_t = math.inf

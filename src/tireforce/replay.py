@@ -8,6 +8,7 @@ contract) and a candump ``-L`` log of the estimate frames (python-can's writer).
 from __future__ import annotations
 
 import logging
+import math
 import operator
 import sys
 import time
@@ -322,6 +323,8 @@ def read_step_times(path: Path) -> tuple[list[float], list[bool]]:
             if len(fields) != len(CSV_COLUMNS):
                 raise ValueError(f"{len(fields)} fields, not {len(CSV_COLUMNS)}")
             t_s = float(fields[0])
+            if not math.isfinite(t_s):
+                raise ValueError(f"t {fields[0]} is not finite")
             if times and not t_s > times[-1]:
                 raise ValueError(f"t {fields[0]} not after {times[-1]:.6f}")
             faults.append(bool(int(fields[health]) & HEALTH_BUS_FAULT))
@@ -329,4 +332,6 @@ def read_step_times(path: Path) -> tuple[list[float], list[bool]]:
             raise ConfigError([ConfigProblem(f"{path}:{number}", "--steps-from", line[:40],
                                              str(exc))]) from None
         times.append(t_s)
+    if not times:
+        raise ConfigError([ConfigProblem(str(path), "--steps-from", "(rows)", "no steps")])
     return times, faults

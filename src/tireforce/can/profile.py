@@ -244,6 +244,10 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
     offset = sec.number("offset", required=False) if sec.has("offset") else 0.0
     stuck = (sec.number("stuck_s", lambda v: 0.0 < v <= 600.0, "must be in (0, 600] s")
              if sec.has("stuck_s") else math.inf)
+    if math.isfinite(stuck) and math.isfinite(timeout) and stuck <= timeout:
+        sec.problem("stuck_s", sec.data["stuck_s"],
+                    f"must be > timeout_s ({timeout:g}): a value holds until its next frame")
+        stuck = math.nan
     lo = hi = math.nan
     if sec.has("range"):
         raw_range = sec.get("range")

@@ -11,6 +11,7 @@ from typing import Any
 
 import yaml
 
+from tireforce.bus import CANFD_MTU
 from tireforce.can.input_frames import EXTENDED_KEY
 from tireforce.can.profile import Profile
 from tireforce.config import RESERVED_BUS_OPTIONS, ConfigError, ConfigProblem
@@ -96,6 +97,15 @@ def resolve_bus(config: TireforceConfig, interface: str | None, channel: str | N
                      options=tuple(extra.items()))
 
 
+def _mtu(channel: str) -> int | None:
+    """A network interface's MTU from sysfs; None where it cannot be read (no such
+    interface yet: opening the bus says so)."""
+    try:
+        return int(Path("/sys/class/net", channel, "mtu").read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def check_runnable(config: TireforceConfig, profile: Profile, estimates_db: Any,
                    bus: BusParams | None = None) -> int:
     """The rules of a live run; returns the step in whole microseconds.
@@ -104,18 +114,25 @@ def check_runnable(config: TireforceConfig, profile: Profile, estimates_db: Any,
         profile uses an estimate frame's ID (the daemon would read its own frames), or the
         estimates are CAN FD frames on a SocketCAN bus not opened for CAN FD (``fd``)."""
     problems = []
-    if bus is not None and bus.interface == "socketcan" and dict(bus.options).get("fd") is not True:
+    if bus is not None and bus.interface == "socketcan":
         used = {m.layout.message for m in profile.inputs.values()}
+        fd = dict(bus.options).get("fd")
+        mtu = _mtu(bus.channel)
         for what, frames in (
                 (f"the estimates DBC {config.estimates_dbc_path}",
                  [m.name for m in estimates_db.messages if m.length > 8 or m.is_fd]),
                 (f"the profile {profile.path}",
                  [m.name for m in profile.database.messages if m.is_fd and m.name in used])):
-            if frames:
+            if frames and not fd:
                 problems.append(ConfigProblem(
-                    str(config.path), "bus.options.fd", repr(dict(bus.options).get("fd")),
+                    str(config.path), "bus.options.fd", repr(fd),
                     f"{what} has CAN FD frames ({', '.join(frames)}): the SocketCAN bus must "
                     "be opened with fd: true (bus.options, or --bus-option fd=true)"))
+            elif frames and mtu is not None and mtu < CANFD_MTU:
+                problems.append(ConfigProblem(
+                    WHERE, "--channel", bus.channel,
+                    f"{what} has CAN FD frames ({', '.join(frames)}): the interface's MTU is "
+                    f"{mtu}, CAN FD needs {CANFD_MTU} (ip link set {bus.channel} mtu 72)"))
     dt_us = step_us(config.tuning.sample_rate_hz)
     if dt_us is None:
         problems.append(ConfigProblem(

@@ -16,11 +16,13 @@ two modes, chosen by the bus:
   clock is stepped). The thread drains the socket twice a step, half a step after each
   deadline and :data:`POLL_LEAD_US` before the next (:meth:`FrameReader.align`; every
   :data:`POLL_INTERVAL_S` before that), and the step drains it once more at its deadline,
-  so a step gets exactly the frames that had arrived by its time, however late the thread
-  ran, its own drain is short, and the thread wakes twice a step rather than once per frame
-  (a wake-up costs more CPU than decoding a frame). A stamp that cannot be a kernel's (in
-  the future, or older than :data:`MAX_STAMP_AGE_S`: an interface with a clock of its own)
-  is replaced by the receive time and counted (:attr:`FrameReader.restamped`). A stamp
+  so a step gets the frames that had arrived by its time, however late the thread ran (but
+  for more than :data:`MAX_STEP_DRAIN` waiting at once: the rest go to the next step, which
+  counts them as fed late), its own drain is short, and the thread wakes twice a step
+  rather than once per frame (a wake-up costs more CPU than decoding a frame). A stamp
+  that cannot be a kernel's (in the future, or older than :data:`MAX_STAMP_AGE_S`: an
+  interface with a clock of its own) is replaced by the receive time and counted
+  (:attr:`FrameReader.restamped`). A stamp
   older than the frame before it (a device clock going back, frames of two messages
   stamped out of order, the wall clock stepped back by less than MAX_STAMP_AGE_S) is
   raised to that frame's stamp and counted (:attr:`FrameReader.reordered`): the kernel
