@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib.util
 import math
+import sys
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import pytest
@@ -105,3 +108,13 @@ def without_stuck_checks(profile: Any) -> Any:
     values exactly (a real sensor's, and the simulator's, noise never does for long)."""
     return dataclasses.replace(profile, inputs={
         name: dataclasses.replace(m, stuck_s=math.inf) for name, m in profile.inputs.items()})
+
+
+def load_benchmark(name: str) -> ModuleType:
+    """A script of ``benchmarks/`` as a module (the tests run its shortened versions)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # its dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module

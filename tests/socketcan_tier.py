@@ -6,7 +6,7 @@ Where the tier runs, in this order:
 2. **In a virtual machine** (virtme-ng) otherwise: Debian's stock kernel, which has ``vcan``,
    boots with this machine's root filesystem shared read-only (9p), so the guest runs this
    checkout with this virtual environment; one VM for the whole tier (``--disable-kvm``
-   unless the CPU shows vmx/svm: software emulation, ~15 s to boot, Python about 50x slower).
+   unless the CPU shows vmx/svm: software emulation, ~15 s to boot, Python 22-26x slower).
    The results (exit status, JUnit XML) come back through ``build/socketcan/``, writable
    in the guest; the guest's output is shown as it comes.
 3. **After installing** what the VM needs, as root where apt-get exists (Debian packages

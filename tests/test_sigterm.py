@@ -6,27 +6,19 @@ counts."""
 
 from __future__ import annotations
 
-import importlib.util
 import random
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 from types import ModuleType
 
 import pytest
 
-from conftest import REPO
+from conftest import load_benchmark
 
 
 def _trials_module() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("sigterm_trials",
-                                                  REPO / "benchmarks" / "sigterm_trials.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["sigterm_trials"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("sigterm_trials")
 
 
 def test_replay_stops_on_sigterm_with_complete_outputs(tmp_path: Path) -> None:

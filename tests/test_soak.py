@@ -6,23 +6,15 @@ frame's fate are checked."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from types import ModuleType
 
-from conftest import REPO
+from conftest import load_benchmark
 
 BUS_SECONDS = 300.0
 
 
 def _soak_module() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("soak_daemon",
-                                                  REPO / "benchmarks" / "soak_daemon.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["soak_daemon"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("soak_daemon")
 
 
 def test_five_minutes_of_a_saturated_bus_leak_nothing_and_lose_no_frame() -> None:

@@ -15,7 +15,7 @@ start costs ~25 s under the VM's software emulation, so the checks share them):
   saturated burst, an error frame (bus-off), the interface down and up, the interface
   deleted and made again, each while ``canplayer`` loops the drive.
 
-The timings under emulation are loose on purpose: Python runs about 50x slower there.
+The timings under emulation are loose on purpose: Python runs 22-26x slower there.
 """
 
 from __future__ import annotations
@@ -459,7 +459,7 @@ def test_the_estimates_agree_with_tireforce_replay_of_the_played_log(
     deadlines = totals["steps"] + totals["skipped"]
     if totals["skipped"] > 0.05 * deadlines:
         pytest.skip(f"the daemon skipped {totals['skipped']} of {deadlines} deadlines (a CPU "
-                    "too slow for 100 Hz: the VM's software emulation runs Python ~50x "
+                    "too slow for 100 Hz: the VM's software emulation runs Python 22-26x "
                     "slower); compared where it keeps its steps (KVM, a vcan0 host)")
     rec: dict[str, list[float]] = {"t": [], "fz": [], "fy": [], "valid": []}
 

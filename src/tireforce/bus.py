@@ -195,8 +195,9 @@ class FixedFrames:
     On SocketCAN the kernel's ``can_frame``/``canfd_frame`` of each frame is built once and
     only its data is copied in at each send, then one ``select`` for room and one ``send``:
     python-can's ``send`` builds the struct anew each time (a generator to find the length,
-    a logger lookup, a new ``bytes``), 1.9 us of the ~10 us per frame here and about 1 ms
-    under the SocketCAN tier's emulated CPU, where it was 41 % of the daemon's step loop.
+    a logger lookup, a new ``bytes``): ``build_can_frame`` alone takes 1.9 us here, 42 us
+    under the SocketCAN tier's emulated CPU, where python-can's ``send`` was 41 % of the
+    daemon's step loop (cProfile of the daemon on vcan0).
     python-can's ``build_can_frame`` is the oracle (``tests/test_bus.py``); any other bus
     gets python-can's ``send`` of messages made once. Errors as python-can's:
     :class:`can.CanOperationError`, its ``error_code`` the errno."""

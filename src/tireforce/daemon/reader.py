@@ -80,7 +80,7 @@ MAX_DRAIN = 64
 """Frames one drain of the thread reads under :attr:`FrameReader.read_lock` at most: a full
 drain is followed at once by the next, so a burst is read in chunks and the step's own
 drain (which takes the same lock) waits for one chunk, not for the whole burst (2,000
-frames held a step 1.2 s under the SocketCAN tier's emulated CPU, ~30 ms on this one)."""
+frames held a step 1.2 s under the SocketCAN tier's emulated CPU)."""
 MAX_STEP_DRAIN = 256
 """Frames the step's own drain reads at most (about 2 ms): should the thread fall behind in
 a flood, the step is not held up; what is left goes to the next step."""
