@@ -469,6 +469,32 @@ def test_a_polled_bus_gives_the_kernel_stamps_on_the_monotonic_clock() -> None:
     reader.close()
 
 
+def test_the_step_does_not_wait_for_the_threads_drain() -> None:
+    # The read lock is not fair: a step waiting for it waited for a whole burst's drain
+    # (2.25 s without a watchdog ping in the emulated SocketCAN tier). While the thread
+    # drains, the step takes what is queued and leaves the socket to the thread.
+    wall = time.time()
+    bus = PolledBus([can.Message(timestamp=wall - 0.1, arbitration_id=0x130,
+                                 data=bytes([i]), is_extended_id=False) for i in range(3)])
+    reader = FrameReader(lambda: bus)
+    reader.open()
+    reader.queue.append((time.monotonic() - 1.0, 0x131, 0, b"\x07", ""))
+    taken: list[LogFrame] = []
+    try:
+        with reader.read_lock:  # the thread, draining
+            done = threading.Event()
+            worker = threading.Thread(
+                target=lambda: (reader.collect(time.monotonic(), taken), done.set()))
+            worker.start()
+            assert done.wait(5.0), "collect waited for the thread's drain"
+            assert [f[1] for f in taken] == [0x131]  # the queue only; the socket untouched
+            assert reader.received == 0
+        reader.collect(time.monotonic(), taken)  # the lock free: the step drains
+        assert [f[3][0] for f in taken[1:]] == [0, 1, 2] and reader.received == 3
+    finally:
+        reader.close()
+
+
 def test_the_reader_hands_over_only_frames_up_to_the_step_time() -> None:
     reader = FrameReader(lambda: open_bus("virtual", _channel()))
     for i, t in enumerate((1.0, 2.0, 2.0, 3.0)):

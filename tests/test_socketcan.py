@@ -532,6 +532,7 @@ def run_b(drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str
 
     with contextlib.ExitStack() as stack:
         bench.start(stack)
+        marks["started_at"] = time.monotonic()
         looping = bench.spawn(player)
         wait_valid_after(0.0, "valid estimates")
         # A burst of BURST frames at once, the drive stopped; a socket with the default
@@ -540,6 +541,7 @@ def run_b(drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str
         time.sleep(0.5)
         with open_bus("socketcan", VCAN, filters=[{"can_id": BURST_ID, "can_mask": 0x7FF,
                                                    "extended": False}]) as control:
+            marks["burst_at"] = time.monotonic()
             subprocess.run([_tool("canplayer"), "-t", "-I", str(burst_log),
                             replay_channel_map(burst_log)], check=True, timeout=300)
             time.sleep(1.0)
@@ -630,7 +632,10 @@ def test_the_watchdog_never_paused_through_the_faults(run_b: dict[str, Any]) -> 
     gaps = [b - a for a, b in itertools.pairwise(watchdog)]
     # Within WatchdogSec (2 periods): systemd would not have killed it. (Under the VM's
     # emulation a burst's thousands of frames take a second of a step.)
-    assert len(watchdog) > 5 and all(g < 2 * period_us for g in gaps), gaps
+    events = {k: round(v * 1e6) for k, v in run_b.items() if k.endswith("_at")}
+    long_gaps = [(a, b - a, [k for k, t in events.items() if a <= t <= b])
+                 for a, b in itertools.pairwise(watchdog) if b - a >= 2 * period_us]
+    assert len(watchdog) > 5 and not long_gaps, (long_gaps, events, gaps)
     assert any(run_b["down_at"] * 1e6 < t < run_b["up_at"] * 1e6 for t in watchdog)
     assert any(run_b["gone_at"] * 1e6 < t < run_b["back_at"] * 1e6 for t in watchdog)
 

@@ -17,8 +17,9 @@ two modes, chosen by the bus:
   deadline and :data:`POLL_LEAD_US` before the next (:meth:`FrameReader.align`; every
   :data:`POLL_INTERVAL_S` before that), and the step drains it once more at its deadline,
   so a step gets the frames that had arrived by its time, however late the thread ran (but
-  for more than :data:`MAX_STEP_DRAIN` waiting at once: the rest go to the next step, which
-  counts them as fed late), its own drain is short, and the thread wakes twice a step
+  for more than :data:`MAX_STEP_DRAIN` waiting at once, or those the thread is reading at
+  that moment: the step does not wait for it; they go to the next step, which counts them
+  as fed late), its own drain is short, and the thread wakes twice a step
   rather than once per frame (a wake-up costs more CPU than decoding a frame). A stamp
   that cannot be a kernel's (in the future, or older than :data:`MAX_STAMP_AGE_S`: an
   interface with a clock of its own) is replaced by the receive time and counted
@@ -78,9 +79,8 @@ POLL_LEAD_US = 500
 reads only what came since."""
 MAX_DRAIN = 64
 """Frames one drain of the thread reads under :attr:`FrameReader.read_lock` at most: a full
-drain is followed at once by the next, so a burst is read in chunks and the step's own
-drain (which takes the same lock) waits for one chunk, not for the whole burst (2,000
-frames held a step 1.2 s under the SocketCAN tier's emulated CPU)."""
+drain is followed at once by the next, so a burst is read in chunks (the step does not
+wait for the lock: see :meth:`FrameReader.collect`)."""
 MAX_STEP_DRAIN = 256
 """Frames the step's own drain reads at most (about 2 ms): should the thread fall behind in
 a flood, the step is not held up; what is left goes to the next step."""
@@ -259,16 +259,24 @@ class FrameReader:
 
     def collect(self, t_s: float, into: list[LogFrame]) -> None:
         """Move every frame received at or before ``t_s`` to ``into``, in order (a polled
-        bus is drained first); later ones stay for the next step."""
+        bus is drained first, unless the thread is draining it); later ones stay for the
+        next step."""
         bus = self.bus
-        if bus is not None and self.fd >= 0:
-            with self.read_lock:
+        # Not waiting for the thread: if it is draining now, what it reads goes to the next
+        # step (fed late). A waiting step would wait for the whole burst, not for one
+        # chunk: the lock is not fair, the thread takes it again at once (measured: a step
+        # waited 150-225 ms of a 250 ms drain of 20,000 frames; 2.25 s without a watchdog
+        # ping in the emulated SocketCAN tier).
+        if bus is not None and self.fd >= 0 and self.read_lock.acquire(blocking=False):
+            try:
                 if self.bus is bus:
                     try:
                         self._drain(bus, self.fd, MAX_STEP_DRAIN)
                     except Exception as exc:  # the error is read once: the thread must know
                         log.debug("drain at the step failed", exc_info=True)
                         self.report_fault(bus, exc)
+            finally:
+                self.read_lock.release()
         self.take(t_s, into)
 
     def report_fault(self, bus: can.BusABC, exc: BaseException) -> None:
