@@ -32,3 +32,9 @@ inputs:
                  valid: DRIVE_TORQUE.TORQUE_VALID}
   brake_active: {signal: BRAKE.BRAKE_ACTIVE, unit: bool, sign: 1, timeout_s: 0.05,
                  fault: BRAKE.BRAKE_FAULT}
+  # Optional inputs: the brake pressure (braking torque = pressure x the vehicle file's brake
+  # gains, eq. 4) and the GNSS speed (the rolling radii), 10 Hz, valid with a fix.
+  brake_pressure_bar: {signal: BRAKE.BRAKE_PRESSURE, unit: bar, sign: 1, timeout_s: 0.05,
+                       fault: BRAKE.BRAKE_FAULT}
+  gnss_speed_mps: {signal: GNSS_SPEED.SPEED, unit: km/h, sign: 1, timeout_s: 0.5,
+                   valid: GNSS_SPEED.FIX_VALID}

@@ -33,3 +33,8 @@ inputs:
          valid: ENGINE.ENGINE_TORQUE_VALID}
   brake_active: {signal: BRAKE.BRAKE_ACTIVE, unit: bool, sign: 1, timeout_s: 0.05,
                  fault: BRAKE.BRAKE_FAULT}
+  # Optional inputs, as in profiles/reference.yaml.
+  brake_pressure_bar: {signal: BRAKE.BRAKE_PRESSURE, unit: bar, sign: 1, timeout_s: 0.05,
+                       fault: BRAKE.BRAKE_FAULT}
+  gnss_speed_mps: {signal: GNSS_SPEED.SPEED, unit: km/h, sign: 1, timeout_s: 0.5,
+                   valid: GNSS_SPEED.FIX_VALID}

@@ -7,7 +7,7 @@ as straight-line Python from the DBC at start-up. Values are quantised with the 
 scale and offset and saturated at the signal's range (never wrapped); a saturated message
 sets its bit in TF_STATUS.SATURATED. A non-finite value is sent as 0 and counts as
 saturated. TF_STATUS goes last with the step's counter and its CRC-8 (SAE J1850). The CAN FD
-variant (``dbc/tireforce_estimates_fd.dbc``) carries all of it in one 48-byte frame.
+variant (``dbc/tireforce_estimates_fd.dbc``) carries all of it in one 64-byte frame.
 cantools is the test oracle (``tests/test_can_codec.py``).
 """
 
@@ -33,8 +33,14 @@ SOURCES: dict[str, dict[str, str]] = {
     "TF_AXLE_STD": {"STD_FY_FRONT": "std_fy_front_n", "STD_FY_REAR": "std_fy_rear_n"},
     "TF_FZ": {"FZ_FL": "fz_fl_n", "FZ_FR": "fz_fr_n", "FZ_RL": "fz_rl_n", "FZ_RR": "fz_rr_n"},
     "TF_FY_WHEEL": {"FY_FL": "fy_fl_n", "FY_FR": "fy_fr_n"},
+    "TF_VEHICLE": {"MASS": "mass_kg", "STD_MASS": "std_mass_kg",
+                   "RE_FRONT": "rolling_radius_front_m", "RE_REAR": "rolling_radius_rear_m"},
+    "TF_VEHICLE_STD": {"LF": "cog_to_front_axle_m", "STD_LF": "std_cog_to_front_axle_m",
+                       "STD_RE_FRONT": "std_rolling_radius_front_m",
+                       "STD_RE_REAR": "std_rolling_radius_rear_m"},
     "TF_STATUS": {"MODE": "mode", "VALID": "valid", "INPUT_HEALTH": "input_health",
-                  "SATURATED": ":saturated", "COUNTER": ":counter", "CHECKSUM": ":checksum"},
+                  "SATURATED": ":saturated", "ADAPT": "adapt", "COUNTER": ":counter",
+                  "CHECKSUM": ":checksum"},
 }
 """Message -> signal -> the :class:`EstimatorOutputs` attribute it carries (':' = computed)."""
 
@@ -94,7 +100,7 @@ class EstimateEncoder:
     """``encode(outputs)`` fills :attr:`frames`: (arbitration ID, data buffer) per message,
     the same buffers every step (copy them to keep them).
 
-    Two layouts: classic CAN, the six 8-byte messages of :data:`SOURCES` (TF_STATUS last),
+    Two layouts: classic CAN, the eight 8-byte messages of :data:`SOURCES` (TF_STATUS last),
     or CAN FD, the one message :data:`FD_MESSAGE` (a DBC that has it must have no other):
     :attr:`is_fd` tells which."""
 

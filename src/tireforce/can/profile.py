@@ -53,6 +53,7 @@ _LINEAR_SPEED = {"m/s": 1.0, "km/h": 1.0 / 3.6, "mph": 0.44704}
 _TORQUE = {"Nm": 1.0, "kNm": 1000.0}
 _COUNT = {"": 1.0, "count": 1.0}
 _FLAG = {"": 1.0, "bool": 1.0}
+_PRESSURE = {"bar": 1.0, "kPa": 0.01, "MPa": 10.0, "Pa": 1e-5}
 
 INPUTS: dict[str, tuple[str, dict[str, float]]] = {
     "yaw_rate_radps": ("angular rate", _RATE),
@@ -68,6 +69,8 @@ INPUTS: dict[str, tuple[str, dict[str, float]]] = {
     "engine_torque_nm": ("torque", _TORQUE),
     "gear": ("count", _COUNT),
     "brake_active": ("flag", _FLAG),
+    "brake_pressure_bar": ("pressure", _PRESSURE),
+    "gnss_speed_mps": ("speed", _LINEAR_SPEED),
 }
 """Every input a profile can map (names of :class:`EstimatorInputs`), its quantity, units."""
 
@@ -79,6 +82,8 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "wheel_speed_valid": ("wheel_speed_fl_radps", "wheel_speed_fr_radps",
                           "wheel_speed_rl_radps", "wheel_speed_rr_radps"),
     "brake_valid": ("brake_active",),
+    "brake_pressure_valid": ("brake_pressure_bar",),
+    "gnss_speed_valid": ("gnss_speed_mps",),
 }
 """Validity flag of :class:`EstimatorInputs` -> the inputs it needs (torque: by source)."""
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from tireforce.can.checksums import ALGORITHMS
-from tireforce.can.profile import Profile
+from tireforce.can.profile import GROUPS, Profile
 from tireforce.estimator.inputs import EstimatorInputs
 
 
@@ -61,14 +61,11 @@ class VehicleFrameEncoder:
         return frames
 
 
+_FLAG_OF = {name: flag for flag, names in GROUPS.items() for name in names}
+
+
 def _input_valid(inp: EstimatorInputs, name: str) -> bool:
-    if name.startswith("wheel_speed"):
-        return inp.wheel_speed_valid
     if name.startswith("torque") or name in ("engine_torque_nm", "gear"):
         return inp.torque_valid
-    if name == "brake_active":
-        return inp.brake_valid
-    flag = {"yaw_rate_radps": "yaw_rate_valid", "ax_mps2": "ax_valid", "ay_mps2": "ay_valid",
-            "steering_wheel_angle_rad": "steering_valid"}[name]
-    valid: bool = getattr(inp, flag)
+    valid: bool = getattr(inp, _FLAG_OF[name])
     return valid

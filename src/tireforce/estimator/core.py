@@ -367,7 +367,18 @@ class Estimator:
             out.fy_fr_n = fyf * fz2 / fz_front  # eq. 8: Fy2 = FyF Fz2 / (Fz1 + Fz2)
             valid |= VALID_FY_WHEEL | FLAG_FY_WHEEL_APPROXIMATE
 
-        # 6. Status.
+        # 6. Status, and the vehicle parameters used.
+        v = self.vehicle
+        out.mass_kg = v.mass_kg
+        out.std_mass_kg = 0.0
+        out.cog_to_front_axle_m = v.cog_to_front_axle_m
+        out.std_cog_to_front_axle_m = 0.0
+        out.yaw_inertia_kgm2 = v.yaw_inertia_kgm2
+        out.rolling_radius_front_m = self.wheels.radius_fl_m
+        out.rolling_radius_rear_m = self.rear_radius_l_m
+        out.std_rolling_radius_front_m = 0.0
+        out.std_rolling_radius_rear_m = 0.0
+        out.adapt = 0
         out.t_s = t_s
         out.valid = valid
         out.input_health = health

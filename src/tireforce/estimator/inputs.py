@@ -16,9 +16,13 @@ class EstimatorInputs:
         "ay_mps2",
         "ay_valid",
         "brake_active",
+        "brake_pressure_bar",
+        "brake_pressure_valid",
         "brake_valid",
         "engine_torque_nm",
         "gear",
+        "gnss_speed_mps",
+        "gnss_speed_valid",
         "steering_valid",
         "steering_wheel_angle_rad",
         "torque_fl_nm",
@@ -57,6 +61,11 @@ class EstimatorInputs:
         """Engaged gear, 1-based index into the vehicle's ``gear_ratios``; 0 = neutral."""
         self.brake_active = False
         """Friction brakes applied: eq. 4 and the planar balance do not hold then."""
+        self.brake_pressure_bar = 0.0
+        """Brake pressure [bar] (master cylinder or per-circuit, as the vehicle file's brake
+        gains assume); optional: without it, braking invalidates eq. 4."""
+        self.gnss_speed_mps = 0.0
+        """Ground speed over the ground from GNSS [m/s] (optional: the rolling radius)."""
         self.yaw_rate_valid = True
         self.ax_valid = True
         self.ay_valid = True
@@ -65,3 +74,7 @@ class EstimatorInputs:
         self.torque_valid = True
         """The torque signals of the configured source (measured, or engine torque and gear)."""
         self.brake_valid = True
+        self.brake_pressure_valid = False
+        """The brake pressure is there and fresh (False when the profile has none)."""
+        self.gnss_speed_valid = False
+        """The GNSS speed is there, fresh and with a valid fix."""

@@ -72,6 +72,19 @@ HEALTH_TIMING = 1 << 8
 HEALTH_FRAME_REJECTED = 1 << 9
 """Set by the CAN layer: an input frame was rejected (checksum, counter, length, range)
 since the previous step."""
+# Adaptation bits (``adapt``): set = the estimator uses its own estimate of that vehicle
+# parameter at this step (clear: the configured value).
+ADAPT_MASS = 1 << 0
+"""m (and Iz, scaled with it) from the online mass estimate."""
+ADAPT_LOAD_POSITION = 1 << 1
+"""lf, lr (and Iz) from the estimated position of the load."""
+ADAPT_RADIUS_FRONT = 1 << 2
+"""Re of the front wheels from the GNSS speed."""
+ADAPT_RADIUS_REAR = 1 << 3
+"""Re of the rear wheels from the GNSS speed."""
+ADAPT_BRAKE_TORQUE = 1 << 4
+"""The friction brakes' torque (brake pressure x gain) entered eq. 4 at this step."""
+
 HEALTH_BUS_FAULT = 1 << 10
 """Set by the live daemon: the bus had a fault since the previous step (an error frame,
 bus-off, the bus down or being reopened, or input frames dropped by a full receive queue);
@@ -80,7 +93,9 @@ every output of that step is flagged invalid."""
 
 class EstimatorOutputs:
     __slots__ = (
+        "adapt",
         "ay_corrected_mps2",
+        "cog_to_front_axle_m",
         "fx_fl_n",
         "fx_fr_n",
         "fx_rear_n",
@@ -93,19 +108,27 @@ class EstimatorOutputs:
         "fz_rl_n",
         "fz_rr_n",
         "input_health",
+        "mass_kg",
         "mode",
         "road_wheel_angle_rad",
         "roll_angle_rad",
+        "rolling_radius_front_m",
+        "rolling_radius_rear_m",
         "speed_mps",
+        "std_cog_to_front_axle_m",
         "std_fx_fl_n",
         "std_fx_fr_n",
         "std_fx_rear_n",
         "std_fy_front_n",
         "std_fy_rear_n",
+        "std_mass_kg",
+        "std_rolling_radius_front_m",
+        "std_rolling_radius_rear_m",
         "steps",
         "t_s",
         "timing_faults",
         "valid",
+        "yaw_inertia_kgm2",
     )
 
     def __init__(self) -> None:
@@ -152,3 +175,24 @@ class EstimatorOutputs:
         """Steps run since the estimator was made."""
         self.timing_faults = 0
         """Steps whose time since the previous step was out of range."""
+        self.mass_kg = 0.0
+        """m the estimator used at this step [kg]: the online estimate when ADAPT_MASS is
+        set in ``adapt``, else the configured one."""
+        self.std_mass_kg = 0.0
+        """Standard deviation of the online mass estimate [kg] (0: configured value used)."""
+        self.cog_to_front_axle_m = 0.0
+        """lf the estimator used [m] (ADAPT_LOAD_POSITION: estimated)."""
+        self.std_cog_to_front_axle_m = 0.0
+        """Standard deviation of the estimated lf [m]."""
+        self.yaw_inertia_kgm2 = 0.0
+        """Iz the estimator used [kg m^2] (scaled with the estimated m and lf when adapted)."""
+        self.rolling_radius_front_m = 0.0
+        """Effective rolling radius of the front wheels the estimator used [m]
+        (ADAPT_RADIUS_FRONT: from the GNSS speed)."""
+        self.rolling_radius_rear_m = 0.0
+        """The same of the rear wheels [m] (ADAPT_RADIUS_REAR)."""
+        self.std_rolling_radius_front_m = 0.0
+        """Standard deviations of the estimated rolling radii [m]."""
+        self.std_rolling_radius_rear_m = 0.0
+        self.adapt = 0
+        """Adaptation bits ADAPT_*: which estimated vehicle parameters are in use."""
