@@ -157,20 +157,22 @@ def main() -> int:
     values = [m.decode(bytes(buf), decode_choices=False) for m, (_, buf) in
               zip(est_msgs, enc.encode(out), strict=True)]
 
+    per_step = len(enc.frames)
+
     def ours_encode() -> None:
         encode = enc.encode
-        for _ in range(n // 6):
+        for _ in range(n // per_step):
             encode(out)
 
     def cantools_encode() -> None:
-        for _ in range(n // 6):
+        for _ in range(n // per_step):
             for m, v in zip(est_msgs, values, strict=True):
                 m.encode(v)
 
     per: dict[str, float] = {}
     cases = (("ours_decode", ours_decode, n), ("cantools_decode", cantools_decode, n),
-             ("ours_encode", ours_encode, n // 6 * 6),
-             ("cantools_encode", cantools_encode, n // 6 * 6))
+             ("ours_encode", ours_encode, n // per_step * per_step),
+             ("cantools_encode", cantools_encode, n // per_step * per_step))
     for name, fn, count in cases:
         per[name] = statistics.median(timed(fn, args.repeats)) / count * 1e6
     print()

@@ -55,7 +55,7 @@ from tireforce.sim import simulate  # noqa: E402
 
 CONFIG = REPO / "config" / "tireforce.yaml"
 GROUP = "239.74.163.2"
-CSV_FIELDS = 20
+CSV_FIELDS = 29
 CANDUMP_LINE = re.compile(r"^\((\d+\.\d{6})\) \w+ [0-9A-F]{3,8}#[0-9A-F]*( [RT])?$")
 
 
@@ -150,7 +150,7 @@ def _replay_once(log: Path, out: Path, delay_s: float | None) -> dict[str, Any]:
     problems += p1 + p2
     if len(csv_times) != steps:
         problems.append(f"summary steps {steps}, CSV rows {len(csv_times)}")
-    if len(log_times) != 6 * steps or log_times[5::6] != csv_times:
+    if len(log_times) != 8 * steps or log_times[7::8] != csv_times:
         problems.append(f"out-log {len(log_times)} frames for {steps} steps")
     if "Traceback" in stderr:
         problems.append("traceback: " + stderr[-500:])
@@ -233,7 +233,7 @@ def _daemon_once(out: Path, delay_s: float) -> dict[str, Any]:
     problems += p1 + p2 + p3
     if len(csv_times) != steps:
         problems.append(f"steps {steps}, CSV rows {len(csv_times)}")
-    if len(log_times) != 6 * steps or log_times[5::6] != csv_times:
+    if len(log_times) != 8 * steps or log_times[7::8] != csv_times:
         problems.append(f"out-log {len(log_times)} frames for {steps} steps")
     if len(in_times) != fed:
         problems.append(f"fed {fed}, in-log {len(in_times)} frames")

@@ -345,7 +345,7 @@ def accounting_problems(r: dict[str, Any]) -> list[str]:
                         f"{by_cause} + unknown {r['unknown']}")
     if r["fed"] != sum(r["fed_by_message"].values()) + r["unknown"]:
         problems.append("fed != the sum of the per-message counts")
-    if r["tx_frames"] != r["tx_on_bus"] or r["tx_frames"] != 6 * r["steps"]:
+    if r["tx_frames"] != r["tx_on_bus"] or r["tx_frames"] != 8 * r["steps"]:
         problems.append("estimate frames sent != 6 a step")
     return problems
 

@@ -30,7 +30,7 @@ from typing import Any
 
 GROUP = "239.74.163.2"
 """python-can's default IPv4 group (administratively scoped); hop limit 1."""
-ESTIMATE_IDS = (0x600, 0x601, 0x602, 0x603, 0x604, 0x605)
+ESTIMATE_IDS = (0x600, 0x601, 0x602, 0x603, 0x604, 0x605, 0x606, 0x607)
 LOAD_IDS = tuple(range(0x300, 0x340))
 """The load generator's IDs: none of the profile's, none of the estimates'."""
 _stop = False

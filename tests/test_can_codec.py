@@ -108,6 +108,10 @@ def sample_inputs() -> EstimatorInputs:
     inp.torque_fl_nm = 250.0
     inp.torque_fr_nm = -130.25
     inp.brake_active = False
+    inp.brake_pressure_bar = 12.5
+    inp.brake_pressure_valid = True
+    inp.gnss_speed_mps = 19.25
+    inp.gnss_speed_valid = True
     return inp
 
 
@@ -122,7 +126,8 @@ def test_input_frames_round_trip(reference: tuple[Any, Profile]) -> None:
     want = sample_inputs()
     resolution = {"yaw_rate_radps": math.radians(0.005), "ax_mps2": 0.001, "ay_mps2": 0.001,
                   "steering_wheel_angle_rad": math.radians(0.1), "torque_fl_nm": 0.25,
-                  "torque_fr_nm": 0.25}
+                  "torque_fr_nm": 0.25, "brake_pressure_bar": 0.01,
+                  "gnss_speed_mps": 0.01 / 3.6}
     for name in profile.inputs:
         if name.startswith("wheel_speed"):
             tol = 0.01 / 3.6 / cfg.vehicle.rolling_radius_m.fl
@@ -130,7 +135,8 @@ def test_input_frames_round_trip(reference: tuple[Any, Profile]) -> None:
             tol = resolution.get(name, 0.0)
         assert getattr(got, name) == pytest.approx(getattr(want, name), abs=tol / 2 + 1e-12)
     for flag in ("yaw_rate_valid", "ax_valid", "ay_valid", "steering_valid",
-                 "wheel_speed_valid", "torque_valid", "brake_valid"):
+                 "wheel_speed_valid", "torque_valid", "brake_valid", "brake_pressure_valid",
+                 "gnss_speed_valid"):
         assert getattr(got, flag), flag
     dec.fill(0.051 + 0.01, got)  # all inputs older than their 0.05 s timeout
     assert not got.yaw_rate_valid and not got.wheel_speed_valid and not got.torque_valid
@@ -208,6 +214,11 @@ def estimate_outputs() -> EstimatorOutputs:
     out.mode = 2
     out.valid = 0x9B
     out.input_health = 0x121
+    out.adapt = 0x15
+    out.mass_kg, out.std_mass_kg = 1834.56, 21.37
+    out.cog_to_front_axle_m, out.std_cog_to_front_axle_m = 1.1234, 0.0456
+    out.rolling_radius_front_m, out.rolling_radius_rear_m = 0.32712, 0.32544
+    out.std_rolling_radius_front_m, out.std_rolling_radius_rear_m = 0.000812, 0.000433
     return out
 
 
@@ -235,8 +246,8 @@ def test_estimate_frames_decode_with_cantools() -> None:
 
 
 def test_the_fd_variant_carries_the_classic_frames_values_in_one_frame() -> None:
-    """dbc/tireforce_estimates_fd.dbc: the same numbers as the six classic frames decode
-    to, in one 48-byte CAN FD frame with its counter and CRC-8 at the end."""
+    """dbc/tireforce_estimates_fd.dbc: the same numbers as the eight classic frames decode
+    to, in one 64-byte CAN FD frame with its counter and CRC-8 at the end."""
     classic_db = cantools.database.load_file(str(REPO / "dbc" / "tireforce_estimates.dbc"),
                                              strict=True)
     fd_db = cantools.database.load_file(str(REPO / "dbc" / "tireforce_estimates_fd.dbc"),
@@ -251,15 +262,15 @@ def test_the_fd_variant_carries_the_classic_frames_values_in_one_frame() -> None
             bytes(buf), decode_choices=False))
     [(fid, buf)] = fd.encode(out)
     message = fd_db.get_message_by_frame_id(fid)
-    assert (fid, len(buf), message.is_fd) == (0x610, 48, True)
+    assert (fid, len(buf), message.is_fd) == (0x610, 64, True)
     got = message.decode(bytes(buf), decode_choices=False)
-    assert buf[47] == crc8_sae_j1850(buf, 47) and got["COUNTER"] == 0
+    assert buf[63] == crc8_sae_j1850(buf, 63) and got["COUNTER"] == 0
     assert got["SATURATED"] == 1 and expected["SATURATED"] == 0b10  # its one message
     for name in ("SATURATED", "CHECKSUM", "COUNTER"):
         del got[name], expected[name]
     assert got == expected
     fd.encode(out)
-    assert fd.frames[0][1][46] == 1  # the counter, one per step
+    assert fd.frames[0][1][62] == 1  # the counter, one per step
 
 
 def test_the_fd_variant_must_be_alone_in_its_dbc(tmp_path: Path) -> None:

@@ -59,7 +59,7 @@ from tireforce.replay import CSV_HEADER, csv_line, load_estimates_db, load_repla
 from tireforce.sim import SimResult, simulate
 
 ESTIMATE_FILTERS: Any = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
-                         for i in range(0x600, 0x606)]
+                         for i in range(0x600, 0x608)]
 IMU_ID = 0x130
 DT_S = 0.01
 
@@ -172,7 +172,7 @@ def test_estimates_sent_equal_a_replay_of_the_frames_fed(
     assert c.queue_dropped == 0 and c.fault_steps == 0 and c.tx_dropped == 0
     rows = _csv_rows(tmp_path / "d.csv")
     assert len(rows) == c.steps == len(recorder.steps)
-    assert c.tx_frames == 6 * c.steps == len(received)
+    assert c.tx_frames == 8 * c.steps == len(received)
     # Each step fed exactly the frames received at or before its time (and after the last).
     times = [t for t, _, _ in recorder.steps]
     for k, frame in recorder.frames:
@@ -184,7 +184,7 @@ def test_estimates_sent_equal_a_replay_of_the_frames_fed(
     for k, frame in recorder.frames:
         by_step[k].append(frame)
     out_log = (tmp_path / "d.log").read_text().splitlines()
-    assert len(out_log) == 6 * len(rows)
+    assert len(out_log) == 8 * len(rows)
     # --in-log holds the frames fed, on the step clock: the run is reproducible from files.
     in_log = [f[:4] for f in iter_log(tmp_path / "in.log", lambda bad: pytest.fail(str(bad)))]
     assert in_log == [f[:4] for _, f in recorder.frames]
@@ -193,8 +193,8 @@ def test_estimates_sent_equal_a_replay_of_the_frames_fed(
             replay.feed(*frame)
         sent = replay.step(t)
         assert csv_line(replay.outputs) == rows[k]
-        assert [(i, bytes(b)) for i, b in sent] == received[6 * k:6 * k + 6]
-        assert out_log[6 * k].startswith(f"({t:.6f}) ")
+        assert [(i, bytes(b)) for i, b in sent] == received[8 * k:8 * k + 8]
+        assert out_log[8 * k].startswith(f"({t:.6f}) ")
     # Steps at t0 + k dt on the monotonic clock (a deadline is skipped only by a stall of a
     # whole step, counted), the last after the last frame.
     t0_us = round(times[0] * 1e6)
@@ -255,8 +255,8 @@ def test_a_full_transmit_buffer_is_counted_and_the_steps_go_on(
         time.sleep(0.5)
     c = daemon.counters
     assert c.steps >= 30
-    assert c.tx_dropped >= 6 * (c.steps - 2)
-    assert c.tx_frames + c.tx_dropped == 6 * c.steps
+    assert c.tx_dropped >= 8 * (c.steps - 2)
+    assert c.tx_frames + c.tx_dropped == 8 * c.steps
 
 
 def test_a_lost_bus_is_reopened_with_backoff_and_the_steps_go_on(
@@ -535,7 +535,7 @@ def test_pipeline_step_with_a_bus_fault_flags_every_output(config: TireforceConf
     pipeline.step(0.0)
     frames = pipeline.step(0.01, bus_fault=True)
     assert pipeline.outputs.valid == 0 and pipeline.outputs.input_health & HEALTH_BUS_FAULT
-    assert pipeline.invalid_steps == 2 and len(frames) == 6
+    assert pipeline.invalid_steps == 2 and len(frames) == 8
 
 
 def test_journal_format_and_its_detection(tmp_path: Path) -> None:
@@ -688,7 +688,7 @@ def test_run_as_a_process_stops_cleanly_with_complete_logs_and_notifies(
     assert all(b - a > 0 and (b - a) % 10_000 == 0 for a, b in itertools.pairwise(times))
     assert sum((b - a) // 10_000 - 1 for a, b in itertools.pairwise(times)) == skipped
     assert stopped_us - 20_000 <= times[-1] <= stopped_us + 20_000  # up to the stop
-    assert len((tmp_path / "e.log").read_text().splitlines()) == 6 * len(rows)
+    assert len((tmp_path / "e.log").read_text().splitlines()) == 8 * len(rows)
     kinds = [m.split("\n")[0] for _, m in messages]
     assert kinds[0] == "READY=1" and kinds[-1] == "STOPPING=1"
     ready_us = messages[0][0]

@@ -104,8 +104,8 @@ def test_sigterm_exits_0_with_every_step_in_both_logs(bench_run: dict[str, Any])
     assert report["sigterm_us"] - 10_000 <= times[-1] <= report["daemon_exited_us"]
     assert len(rows) >= (FEED_S + 0.3) * 100
     log_lines = (out / "daemon.log").read_text().splitlines()
-    assert len(log_lines) == 6 * len(rows)
-    assert [ln.split(")")[0][1:] for ln in log_lines[5::6]] == [r[0] for r in rows]
+    assert len(log_lines) == 8 * len(rows)
+    assert [ln.split(")")[0][1:] for ln in log_lines[7::8]] == [r[0] for r in rows]
     assert "stopped (SIGTERM)" in err and err.count(" stats ") >= 3
     assert "Traceback" not in err
 

@@ -298,7 +298,7 @@ def test_live_stamps_an_hour_off_two_seconds_back_duplicated_or_reordered(
     assert (c.restamped, c.reordered) == (expected["restamped"], expected["reordered"])
     assert c.frames_received == c.frames_fed == expected["pushed"]
     _check_steps(recorder, daemon)
-    assert bus.sent == c.tx_frames == 6 * c.steps
+    assert bus.sent == c.tx_frames == 8 * c.steps
 
 
 def test_virtual_bus_stamps_from_the_sender_are_not_believed(config: TireforceConfig) -> None:

@@ -41,7 +41,7 @@ def test_replay_writes_one_fd_frame_per_step_that_cantools_decodes(tmp_path: Pat
                         tmp_path / "out.log")
     frames = list(iter_log(tmp_path / "out.log", lambda bad: pytest.fail(str(bad))))
     assert len(frames) == result.steps > 500
-    assert all(f[1] == 0x610 and len(f[3]) == 48 and f[2] & FLAG_FD and f[2] & FLAG_BRS
+    assert all(f[1] == 0x610 and len(f[3]) == 64 and f[2] & FLAG_FD and f[2] & FLAG_BRS
                for f in frames)
     rows = (tmp_path / "out.csv").read_text().splitlines()[1:]
     message = db.get_message_by_frame_id(0x610)
@@ -72,7 +72,7 @@ def test_the_daemon_sends_the_fd_frame_on_a_bus(tmp_path: Path) -> None:
         while (msg := rx.recv(0.1)) is not None:
             received.append(msg)
     assert len(received) == daemon.counters.steps == daemon.counters.tx_frames > 100
-    assert all(m.is_fd and m.bitrate_switch and len(m.data) == 48 for m in received)
+    assert all(m.is_fd and m.bitrate_switch and len(m.data) == 64 for m in received)
     # The same frames as a fresh pipeline gives at the daemon's steps on its in-log.
     replay = Pipeline(config, profile, db)
     replay.decoder.channel = None

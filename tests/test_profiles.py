@@ -72,7 +72,7 @@ CASES = [
     ("inputs.engine_torque_nm", {"signal": "ENGINE.ENGINE_TORQUE", "unit": "Nm", "sign": 1,
                                  "timeout_s": 0.05}, "inputs.engine_torque_nm",
      "the vehicle's torque_source is 'measured'"),
-    ("messages.GNSS_SPEED", {"counter": "SPEED"}, "messages.GNSS_SPEED",
+    ("messages.ENGINE", {"counter": "GEAR"}, "messages.ENGINE",
      "no mapped input comes from this message"),
     ("messages.IMU_DATA.checksum.algorithm", "crc16", "messages.IMU_DATA.checksum.algorithm",
      "must be one of crc8_sae_j1850, toyota"),

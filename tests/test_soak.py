@@ -29,7 +29,7 @@ def test_five_minutes_of_a_saturated_bus_leak_nothing_and_lose_no_frame() -> Non
     assert r["filtered_out"] > 0.8 * r["frames_on_bus"]
     assert r["queue_dropped"] == 0 and r["left_in_queue"] == 0
     assert r["queue_max"] <= r["queue_size"]
-    assert r["tx_frames"] == 6 * r["steps"] and r["write_errors"] == 0
+    assert r["tx_frames"] == 8 * r["steps"] and r["write_errors"] == 0
     # Memory after the warm-up: flat. The collector tracks no more objects than at the
     # warm-up's end and the oldest generation is not being collected again and again.
     assert r["rss_growth"] <= 256 * 1024, r["rss_growth"]

@@ -73,7 +73,7 @@ UNIT = REPO / "systemd" / "tireforce@.service"
 FD_CONFIG = REPO / "config" / "tireforce_fd.yaml"
 """Run B's configuration: the estimates as one CAN FD frame (ID :data:`FD_ID`) per step."""
 FD_ID = 0x610
-ESTIMATE_IDS = tuple(range(0x600, 0x606))
+ESTIMATE_IDS = tuple(range(0x600, 0x608))
 BACKGROUND = (("7A5", False, 10), ("1ABCDE00", True, 20))
 """cangen's background frames: ID, extended, gap [ms] (100 + 50 frames/s: under the VM's
 emulation more starves the guest's CPU; the kernel filters' work does not depend on it)."""
@@ -340,8 +340,8 @@ def test_the_units_daemon_stops_on_sigterm_with_complete_logs(run_a: Bench) -> N
     assert len(rows) == totals["steps"] >= 20
     assert (times[-1] - times[0]) // 10_000 + 1 == len(rows) + totals["skipped"] - before_first
     out_log = run_a.out_log.read_text().splitlines()
-    assert len(out_log) == 6 * len(rows)  # every step's frames, the last step's too
-    assert [ln.split(")")[0][1:] for ln in out_log[5::6]] == [r[0] for r in rows]
+    assert len(out_log) == 8 * len(rows)  # every step's frames, the last step's too
+    assert [ln.split(")")[0][1:] for ln in out_log[7::8]] == [r[0] for r in rows]
     # Capabilities none, the buffer as asked: net.core.rmem_max from the sysctl drop-in.
     match = re.search(r"receive buffer of .*?: (\d+) bytes", err)
     assert match is not None, err
@@ -427,7 +427,7 @@ def test_the_frames_decode_alike_with_cantools_and_our_decoder(
     layouts = {m.frame_id: [compile_signal(m, s) for s in m.signals] for m in db.messages}
     decoded_lines = cli.stdout.splitlines()
     frames = bus_frames(estimates)
-    assert len(decoded_lines) == len(frames) == 6 * len(run_a.rows())
+    assert len(decoded_lines) == len(frames) == 8 * len(run_a.rows())
     ours: list[dict[str, float]] = []
     for line, frame in zip(decoded_lines, frames, strict=True):
         match = re.search(r":: (\w+)\((.*)\)$", line)
@@ -441,7 +441,7 @@ def test_the_frames_decode_alike_with_cantools_and_our_decoder(
     rows = run_a.rows()
     col = {c: i for i, c in enumerate(CSV_COLUMNS)}
     for k, row in enumerate(rows):
-        fz, status = ours[6 * k + 3], ours[6 * k + 5]
+        fz, status = ours[8 * k + 3], ours[8 * k + 7]
         assert abs(fz["FZ_FL"] - float(row[col["fz_fl"]])) <= 0.5 + 1e-9
         assert (status["MODE"], status["VALID"], status["INPUT_HEALTH"]) == (
             int(row[col["mode"]]), int(row[col["valid"]]), int(row[col["input_health"]]))
@@ -656,7 +656,7 @@ def test_the_fd_estimate_frames_on_vcan0_decode_alike_with_cantools_and_ours(
     on_bus = [f for f in bus_frames(bench.out / "bus.log") if f[1] == FD_ID]
     logged = [f[3] for f in bus_frames(bench.out_log)]
     assert len(on_bus) > 20  # until vcan0 went down (candump ends there): 91-600 here
-    assert all(f[2] & FLAG_FD and f[2] & FLAG_BRS and len(f[3]) == 48 for f in on_bus)
+    assert all(f[2] & FLAG_FD and f[2] & FLAG_BRS and len(f[3]) == 64 for f in on_bus)
     position = iter(logged)
     assert all(any(f[3] == data for data in position) for f in on_bus)  # in order
     estimates = bench.out / "estimates.log"

@@ -66,7 +66,8 @@ class SyntheticRun:
     truth: dict[str, FloatArray]
 
     def fill(self, k: int, inp: EstimatorInputs) -> None:
-        """Copy the k-th sample's signals into ``inp`` (all inputs valid)."""
+        """Copy the k-th sample's signals into ``inp`` (all inputs valid but the GNSS
+        speed, which a synthetic drive does not have)."""
         s = self.signals
         inp.yaw_rate_radps = float(s["yaw_rate_radps"][k])
         inp.ax_mps2 = float(s["ax_mps2"][k])
@@ -81,8 +82,10 @@ class SyntheticRun:
         inp.engine_torque_nm = float(s["engine_torque_nm"][k])
         inp.gear = 1
         inp.brake_active = False
+        inp.brake_pressure_bar = 0.0  # no braking; no GNSS (gnss_speed_valid stays False)
         inp.yaw_rate_valid = inp.ax_valid = inp.ay_valid = inp.steering_valid = True
         inp.wheel_speed_valid = inp.torque_valid = inp.brake_valid = True
+        inp.brake_pressure_valid = True
 
 
 def straight_acceleration(v0_mps: float = 15.0, accel_mps2: float = 1.5,
