@@ -52,3 +52,23 @@ modes:
   straight_hold_s: 2.0           # "close to zero for a few seconds" (paper, section 2.1)
   combined_hold_s: 0.05          # debounce of the switch to combined
   overlap_s: 0.3                 # both estimators run, the output blends over this time
+
+# Online mass (estimator/mass.py; README "Validation", "Online mass"): a scalar RLS on the
+# longitudinal balance m f_x = Fx1 + Fx2 + FxR_rr - F_drag on straight steps with Fx1, Fx2
+# valid and enough acceleration. false: the configured m, lf, Iz throughout.
+online_mass:
+  enabled: true
+  forgetting_factor: 0.9995      # per update (100 Hz while it updates): ~20 s of excitation
+  row_std_n: 100.0               # N: m x accelerometer noise (0.03-0.05 m/s^2) + Fx noise
+  initial_std_kg: 500.0
+  min_speed_mps: 3.0
+  min_accel_mps2: 0.3            # |f_x| below: drag and rolling resistance dominate
+  shift_hold_s: 0.5              # after a gear change (engine torque source)
+  min_updates: 200               # 2 s of excitation before the estimate may be used
+  use_below_std_frac: 0.04       # used once its std is below 4 % of it (half the +-15 %
+                                 # a load changes m by, with the bias term below ~1-3 %)
+  accel_bias_std_mps2: 0.02      # the accelerometer's bias, 1 sigma (its data sheet): the
+                                 # std's term m sigma_b / phi_rms
+  # Where a load the configuration does not know sits, from the front axle [m]; null: at
+  # the configured CoG (lf, Iz unchanged). lf is not observable from these signals.
+  load_from_front_axle_m: null

@@ -44,6 +44,11 @@ cog_height_m: 0.55
 # c_f + c_r = 81,400 Nm/rad, split 62/38 front/rear (front anti-roll bar, for understeer).
 roll_stiffness_front_nmprad: 50500.0
 roll_stiffness_rear_nmprad: 30900.0
+# Pitch stiffness of the springs front and rear together, for a pitch gradient of 1.6 deg/g
+# (passenger cars 1-2 deg/g): theta / f_x = m h / (k - m g h) = 880 / (320,000 - 8,633)
+# = 0.00283 rad per m/s^2. The online mass removes the pitch angle's gravity from ax with it
+# (about 3 % of m).
+pitch_stiffness_nmprad: 320000.0
 # Steering-wheel angle / road-wheel angle, typical 14-16 for the class.
 steering_ratio: 15.0
 # Plausibility limit of the steering-wheel angle (optional; 4 pi rad when absent): full lock

@@ -38,6 +38,7 @@ from tireforce.params import (
     BusParams,
     DriveLayout,
     EngineDrive,
+    MassTuning,
     ModeTuning,
     RlsTuning,
     TireforceConfig,
@@ -326,6 +327,13 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
     max_steer = DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD  # optional: the plausibility limit
     if s.has("max_steering_wheel_angle_rad"):
         max_steer = s.number("max_steering_wheel_angle_rad", _positive, pos, required=False)
+    k_pitch: float | None = None  # optional: the online mass's pitch correction
+    if s.has("pitch_stiffness_nmprad"):
+        k_pitch = s.number("pitch_stiffness_nmprad", _positive, pos, required=False)
+        if all(math.isfinite(v) for v in (k_pitch, m, h)) and k_pitch <= m * GRAVITY_MPS2 * h:
+            s.problem("pitch_stiffness_nmprad", k_pitch,
+                      f"must exceed m*g*h ({m * GRAVITY_MPS2 * h:.6g} Nm/rad), else the body "
+                      "has no static pitch equilibrium")
 
     # h': height of the CoG above the roll axis, which joins the two roll centres.
     axis_at_cog = math.nan
@@ -363,6 +371,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
         roll_stiffness_rear_nmprad=c_r, roll_centre_height_front_m=h_f,
         roll_centre_height_rear_m=h_r, cog_height_m=h, cog_above_roll_axis_m=h_prime,
         steering_ratio=n_st, drive=drive, max_steering_wheel_angle_rad=max_steer,
+        pitch_stiffness_nmprad=k_pitch,
     )
 
 
@@ -456,11 +465,48 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     straight = _rls(s, "straight_rls", 1, 1)
     combined = _rls(s, "combined_rls", 3, 3)
     modes = _modes(s)
+    mass = _online_mass(s) if s.has("online_mass") else MassTuning()
     s.finish()
-    if problems or wheel is None or straight is None or combined is None or modes is None:
+    if (problems or wheel is None or straight is None or combined is None or modes is None
+            or mass is None):
         raise ConfigError(problems)
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
-                        straight_rls=straight, combined_rls=combined, modes=modes)
+                        straight_rls=straight, combined_rls=combined, modes=modes,
+                        online_mass=mass)
+
+
+def _online_mass(s: Section) -> MassTuning | None:
+    """The optional ``online_mass`` section (estimator/mass.py)."""
+    m = s.section("online_mass")
+    if m is None:
+        return None
+    enabled = m.get("enabled")
+    if not isinstance(enabled, bool):
+        m.problem("enabled", enabled, "must be true or false")
+    pos, nonneg = "must be > 0", "must be >= 0"
+    lam = m.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
+    row_std = m.number("row_std_n", _positive, pos)
+    std0 = m.number("initial_std_kg", _positive, pos)
+    v_min = m.number("min_speed_mps", _non_negative, nonneg)
+    a_min = m.number("min_accel_mps2", _positive, pos)
+    hold = m.number("shift_hold_s", _non_negative, nonneg)
+    n_min = m.number("min_updates", lambda v: v >= 1 and v == int(v), "must be a whole number >= 1")
+    frac = m.number("use_below_std_frac", lambda v: 0.0 < v < 1.0, "must be in (0, 1)")
+    bias = m.number("accel_bias_std_mps2", _non_negative, nonneg)
+    load_x: float | None = None
+    raw = m.get("load_from_front_axle_m", required=False)
+    if raw is not None:
+        load_x = m.number("load_from_front_axle_m", _non_negative,
+                          "must be >= 0 (from the front axle, rearwards) or null (at the CoG)")
+    m.finish()
+    values = (lam, row_std, std0, v_min, a_min, hold, n_min, frac, bias,
+              0.0 if load_x is None else load_x)
+    if not isinstance(enabled, bool) or not all(math.isfinite(v) for v in values):
+        return None
+    return MassTuning(enabled=enabled, forgetting_factor=lam, row_std_n=row_std,
+                      initial_std_kg=std0, min_speed_mps=v_min, min_accel_mps2=a_min,
+                      shift_hold_s=hold, min_updates=int(n_min), use_below_std_frac=frac,
+                      accel_bias_std_mps2=bias, load_from_front_axle_m=load_x)
 
 
 def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
@@ -704,9 +750,9 @@ _VEHICLE_KEYS = frozenset({
     "rolling_radius_m", "rolling_resistance_offset_m", "roll_stiffness_front_nmprad",
     "roll_stiffness_rear_nmprad", "roll_centre_height_front_m", "roll_centre_height_rear_m",
     "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
-    "max_steering_wheel_angle_rad"})
+    "max_steering_wheel_angle_rad", "pitch_stiffness_nmprad"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
-                          "combined_rls", "modes"})
+                          "combined_rls", "modes", "online_mass"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

@@ -92,6 +92,10 @@ class VehicleParams:
     """Plausibility limit of |steering-wheel angle| (optional key): a larger reading is no
     steering angle this car can have and counts as a missing steering input. Full lock
     plus a margin for the sensor's offset."""
+    pitch_stiffness_nmprad: float | None = None
+    """k, the body's pitch stiffness, front and rear springs together (optional key): the
+    steady-state pitch angle theta = m h f_x / (k - m g h) puts g theta into the measured ax,
+    which the online mass removes (about 3 % of m for 1.5 deg/g); None: not corrected."""
 
     @property
     def cog_to_rear_axle_m(self) -> float:
@@ -132,6 +136,33 @@ class ModeTuning:
 
 
 @dataclass(frozen=True)
+class MassTuning:
+    """The online mass estimate (``estimator/mass.py``), the tuning file's ``online_mass``."""
+
+    enabled: bool = False
+    """Off: the configured m, lf, Iz throughout (an older tuning file without the section)."""
+    forgetting_factor: float = 0.9995
+    """Per gated update (100 Hz while it updates): a memory of about 20 s of excitation."""
+    row_std_n: float = 100.0
+    """sigma of the balance's residual [N]: m x accelerometer noise + eq. 4's Fx noise."""
+    initial_std_kg: float = 500.0
+    min_speed_mps: float = 3.0
+    min_accel_mps2: float = 0.3
+    """|f_x| below this is not excitation enough (drag and rolling resistance dominate)."""
+    shift_hold_s: float = 0.5
+    """No update this long after a gear change (engine torque source)."""
+    min_updates: int = 200
+    """Updates (2 s of excitation) before the estimate may be used."""
+    use_below_std_frac: float = 0.04
+    """Used once its standard deviation is below this share of it."""
+    accel_bias_std_mps2: float = 0.02
+    """The accelerometer's bias (its specification, 1 sigma): the std's bias term."""
+    load_from_front_axle_m: float | None = None
+    """Where the load the configuration does not know sits, from the front axle [m]; None:
+    at the configured CoG (lf and Iz unchanged). lf is not observable (estimator/mass.py)."""
+
+
+@dataclass(frozen=True)
 class TuningParams:
     sample_rate_hz: float
     warmup_s: float
@@ -140,6 +171,8 @@ class TuningParams:
     straight_rls: RlsTuning
     combined_rls: RlsTuning
     modes: ModeTuning
+    online_mass: MassTuning = MassTuning()
+    """Online mass (optional section ``online_mass``; absent: off)."""
 
     @property
     def sample_time_s(self) -> float:

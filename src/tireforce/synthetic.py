@@ -241,7 +241,7 @@ def synthesize(vehicle: VehicleParams, sample_rate_hz: float, man: Manoeuvre) ->
     ay_meas = np.array([loads.measured_ay(float(x)) for x in ay])
     signals = {
         "yaw_rate_radps": yaw,
-        "ax_mps2": ax,
+        "ax_mps2": ax / loads.pitch_factor,  # the pitch's gravity in the reading
         "ay_mps2": ay_meas,
         "steering_wheel_angle_rad": delta * v.steering_ratio,
         "wheel_speed_fl_radps": w_fl,

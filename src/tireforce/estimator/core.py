@@ -21,7 +21,10 @@ from __future__ import annotations
 import math
 
 from tireforce.estimator.inputs import EstimatorInputs
+from tireforce.estimator.mass import OnlineMass
 from tireforce.estimator.outputs import (
+    ADAPT_LOAD_POSITION,
+    ADAPT_MASS,
     FLAG_DEGRADED_NO_TORQUE,
     FLAG_FY_WHEEL_APPROXIMATE,
     HEALTH_AX,
@@ -88,6 +91,8 @@ class Estimator:
         "gears",
         "inv_half_track_r",
         "inv_steering_ratio",
+        "mass",
+        "mass_applied_kg",
         "max_gap_s",
         "max_steer_rad",
         "planar",
@@ -121,6 +126,8 @@ class Estimator:
         self.vertical = VerticalLoads(vehicle)
         self.wheels = FrontWheelForces(vehicle, tuning.wheel_force_rls, delay_steps)
         self.planar = PlanarForces(vehicle, tuning)
+        self.mass = OnlineMass(vehicle, tuning.online_mass)
+        self.mass_applied_kg = vehicle.mass_kg
         self.inv_steering_ratio = 1.0 / vehicle.steering_ratio
         self.rear_radius_l_m = vehicle.rolling_radius_m.rl
         self.rear_radius_r_m = vehicle.rolling_radius_m.rr
@@ -270,6 +277,7 @@ class Estimator:
         vert = self.vertical
         fz_ok = not health & (HEALTH_AX | HEALTH_AY)
         if fz_ok:
+            ax = vert.correct_ax(ax)  # pitch's gravity removed (see vertical.py)
             ay = vert.correct_ay(ay_meas)
             vert.update(ax, ay)
             out.ay_corrected_mps2 = ay
@@ -325,6 +333,24 @@ class Estimator:
         # longitudinal balance with free-rolling rear wheels and an even left/right split.
         degraded = not fx_ok and not torque_ok and fz_ok and not_braking and wheels_ok and (
             timing_ok)
+        # Online mass (estimator/mass.py): on straight steps with Fx1, Fx2 valid; the
+        # estimate, once good, replaces m (and lf, Iz) in eq. 1-3 and 12-15 from the next
+        # step on.
+        mass = self.mass
+        if mass.enabled:
+            if self.wheels.engine:
+                mass.gear(t_s, inp.gear)
+            modes = self.tuning.modes
+            if (fx_ok and steer_ok and fz_ok and wheels_ok
+                    and -modes.steer_threshold_rad < steer < modes.steer_threshold_rad
+                    and -modes.ay_threshold_mps2 < ay < modes.ay_threshold_mps2):
+                mass.update(t_s, ax, fx1 + fx2, out.speed_mps)
+            m_used = mass.mass_kg
+            if m_used != self.mass_applied_kg:
+                self.mass_applied_kg = m_used
+                vert.set_mass(m_used, mass.lf_m)
+                planar.set_mass(m_used, mass.lf_m, mass.iz_kgm2, self.vehicle.wheelbase_m,
+                                modes.ay_threshold_mps2)
         if (fx_ok or degraded) and steer_ok and _isfinite(yaw_accel):
             delta = out.road_wheel_angle_rad
             vx = out.speed_mps
@@ -368,17 +394,21 @@ class Estimator:
             valid |= VALID_FY_WHEEL | FLAG_FY_WHEEL_APPROXIMATE
 
         # 6. Status, and the vehicle parameters used.
-        v = self.vehicle
-        out.mass_kg = v.mass_kg
-        out.std_mass_kg = 0.0
-        out.cog_to_front_axle_m = v.cog_to_front_axle_m
-        out.std_cog_to_front_axle_m = 0.0
-        out.yaw_inertia_kgm2 = v.yaw_inertia_kgm2
+        out.mass_kg = planar.mass_kg
+        out.std_mass_kg = mass.std_kg()
+        out.cog_to_front_axle_m = planar.lf_m
+        out.std_cog_to_front_axle_m = 0.0  # not observable: from the configured load position
+        out.yaw_inertia_kgm2 = planar.yaw_inertia_kgm2
         out.rolling_radius_front_m = self.wheels.radius_fl_m
         out.rolling_radius_rear_m = self.rear_radius_l_m
         out.std_rolling_radius_front_m = 0.0
         out.std_rolling_radius_rear_m = 0.0
-        out.adapt = 0
+        adapt = 0
+        if mass.used:
+            adapt = ADAPT_MASS
+            if mass.lf_m != mass.lf_nominal_m:
+                adapt |= ADAPT_LOAD_POSITION
+        out.adapt = adapt
         out.t_s = t_s
         out.valid = valid
         out.input_health = health

@@ -132,6 +132,18 @@ class PlanarForces:
         self.std_fyr = self.straight_std_fyr
         self.std_fxr = self.straight.std()
 
+    def set_mass(self, mass_kg: float, lf_m: float, iz_kgm2: float, wheelbase_m: float,
+                 ay_threshold_mps2: float) -> None:
+        """m, lf (lr = L - lf) and Iz of eq. 12-15 and the straight-mode bound: the configured
+        ones or the online estimates (estimator/mass.py)."""
+        self.mass_kg = mass_kg
+        self.lf_m = lf_m
+        self.lr_m = wheelbase_m - lf_m
+        self.yaw_inertia_kgm2 = iz_kgm2
+        bound = mass_kg * ay_threshold_mps2 / wheelbase_m  # |m ay| < m ay_threshold, by axle
+        self.straight_std_fyf = 0.5 * bound * self.lr_m
+        self.straight_std_fyr = 0.5 * bound * lf_m
+
     def front_force_from_balance(self, ax_mps2: float, delta_rad: float, speed_mps: float,
                                  fxr_n: float) -> float:
         """Degraded mode (no torque): Fx1 + Fx2 from eq. 5 with FxR assumed and the current

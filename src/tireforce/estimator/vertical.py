@@ -16,7 +16,11 @@ turn does. A body-fixed accelerometer rolled by phi measures the specific force
 ``ay_meas = ay cos(phi) + g sin(phi)``. :meth:`VerticalLoads.correct_ay` solves this for the
 road-frame ay (Newton's method from the small-angle solution ``ay_meas / (1 + g K)``, to
 1e-12 relative).
-Pitch is neglected, as in the paper.
+Pitch (beyond the paper, which neglects it): the steady-state pitch angle under the same
+assumptions, ``theta (k - m g h) = m h f_x`` (k the vehicle file's optional
+``pitch_stiffness_nmprad``), tilts the accelerometer's x axis so that it reads
+``ax_meas = f_x + g theta = f_x k / (k - m g h)`` to first order; :meth:`correct_ax` gives
+``f_x = ax_meas (1 - m g h / k)`` (about 3 % at 1.5 deg/g). Without k, ax is used as read.
 """
 
 from __future__ import annotations
@@ -37,17 +41,28 @@ class VerticalLoads:
         "lat_front_kg",
         "lat_rear_kg",
         "long_kg",
+        "pitch_factor",
         "roll_gain_radpmps2",
         "static_front_n",
         "static_rear_n",
+        "vehicle",
     )
 
     def __init__(self, v: VehicleParams) -> None:
-        m = v.mass_kg
+        self.vehicle = v
+        self.set_mass(v.mass_kg, v.cog_to_front_axle_m)
+        self.fz1 = self.fz2 = self.static_front_n
+        self.fz3 = self.fz4 = self.static_rear_n
+
+    def set_mass(self, mass_kg: float, lf_m: float) -> None:
+        """The coefficients for mass m and CoG position lf (the configured ones, or the
+        online estimates: estimator/mass.py); the rest from the vehicle file."""
+        v = self.vehicle
+        m = mass_kg
         g = GRAVITY_MPS2
         big_l = v.wheelbase_m
-        lf = v.cog_to_front_axle_m
-        lr = v.cog_to_rear_axle_m
+        lf = lf_m
+        lr = big_l - lf
         hp = v.cog_above_roll_axis_m
         c_net = v.roll_stiffness_front_nmprad + v.roll_stiffness_rear_nmprad - m * g * hp
         if c_net <= 0.0:
@@ -62,8 +77,17 @@ class VerticalLoads:
         self.long_kg = m * v.cog_height_m / (2.0 * big_l)  # eq. 2: dFz_x = ax * m h / (2 L)
         self.static_front_n = m * g * lr / (2.0 * big_l)  # eq. 3: m g lr / (2 L)
         self.static_rear_n = m * g * lf / (2.0 * big_l)  # eq. 3: m g lf / (2 L)
-        self.fz1 = self.fz2 = self.static_front_n
-        self.fz3 = self.fz4 = self.static_rear_n
+        k_pitch = v.pitch_stiffness_nmprad
+        # f_x = ax_meas (1 - m g h / k): the steady-state pitch angle's gravity removed
+        self.pitch_factor = 1.0 - m * g * v.cog_height_m / k_pitch if k_pitch else 1.0
+
+    def correct_ax(self, ax_meas_mps2: float) -> float:
+        """Road-frame specific force f_x from the accelerometer's reading (pitch removed)."""
+        return ax_meas_mps2 * self.pitch_factor  # f_x = ax_meas (1 - m g h / k)
+
+    def measured_ax(self, ax_mps2: float) -> float:
+        """What the body-fixed accelerometer reads for f_x (inverse of :meth:`correct_ax`)."""
+        return ax_mps2 / self.pitch_factor
 
     def roll_angle(self, ay_mps2: float) -> float:
         """Steady-state roll angle [rad] for road-frame ay: phi = K ay."""

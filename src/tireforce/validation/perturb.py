@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tireforce.config import ConfigError, ConfigProblem, parse_vehicle
-from tireforce.params import TireforceConfig, VehicleParams, WheelValues
+from tireforce.params import TireforceConfig, TuningParams, VehicleParams, WheelValues
 
 PERTURBABLE_KEYS: tuple[str, ...] = tuple(
     f.name for f in dataclasses.fields(VehicleParams) if f.name not in ("name", "drive"))
@@ -77,6 +77,8 @@ class Case:
     """When set, the estimator runs with this configuration (its own vehicle file, tuning
     and profile, e.g. the engine's torque estimate as the torque source) before
     ``changes``; the simulator keeps the validated configuration's vehicle."""
+    tuning: Callable[[TuningParams, VehicleParams], TuningParams] | None = None
+    """When set, the estimator's tuning changed from (its tuning, the nominal vehicle)."""
 
 
 def _problem(key: str, value: str, rule: str) -> ConfigError:
@@ -171,6 +173,12 @@ SENSITIVITY_CASES: dict[str, Case] = {c.name: c for c in (
     Case("rear_mass_-200kg", "200 kg less at the rear axle: m - 200 kg, lf of the car "
          "without it, Iz less the point mass's parallel-axis share (h' follows lf)",
          _rear_mass_removed),
+    Case("rear_mass_-200kg_load_at_rear", "as rear_mass_-200kg, the estimator told that a "
+         "load the configuration does not know sits on the rear axle (online_mass."
+         "load_from_front_axle_m = L): its online mass moves lf and Iz",
+         _rear_mass_removed, tuning=lambda t, v: dataclasses.replace(
+             t, online_mass=dataclasses.replace(t.online_mass,
+                                                load_from_front_axle_m=v.wheelbase_m))),
     Case("cog_height_x2", "CoG height h x2 in the load transfer, h' (the roll) as "
          "configured: the paper's Fig. 7, whose model has h and h' as separate parameters",
          lambda v: {"cog_height_m": 2.0 * v.cog_height_m,
@@ -264,7 +272,8 @@ def case_config(config: TireforceConfig, case: Case) -> TireforceConfig:
     base = case.estimator_config or config
     source = f"{base.vehicle_path} (case {case.name})"
     vehicle = apply_changes(base.vehicle, case.changes(base.vehicle), source)
-    return dataclasses.replace(base, vehicle=vehicle)
+    tuning = base.tuning if case.tuning is None else case.tuning(base.tuning, base.vehicle)
+    return dataclasses.replace(base, vehicle=vehicle, tuning=tuning)
 
 
 def config_case(config: TireforceConfig) -> Case:
