@@ -52,3 +52,11 @@ modes:
   straight_hold_s: 2.0           # "close to zero for a few seconds" (paper, section 2.1)
   combined_hold_s: 0.05          # debounce of the switch to combined
   overlap_s: 0.3                 # both estimators run, the output blends over this time
+
+# Friction brakes (optional section; absent: use_pressure true). true: while the brake is
+# applied, with the vehicle file's brakes: gains and a valid brake pressure on the bus, the
+# brake torque pressure x gain enters eq. 4 and the estimates stay valid (TF_STATUS.ADAPT
+# bit 4). false, or no gains or no pressure: braking flags Fx1, Fx2, FyF, FyR, FxR invalid,
+# as in the paper.
+brakes:
+  use_pressure: true

@@ -52,6 +52,18 @@ steering_ratio: 15.0
 # missing steering input.
 max_steering_wheel_angle_rad: 9.5
 
+# Friction brakes (optional section; without it braking makes Fx1, Fx2 and the planar
+# estimates invalid): brake torque of one wheel per bar of the BRAKE_PRESSURE on the bus, the
+# master cylinder's, which reaches both axles unchanged (no proportioning valve). Torque =
+# pressure x piston area x pad friction x effective radius x 2 pads (a floating caliper):
+# front 57 mm piston, 2.55e-3 m^2 = 255 N/bar, x 0.40 x 0.147 m (330 mm disc) x 2 = 30.0;
+# rear 48 mm piston, 1.81e-3 m^2 = 181 N/bar, x 0.40 x 0.138 m (300 mm disc) x 2 = 20.0
+# (a 60/40 front/rear balance). Measure yours on a brake dynamometer or from the caliper's
+# data sheet; the pad friction varies with temperature (0.35-0.45), so does the gain.
+brakes:
+  gain_front_nmpbar: 30.0
+  gain_rear_nmpbar: 20.0
+
 drive:
   layout: front_wheel_drive
   # measured: one torque per front wheel (torque hubs or e-motors), as in the paper.

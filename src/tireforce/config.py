@@ -12,9 +12,11 @@ Three kinds of file:
 Every problem found is a :class:`ConfigProblem` naming the file, the key (dotted path), the
 value and the rule it breaks; :class:`ConfigError` carries all problems of a load, each
 printed as one line. Nothing here has a default for a physical value: a missing key is an
-error. The optional keys are ``cog_above_roll_axis_m`` (h'), derived when absent, and
+error. The optional keys are ``cog_above_roll_axis_m`` (h'), derived when absent,
 ``max_steering_wheel_angle_rad`` (the plausibility limit of the steering-wheel angle, 4 pi
-rad when absent).
+rad when absent) and the vehicle's ``brakes:`` section (the brake gains; without it braking
+invalidates eq. 4); the tuning file's ``brakes:`` section (``use_pressure``) is optional
+too, the brake model on when absent.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ import yaml
 from tireforce.params import (
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
     GRAVITY_MPS2,
+    BrakeGains,
+    BrakeTuning,
     BusOption,
     BusParams,
     DriveLayout,
@@ -48,6 +52,8 @@ from tireforce.params import (
 
 __all__ = [
     "GRAVITY_MPS2",
+    "BrakeGains",
+    "BrakeTuning",
     "BusParams",
     "ConfigError",
     "ConfigProblem",
@@ -232,6 +238,16 @@ class Section:
             values.append(self._check_number(f"{name}[{i}]", item, rule, rule_text))
         return tuple(values)
 
+    def flag(self, name: str) -> bool | None:
+        """A YAML boolean (true/false); None (and a problem recorded) when it is not one."""
+        raw = self.get(name)
+        if raw is None and not self.has(name):
+            return None
+        if not isinstance(raw, bool):
+            self.problem(name, raw, "must be true or false")
+            return None
+        return raw
+
     def text(self, name: str, choices: tuple[str, ...] | None = None) -> str:
         raw = self.get(name)
         if raw is None:
@@ -352,6 +368,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
 
     _check_magnitudes(s, radius)
     drive = _drive(s)
+    brakes = _brake_gains(s) if s.has("brakes") else None
     s.finish()
     if problems or radius is None or drive is None:
         raise ConfigError(problems)
@@ -363,6 +380,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
         roll_stiffness_rear_nmprad=c_r, roll_centre_height_front_m=h_f,
         roll_centre_height_rear_m=h_r, cog_height_m=h, cog_above_roll_axis_m=h_prime,
         steering_ratio=n_st, drive=drive, max_steering_wheel_angle_rad=max_steer,
+        brakes=brakes,
     )
 
 
@@ -414,6 +432,30 @@ def _wheel_values(s: Section, name: str) -> WheelValues | None:
     return WheelValues(value, value, value, value)
 
 
+BRAKE_GAIN_MIN_NMPBAR = 1.0
+"""Below this a brake gain is in the wrong unit (Nm/kPa: 100x too small); a small car's rear
+drum brake has about 10 Nm/bar."""
+BRAKE_GAIN_MAX_NMPBAR = 5000.0
+"""Above this a brake gain is in the wrong unit or not per wheel and bar: a heavy truck's air
+disc brake has about 2000 Nm/bar, a passenger car's 15-60."""
+
+
+def _brake_gains(s: Section) -> BrakeGains | None:
+    """The optional ``brakes:`` section: brake torque per wheel per bar, front and rear."""
+    b = s.section("brakes", required=False)
+    if b is None:
+        return None
+    lo, hi = BRAKE_GAIN_MIN_NMPBAR, BRAKE_GAIN_MAX_NMPBAR
+    rule = (f"must be in [{lo:g}, {hi:g}] Nm/bar per wheel (a gain per kPa or MPa, or of "
+            "the whole axle?)")
+    gains = [b.number(key, lambda v: lo <= v <= hi, rule)
+             for key in ("gain_front_nmpbar", "gain_rear_nmpbar")]
+    b.finish()
+    if not all(math.isfinite(g) for g in gains):
+        return None
+    return BrakeGains(gain_front_nmpbar=gains[0], gain_rear_nmpbar=gains[1])
+
+
 def _drive(s: Section) -> DriveLayout | None:
     d = s.section("drive")
     if d is None:
@@ -456,11 +498,24 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     straight = _rls(s, "straight_rls", 1, 1)
     combined = _rls(s, "combined_rls", 3, 3)
     modes = _modes(s)
+    brakes = _brake_tuning(s) if s.has("brakes") else BrakeTuning()
     s.finish()
-    if problems or wheel is None or straight is None or combined is None or modes is None:
+    if (problems or wheel is None or straight is None or combined is None or modes is None
+            or brakes is None):
         raise ConfigError(problems)
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
-                        straight_rls=straight, combined_rls=combined, modes=modes)
+                        straight_rls=straight, combined_rls=combined, modes=modes,
+                        brakes=brakes)
+
+
+def _brake_tuning(s: Section) -> BrakeTuning | None:
+    """The optional ``brakes:`` section: ``use_pressure``, the switch of the brake model."""
+    b = s.section("brakes", required=False)
+    if b is None:
+        return None
+    use = b.flag("use_pressure")
+    b.finish()
+    return None if use is None else BrakeTuning(use_pressure=use)
 
 
 def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
@@ -704,9 +759,9 @@ _VEHICLE_KEYS = frozenset({
     "rolling_radius_m", "rolling_resistance_offset_m", "roll_stiffness_front_nmprad",
     "roll_stiffness_rear_nmprad", "roll_centre_height_front_m", "roll_centre_height_rear_m",
     "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
-    "max_steering_wheel_angle_rad"})
+    "max_steering_wheel_angle_rad", "brakes"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
-                          "combined_rls", "modes"})
+                          "combined_rls", "modes", "brakes"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

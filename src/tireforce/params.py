@@ -54,6 +54,16 @@ class DriveLayout:
 
 
 @dataclass(frozen=True)
+class BrakeGains:
+    """Friction brakes: torque per wheel per bar of the brake pressure on the bus."""
+
+    gain_front_nmpbar: float
+    """Brake torque of one front wheel per bar [Nm/bar]."""
+    gain_rear_nmpbar: float
+    """Brake torque of one rear wheel per bar [Nm/bar]."""
+
+
+@dataclass(frozen=True)
 class VehicleParams:
     """Table 1 of the paper, SI units, ISO 8855 axes."""
 
@@ -92,6 +102,9 @@ class VehicleParams:
     """Plausibility limit of |steering-wheel angle| (optional key): a larger reading is no
     steering angle this car can have and counts as a missing steering input. Full lock
     plus a margin for the sensor's offset."""
+    brakes: BrakeGains | None = None
+    """The friction brakes' gains (optional section ``brakes:``); None: braking makes eq. 4
+    and the planar balance invalid, as in the paper."""
 
     @property
     def cog_to_rear_axle_m(self) -> float:
@@ -132,6 +145,16 @@ class ModeTuning:
 
 
 @dataclass(frozen=True)
+class BrakeTuning:
+    """Whether the friction brakes' torque enters eq. 4 (tuning section ``brakes:``)."""
+
+    use_pressure: bool = True
+    """On: while braking, with the vehicle's brake gains and a valid brake pressure, the brake
+    torque pressure x gain enters eq. 4 and the outputs stay valid. Off (or no gains, no
+    pressure): braking invalidates eq. 4 and the planar balance, as in the paper."""
+
+
+@dataclass(frozen=True)
 class TuningParams:
     sample_rate_hz: float
     warmup_s: float
@@ -140,6 +163,8 @@ class TuningParams:
     straight_rls: RlsTuning
     combined_rls: RlsTuning
     modes: ModeTuning
+    brakes: BrakeTuning = BrakeTuning()
+    """Optional section: without it, the brake model is on (:class:`BrakeTuning`)."""
 
     @property
     def sample_time_s(self) -> float:

@@ -12,7 +12,12 @@ Order within a step (Fig. 1 of the paper):
 An output group is valid only when every input it depends on is healthy at this step, its
 RLS was updated at this step and has warmed up. Otherwise the group holds its last value
 and its bit is clear. Friction braking (or a missing brake signal) invalidates eq. 4 and
-the planar balance (paper section 2.1). Pure computation: no clock, no I/O, no allocation
+the planar balance (paper section 2.1), unless the brake torque is known: the tuning's
+``brakes.use_pressure`` on, the vehicle's brake gains given, the brake pressure valid and
+plausible and the front wheels turning. Then ``T_brake = gain x pressure`` enters eq. 4, the
+rear brake force is a known part of FxR (:mod:`tireforce.estimator.planar`), and
+``ADAPT_BRAKE_TORQUE`` is set in ``adapt``; ``HEALTH_BRAKING`` still reports the brake
+switch. Pure computation: no clock, no I/O, no allocation
 in steady state (see ``tests/test_allocation.py``).
 """
 
@@ -22,6 +27,7 @@ import math
 
 from tireforce.estimator.inputs import EstimatorInputs
 from tireforce.estimator.outputs import (
+    ADAPT_BRAKE_TORQUE,
     FLAG_DEGRADED_NO_TORQUE,
     FLAG_FY_WHEEL_APPROXIMATE,
     HEALTH_AX,
@@ -72,6 +78,9 @@ MAX_WHEEL_ACCEL_RADPS2 = 2000.0
 MAX_YAW_ACCEL_RADPS2 = 25.0
 """|dr/dt| [rad/s^2]: about 5x what a passenger car reaches in a limit manoeuvre (a
 0.25 rad/s = 14 deg/s jump within one 10 ms step)."""
+MAX_BRAKE_PRESSURE_BAR = 300.0
+"""brake pressure [bar]: beyond a passenger car's ABS pump (about 200); a reading outside
+[0, 300] while braking counts as no pressure (the brake torque unknown)."""
 MAX_STEERING_RATE_RADPS = 30.0
 """|d steering-wheel angle/dt| [rad/s]: 1700 deg/s, beyond a driver's fastest (about 1000)."""
 
@@ -83,6 +92,9 @@ class Estimator:
     """Tire force estimator of the paper for one vehicle and one tuning."""
 
     __slots__ = (
+        "brake_front_nmpbar",
+        "brake_model",
+        "brake_rear_npbar",
         "dt_s",
         "fx_run",
         "gears",
@@ -141,6 +153,16 @@ class Estimator:
         self.yaw_prev = _NAN
         self.steer_prev = _NAN
         self.max_steer_rad = vehicle.max_steering_wheel_angle_rad
+        # The brake model (off: braking invalidates eq. 4 as in the paper).
+        gains = vehicle.brakes
+        self.brake_model = gains is not None and tuning.brakes.use_pressure
+        self.brake_front_nmpbar = 0.0
+        self.brake_rear_npbar = 0.0
+        if gains is not None:
+            self.brake_front_nmpbar = gains.gain_front_nmpbar  # T_brake_1,2 = gain_f p
+            # the rear brake force per bar, (1/Re3 + 1/Re4) gain_r: FxR_b = -it x p
+            self.brake_rear_npbar = gains.gain_rear_nmpbar * (
+                1.0 / vehicle.rolling_radius_m.rl + 1.0 / vehicle.rolling_radius_m.rr)
 
     def _input_faults(self, inp: EstimatorInputs, yaw: float, ax: float, ay: float,
                       steer: float, t_a: float, t_b: float) -> int:
@@ -223,10 +245,26 @@ class Estimator:
                 and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t):
             health |= self._input_faults(inp, yaw, ax, ay_meas, steer, t_a, t_b)
         torque_ok = not health & HEALTH_TORQUE
+        # Friction brakes: known while applied only with the model on (a finite gain), a
+        # valid, plausible pressure and both front wheels turning (at standstill the brake
+        # holds with any torque up to gain x p).
+        brake_nm = 0.0  # T_brake of each front wheel
+        fxr_brake_n = 0.0  # FxR_b, the rear brake force
+        brake_known = True
         if not inp.brake_valid:
             health |= HEALTH_BRAKE
+            brake_known = False
         elif inp.brake_active:
             health |= HEALTH_BRAKING
+            p_bar = inp.brake_pressure_bar
+            brake_known = (self.brake_model and inp.brake_pressure_valid
+                           and 0.0 <= p_bar <= MAX_BRAKE_PRESSURE_BAR
+                           and w_fl != 0.0 and w_fr != 0.0)
+            if brake_known:
+                brake_nm = self.brake_front_nmpbar * p_bar  # T_brake_i = gain_f p (eq. 4)
+                rear_n = self.brake_rear_npbar * p_bar  # (T_b3/Re3 + T_b4/Re4), same p
+                fxr_brake_n = -rear_n if w_rl + w_rr > 0.0 else (
+                    rear_n if w_rl + w_rr < 0.0 else 0.0)  # FxR_b opposes the rotation
 
         # Derivatives: first-order backward differences (NaN when not available). A rate
         # beyond MAX_* is a jump: the input counts as missing at this step, and its previous
@@ -284,8 +322,9 @@ class Estimator:
         out.fz_rl_n = vert.fz3
         out.fz_rr_n = vert.fz4
 
-        # 4. Front longitudinal forces (eq. 4).
+        # 4. Front longitudinal forces (eq. 4), with the brake torque when it is known.
         not_braking = not health & (HEALTH_BRAKE | HEALTH_BRAKING)
+        adapt = 0
         wheels = self.wheels
         # The torque this step uses is the one pushed torque_delay_s ago: its health is what
         # counts (a dropout shows torque_delay_s late, and so does the recovery).
@@ -295,8 +334,10 @@ class Estimator:
             health ^= HEALTH_TORQUE
             torque_ok = delayed_ok
         fx_ok = False
-        if fz_ok and not_braking and _isfinite(dw_fl + dw_fr):
-            fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2)
+        if fz_ok and brake_known and _isfinite(dw_fl + dw_fr):
+            fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2, brake_nm)
+            if not not_braking:
+                adapt |= ADAPT_BRAKE_TORQUE
         rls_fl = wheels.rls_fl
         rls_fr = wheels.rls_fr
         fx1 = rls_fl.theta
@@ -343,7 +384,8 @@ class Estimator:
                 fx1 = fx2 = 0.5 * fx_front
                 out.fx_fl_n = fx1
                 out.fx_fr_n = fx2
-            planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2, m_rr)
+            planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2, m_rr,
+                          fxr_brake_n)
             if planar.valid:
                 if degraded:
                     valid |= VALID_FY_AXLE | FLAG_DEGRADED_NO_TORQUE
@@ -378,7 +420,7 @@ class Estimator:
         out.rolling_radius_rear_m = self.rear_radius_l_m
         out.std_rolling_radius_front_m = 0.0
         out.std_rolling_radius_rear_m = 0.0
-        out.adapt = 0
+        out.adapt = adapt
         out.t_s = t_s
         out.valid = valid
         out.input_health = health

@@ -14,6 +14,18 @@ part, the rear wheels' rolling resistance -Fz_i e / Re_i (from the estimated Fz3
 moved to the left of Y3 as ``M_rr = (Fx4 - Fx3)_rr s_r / 2``; the rest (rear inertia,
 braking) stays neglected. Without it a steady circle at 0.6 g is biased by about 0.2 %.
 
+Friction brakes (the paper's future work: "FxR collects the error"). While the rear brakes'
+torque is known (brake pressure x the vehicle's rear gain, see the core), its force
+``FxR_b = -(T_b3 / Re3 + T_b4 / Re4)`` (by the direction of rotation) is a known part of FxR:
+it is moved to the left of Y1 and only the rest, ``FxR - FxR_b`` (rolling resistance, the
+rear wheels' inertia, the model's errors), is estimated by the RLS; the output FxR is the
+sum. Measured against estimating all of FxR by the RLS, as the paper would (README
+"Friction brakes"): on the braking scenarios FxR's NRMSE falls from about 10-12 % to
+2-4 %, because the straight-driving RLS (memory about 0.2 s) lags the brake force's
+ramps by that much, while the rest changes slowly; FyF, FyR are the same either way (Y2,
+Y3 do not hold FxR). The left/right brake forces are equal (one pressure), so the yaw
+moment gets nothing from them.
+
 Modes (paper section 2.1). Everything here advances only on steps that update (the caller
 calls :meth:`skip` on the others), so a gap in the inputs neither completes a switch nor
 leaves a stale estimate flagged valid:
@@ -151,15 +163,19 @@ class PlanarForces:
 
     def update(self, t_s: float, ax_mps2: float, ay_mps2: float, yaw_accel_radps2: float,
                steer_rad: float, delta_rad: float, speed_mps: float, fx1_n: float,
-               fx2_n: float, fz1_n: float, fz2_n: float, rear_rr_moment_nm: float) -> None:
-        """Mode decision, one step of the RLS that run, then the (blended) output."""
+               fx2_n: float, fz1_n: float, fz2_n: float, rear_rr_moment_nm: float,
+               fxr_known_n: float = 0.0) -> None:
+        """Mode decision, one step of the RLS that run, then the (blended) output.
+
+        ``fxr_known_n``: the known part of FxR at this step (the rear brake force, 0 without
+        braking); the RLS estimate the rest."""
         self._decide(t_s, steer_rad, ay_mps2)
         sd = math.sin(delta_rad)
         cd = math.cos(delta_rad)
         fx_sum = fx1_n + fx2_n
         m = self.mass_kg
         drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16: 0.5 rho CdA vx|vx|
-        y1 = m * ax_mps2 + drag - fx_sum * cd  # eq. 13
+        y1 = m * ax_mps2 + drag - fx_sum * cd - fxr_known_n  # eq. 13, less the known FxR_b
         warm = self.warmup_steps
         # Straight estimator, always: Y1 = FxR - sin d FyF, with FyF taken from the output.
         if self.straight.update(y1 + sd * self.fyf, 1.0):
@@ -185,6 +201,7 @@ class PlanarForces:
             elif self.combined_run < warm:
                 self.combined_run += 1
         self._output()
+        self.fxr += fxr_known_n  # FxR = FxR_b + the estimated rest
 
     def _decide(self, t_s: float, steer_rad: float, ay_mps2: float) -> None:
         """Hold timers, the target estimator and the blend weight (once per updated step)."""

@@ -1,9 +1,12 @@
 """Front longitudinal tire forces Fx1, Fx2 from the wheel dynamics (eq. 4).
 
-    Iw d(omega_i)/dt = T_i - Fx_i Re_i - Fz_i e        (i = 1, 2)
+    Iw d(omega_i)/dt = T_i - T_brake_i - Fx_i Re_i - Fz_i e        (i = 1, 2)
 
-is the regression ``y = phi theta`` with ``y = T_i - Iw d(omega_i)/dt - Fz_i e``,
-``phi = Re_i`` and ``theta = Fx_i``, estimated by one scalar RLS per wheel. ``d(omega)/dt`` is
+is the regression ``y = phi theta`` with ``y = T_i - T_brake_i - Iw d(omega_i)/dt - Fz_i e``,
+``phi = Re_i`` and ``theta = Fx_i``, estimated by one scalar RLS per wheel. ``T_brake_i``
+is the friction brake's torque (brake pressure x the vehicle's front gain; 0 when the brakes
+are off, the paper's case): like the rolling-resistance moment it opposes the rotation, so
+its sign is that of the wheel speed, and it is zero at standstill. ``d(omega)/dt`` is
 the first-order backward difference of the wheel speed. The drive torque is the measured
 torque of that wheel, or the engine torque x the total ratio of the engaged gear x the
 configured left/right split; it passes a fixed-size ring buffer that delays it by the
@@ -116,11 +119,14 @@ class FrontWheelForces:
         return delay.left[j] + delay.right[j] == delay.left[j] + delay.right[j]  # not NaN
 
     def update(self, w_fl_radps: float, w_fr_radps: float, dw_fl_radps2: float,
-               dw_fr_radps2: float, fz1_n: float, fz2_n: float) -> bool:
+               dw_fr_radps2: float, fz1_n: float, fz2_n: float,
+               brake_nm: float = 0.0) -> bool:
         """One RLS step per wheel with the delayed torque; False if the torque is invalid.
 
-        The rolling-resistance moment Fz e opposes the rotation: its sign is that of the
-        wheel speed, and it is zero at standstill.
+        ``brake_nm`` (>= 0) is the friction brake's torque of each front wheel. It and the
+        rolling-resistance moment Fz e oppose the rotation: their sign is that of the wheel
+        speed, and they are zero at standstill. The brake pressure is not delayed: it comes
+        with the chassis signals (the wheel speeds), not with the leading drive torque.
         """
         delay = self.delay
         j = delay.index - delay.steps  # the sample pushed ``steps`` pushes ago
@@ -133,8 +139,10 @@ class FrontWheelForces:
         e = self.offset_m
         rr1 = fz1_n * e if w_fl_radps > 0.0 else (-fz1_n * e if w_fl_radps < 0.0 else 0.0)
         rr2 = fz2_n * e if w_fr_radps > 0.0 else (-fz2_n * e if w_fr_radps < 0.0 else 0.0)
-        y1 = t1 - iw * dw_fl_radps2 - rr1  # eq. 4: Fx1 Re1 = T1 - Iw dw1/dt - Fz1 e
-        y2 = t2 - iw * dw_fr_radps2 - rr2  # eq. 4: Fx2 Re2 = T2 - Iw dw2/dt - Fz2 e
+        tb1 = brake_nm if w_fl_radps > 0.0 else (-brake_nm if w_fl_radps < 0.0 else 0.0)
+        tb2 = brake_nm if w_fr_radps > 0.0 else (-brake_nm if w_fr_radps < 0.0 else 0.0)
+        y1 = t1 - tb1 - iw * dw_fl_radps2 - rr1  # eq. 4: Fx1 Re1 = T1 - Tb1 - Iw dw1/dt - Fz1 e
+        y2 = t2 - tb2 - iw * dw_fr_radps2 - rr2  # eq. 4: Fx2 Re2 = T2 - Tb2 - Iw dw2/dt - Fz2 e
         ok1 = self.rls_fl.update(y1, self.radius_fl_m)
         ok2 = self.rls_fr.update(y2, self.radius_fr_m)
         self.updated = ok1 and ok2

@@ -28,7 +28,7 @@ from tireforce.logs.frames import LogFrame
 from tireforce.logs.writer import CandumpWriter
 from tireforce.params import TireforceConfig
 from tireforce.replay import CSV_COLUMNS
-from tireforce.sim.model import SimVehicleParams
+from tireforce.sim.model import sim_vehicle_params
 from tireforce.sim.powertrain import PowertrainParams
 from tireforce.sim.run import Record, run_dynamics
 from tireforce.sim.scenarios import LIBRARY, SCENARIOS, Scenario
@@ -80,7 +80,7 @@ def simulate(name: str, config: TireforceConfig, seed: int = 0,
             str(config.profile_path), "dbc", str(profile.dbc_path),
             "the simulator sends the reference car's messages (dbc/tireforce_inputs.dbc); "
             f"this DBC lacks {', '.join(sorted(missing))}")])
-    rec = run_dynamics(sc, vehicle, SimVehicleParams(), PowertrainParams(), step_s)
+    rec = run_dynamics(sc, vehicle, sim_vehicle_params(vehicle), PowertrainParams(), step_s)
     re_m = (vehicle.rolling_radius_m.fl, vehicle.rolling_radius_m.fr,
             vehicle.rolling_radius_m.rl, vehicle.rolling_radius_m.rr)
     frames = sensor_frames(rec, database, re_m, seed, noise)

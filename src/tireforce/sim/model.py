@@ -38,6 +38,7 @@ Equations (f = specific force at the CoG in road axes, f = a - g):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -73,7 +74,8 @@ class SimVehicleParams:
     lock_damping_nmsprad: float = 300.0
     """Locked differential: the coupling torque per rad/s of left/right speed difference."""
     brake_gain_front_nmpbar: float = 30.0
-    """Brake torque per wheel per bar of brake pressure, front (60/40 front/rear balance)."""
+    """Brake torque per wheel per bar of brake pressure, front (60/40 front/rear balance);
+    :func:`sim_vehicle_params` takes it from the vehicle file's ``brakes:`` where given."""
     brake_gain_rear_nmpbar: float = 20.0
     tire: TireParams = field(default_factory=TireParams)
 
@@ -122,6 +124,17 @@ class Forces:
     """f = a - g at the CoG in road axes [m/s^2]."""
     fy_axle_body: tuple[float, float] = (0.0, 0.0)
     """Front and rear axle lateral force in body axes [N] (for the roll-centre share)."""
+
+
+def sim_vehicle_params(vehicle: VehicleParams) -> SimVehicleParams:
+    """The simulator's parameters for ``vehicle``: the defaults, with the brake gains of the
+    vehicle file where it has them (so the true car and the configuration agree by
+    construction)."""
+    sim = SimVehicleParams()
+    if vehicle.brakes is None:
+        return sim
+    return dataclasses.replace(sim, brake_gain_front_nmpbar=vehicle.brakes.gain_front_nmpbar,
+                               brake_gain_rear_nmpbar=vehicle.brakes.gain_rear_nmpbar)
 
 
 class VehicleModel:

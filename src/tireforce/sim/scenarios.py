@@ -59,6 +59,48 @@ class Knots:
 
 
 @dataclass(frozen=True)
+class SpeedRamp:
+    """A speed change from ``v0_mps`` to ``v1_mps`` at a constant ``accel_mps2`` (magnitude)
+    from ``t0_s``, the acceleration itself rising and falling as a half cosine over
+    ``jerk_time_s`` at either end (a driver's brake application and release). Held before
+    and after. Each end's ramp of the acceleration integrates to A tau / 2, so the constant
+    part ends at ``t0 + |v1 - v0| / A`` and the speed arrives exactly at ``v1``."""
+
+    v0_mps: float
+    v1_mps: float
+    t0_s: float
+    accel_mps2: float
+    jerk_time_s: float
+
+    @property
+    def _end_s(self) -> float:
+        return self.t0_s + abs(self.v1_mps - self.v0_mps) / self.accel_mps2
+
+    def _signed_accel(self) -> float:
+        return self.accel_mps2 if self.v1_mps >= self.v0_mps else -self.accel_mps2
+
+    def _integral(self, t: float, start_s: float) -> float:
+        """The integral of smooth(u, start, start + tau) du up to t."""
+        tau = self.jerk_time_s
+        x = t - start_s
+        if x <= 0.0:
+            return 0.0
+        if x >= tau:
+            return x - 0.5 * tau
+        return 0.5 * x - tau / (2.0 * math.pi) * math.sin(math.pi * x / tau)
+
+    def __call__(self, t: float) -> float:
+        return self.v0_mps + self._signed_accel() * (
+            self._integral(t, self.t0_s) - self._integral(t, self._end_s))
+
+    def rate(self, t: float) -> float:
+        tau = self.jerk_time_s
+        end = self._end_s
+        return self._signed_accel() * (smooth(t, self.t0_s, self.t0_s + tau)
+                                       - smooth(t, end, end + tau))
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
@@ -66,7 +108,7 @@ class Scenario:
     """Where the paper has this case, or ''."""
     duration_s: float
     initial_speed_mps: float
-    speed_mps: Knots | None = None
+    speed_mps: Knots | SpeedRamp | None = None
     """Speed target; the driver's pedal and brakes follow it. None: ``engine_torque_nm``."""
     engine_torque_nm: Signal | None = None
     """Open-loop engine torque command (a tip-in), when there is no speed target."""
@@ -180,6 +222,22 @@ LIBRARY: dict[str, Scenario] = {s.name: s for s in (
         curvature_pm=_mixed_curvature,
         grade_deg=lambda t: 3.4 * (smooth(t, 135.0, 140.0) - smooth(t, 150.0, 155.0)),
         bank_deg=lambda t: 5.0 * (smooth(t, 108.0, 111.0) - smooth(t, 127.0, 130.0)),
+    ),
+    Scenario(
+        name="straight_braking",
+        description="straight-line braking from 25 to 5 m/s at 5.5 m/s^2 (brake pressure "
+                    "up to about 28 bar, applied and released over 0.3 s), then 5 m/s; "
+                    "high mu",
+        paper="", duration_s=9.0, initial_speed_mps=25.0,
+        speed_mps=SpeedRamp(25.0, 5.0, 2.0, 5.5, 0.3),
+    ),
+    Scenario(
+        name="brake_in_turn",
+        description="left circle R = 100 m at 20 m/s (0.4 g), braking to 12 m/s at "
+                    "3.5 m/s^2 in the turn, then on around the circle; high mu",
+        paper="", duration_s=13.0, initial_speed_mps=20.0,
+        speed_mps=SpeedRamp(20.0, 12.0, 6.0, 3.5, 0.3),
+        curvature_pm=lambda t: smooth(t, 0.0, 3.0) / 100.0,
     ),
 )}
 

@@ -32,7 +32,7 @@ from tireforce.config import ConfigError, ConfigProblem, parse_vehicle
 from tireforce.params import TireforceConfig, VehicleParams, WheelValues
 
 PERTURBABLE_KEYS: tuple[str, ...] = tuple(
-    f.name for f in dataclasses.fields(VehicleParams) if f.name not in ("name", "drive"))
+    f.name for f in dataclasses.fields(VehicleParams) if f.name not in ("name", "drive", "brakes"))
 """The vehicle fields ``--perturb`` accepts (every numeric field of the vehicle file)."""
 
 PERTURB_RULE = ("KEY=VALUE with KEY a vehicle parameter and VALUE a number (absolute, "
@@ -234,6 +234,10 @@ def vehicle_mapping(v: VehicleParams) -> dict[str, Any]:
                 drive["engine"] = {"gear_ratios": list(engine["gear_ratios"]),
                                    "split_left": engine["split_left"]}
             value = drive
+        elif f.name == "brakes":
+            if value is None:  # the optional section absent
+                continue
+            value = dataclasses.asdict(value)
         data[f.name] = value
     return data
 
