@@ -8,12 +8,13 @@ a small margin, so that a change that makes the estimates worse fails here; READ
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 
 from conftest import CONFIG, REPO
-from tireforce.config import load_config
+from tireforce.config import BrakeTuning, load_config
 from tireforce.replay import load_estimates_db
 from tireforce.sim import simulate
 from tireforce.validation.metrics import ForceMetrics
@@ -120,3 +121,54 @@ def test_cog_height_x2_barely_changes_the_axle_lateral_forces(runs, scenario: st
 def test_wrong_rolling_radius_shows_in_fx(runs) -> None:  # type: ignore[no-untyped-def]
     nominal = nrmse(runs, "straight_acceleration", "nominal", "fx_fl")
     assert nrmse(runs, "straight_acceleration", "rolling_radius_+2pct", "fx_fl") > nominal
+
+
+# --------------------------------------------------------------------------------------
+# Friction brakes (README "Validation", "Friction brakes")
+# --------------------------------------------------------------------------------------
+
+BRAKING_SCENARIOS = ("straight_braking", "brake_in_turn")
+
+
+@pytest.fixture(scope="module")
+def braking_runs() -> dict[tuple[str, str], Metrics]:
+    """Each braking scenario with the brake model (the default tuning) and without it
+    (``brakes.use_pressure: false``)."""
+    config = load_config(CONFIG)
+    off = dataclasses.replace(config, tuning=dataclasses.replace(
+        config.tuning, brakes=BrakeTuning(use_pressure=False)))
+    db = load_estimates_db(config)
+    out: dict[tuple[str, str], Metrics] = {}
+    for scenario in BRAKING_SCENARIOS:
+        sim = simulate(scenario, config, seed=0)
+        for label, cfg in (("brakes", config), ("no_brakes", off)):
+            out[scenario, label] = run_case(cfg, sim, NOMINAL_CASE, db, config).metrics
+    return out
+
+
+# Achieved (seed 0) with the brake model: straight braking Fx1, Fx2 1.5 %, FxR 7.9 %;
+# brake in turn Fx1, Fx2 2.3 / 2.2 %, FyF 4.0 %, FyR 6.1 %, FxR 8.3 %; valid 98-99 %.
+BRAKING_LIMITS = {
+    "straight_braking": {"fx_fl": 0.02, "fx_fr": 0.02, "fx_rear": 0.09},
+    "brake_in_turn": {"fx_fl": 0.028, "fx_fr": 0.028, "fy_front": 0.045, "fy_rear": 0.07,
+                      "fx_rear": 0.095},
+}
+
+
+@pytest.mark.parametrize("scenario", BRAKING_SCENARIOS)
+def test_braking_with_the_brake_pressure(braking_runs, scenario: str) -> None:  # type: ignore[no-untyped-def]
+    for column, limit in BRAKING_LIMITS[scenario].items():
+        assert nrmse(braking_runs, scenario, "brakes", column) <= limit, column
+        assert braking_runs[scenario, "brakes"][column].valid_share > 0.95, column
+
+
+@pytest.mark.parametrize("scenario", BRAKING_SCENARIOS)
+def test_without_the_brake_model_braking_is_flagged_invalid(braking_runs, scenario: str) -> None:  # type: ignore[no-untyped-def]
+    """The switch off: the braking steps are invalid (56 % and 79 % of the steps valid), not
+    estimated wrongly; the lateral forces on the remaining steps as good as with it."""
+    for column in ("fx_fl", "fx_rear"):
+        on = braking_runs[scenario, "brakes"][column].valid_share
+        assert braking_runs[scenario, "no_brakes"][column].valid_share < on - 0.15
+    if scenario == "brake_in_turn":
+        for column in ("fy_front", "fy_rear"):
+            assert nrmse(braking_runs, scenario, "no_brakes", column) <= 0.07

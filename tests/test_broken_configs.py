@@ -148,6 +148,18 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
      "{V}: roll_stiffness_front_nmprad: 1000.0: roll_stiffness_front + rear must exceed "
      f"m*g*h' ({1600.0 * GRAVITY_MPS2 * _h_prime():.6g} Nm/rad), else the body has no static "
      "roll equilibrium"),
+    ("brake gain in Nm/kPa", set_key(VEHICLE, "brakes.gain_front_nmpbar", 0.3),
+     "{V}: brakes.gain_front_nmpbar: 0.3: must be in [1, 5000] Nm/bar per wheel (a gain per "
+     "kPa or MPa, or of the whole axle?)"),
+    ("brake gain negative", set_key(VEHICLE, "brakes.gain_rear_nmpbar", -20.0),
+     "{V}: brakes.gain_rear_nmpbar: -20.0: must be in [1, 5000] Nm/bar per wheel (a gain per "
+     "kPa or MPa, or of the whole axle?)"),
+    ("brake gain not finite", set_key(VEHICLE, "brakes.gain_rear_nmpbar", float("nan")),
+     "{V}: brakes.gain_rear_nmpbar: nan: must be finite"),
+    ("brake gain missing", set_key(VEHICLE, "brakes.gain_rear_nmpbar", None),
+     "{V}: brakes.gain_rear_nmpbar: missing: required key"),
+    ("brakes not a mapping", set_key(VEHICLE, "brakes", 30.0),
+     "{V}: brakes: 30.0: must be a mapping"),
     # --- tuning file
     ("forgetting factor > 1", set_key(TUNING, "combined_rls.forgetting_factor", 1.5),
      "{T}: combined_rls.forgetting_factor: 1.5: must be in (0, 1]"),
@@ -166,6 +178,12 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
      "covariance_trace_max (1e+08)"),
     ("negative hold time", set_key(TUNING, "modes.overlap_s", -0.3),
      "{T}: modes.overlap_s: -0.3: must be >= 0"),
+    ("brake switch not a boolean", set_key(TUNING, "brakes.use_pressure", "yes"),
+     "{T}: brakes.use_pressure: 'yes': must be true or false"),
+    ("brake switch missing", set_key(TUNING, "brakes.use_pressure", None),
+     "{T}: brakes.use_pressure: missing: required key"),
+    ("unknown key in brakes", set_key(TUNING, "brakes.use_presure", True),
+     "{T}: brakes.use_presure: True: unknown key (did you mean 'use_pressure'?)"),
     ("not a mapping", lambda root: (root / TUNING).write_text("- sample_rate_hz: 100.0\n"),
      "{T}: (file): list: must be a mapping of keys to values"),
     # --- YAML
