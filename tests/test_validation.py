@@ -229,8 +229,10 @@ def test_a_perturbation_that_breaks_a_physical_rule_is_an_error(
 
 
 def test_every_field_can_be_perturbed_and_round_trips(config: TireforceConfig) -> None:
+    # the sections (drive, the brakes' gains) are not numeric fields
     assert set(PERTURBABLE_KEYS) == {f.name for f in dataclasses.fields(config.vehicle)} - {
-        "name", "drive"}
+        "name", "drive", "brakes"}
+    assert config.vehicle.brakes is not None  # the section survives a case, too
     assert case_config(config, NOMINAL_CASE).vehicle == config.vehicle
     engine = hand_vehicle(drive={"torque_source": "engine", "engine": {
         "gear_ratios": [13.0, 8.0], "split_left": 0.5}})

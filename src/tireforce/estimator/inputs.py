@@ -60,7 +60,8 @@ class EstimatorInputs:
         self.gear = 1
         """Engaged gear, 1-based index into the vehicle's ``gear_ratios``; 0 = neutral."""
         self.brake_active = False
-        """Friction brakes applied: eq. 4 and the planar balance do not hold then."""
+        """Friction brakes applied: eq. 4 and the planar balance hold then only with the brake
+        torque (``brake_pressure_bar`` x the vehicle's gains)."""
         self.brake_pressure_bar = 0.0
         """Brake pressure [bar] (master cylinder or per-circuit, as the vehicle file's brake
         gains assume); optional: without it, braking invalidates eq. 4."""

@@ -66,7 +66,9 @@ HEALTH_TORQUE = 1 << 5
 HEALTH_BRAKE = 1 << 6
 """Brake signal missing or invalid (treated as braking: the affected outputs are invalid)."""
 HEALTH_BRAKING = 1 << 7
-"""Friction brakes applied: not a fault, but eq. 4 and the planar balance do not hold."""
+"""Friction brakes applied (the brake switch): not a fault. Without the brake torque
+(ADAPT_BRAKE_TORQUE clear) eq. 4 and the planar balance do not hold and their outputs are
+invalid; with it they are estimated."""
 HEALTH_TIMING = 1 << 8
 """The time since the previous step was not in (0, 2.5] sample times: no derivatives."""
 HEALTH_FRAME_REJECTED = 1 << 9
@@ -83,7 +85,8 @@ ADAPT_RADIUS_FRONT = 1 << 2
 ADAPT_RADIUS_REAR = 1 << 3
 """Re of the rear wheels from the GNSS speed."""
 ADAPT_BRAKE_TORQUE = 1 << 4
-"""The friction brakes' torque (brake pressure x gain) entered eq. 4 at this step."""
+"""The friction brakes' torque (brake pressure x gain) entered eq. 4 at this step, and the
+rear brake force FxR as its known part."""
 
 HEALTH_BUS_FAULT = 1 << 10
 """Set by the live daemon: the bus had a fault since the previous step (an error frame,

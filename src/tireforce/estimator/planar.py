@@ -19,12 +19,16 @@ torque is known (brake pressure x the vehicle's rear gain, see the core), its fo
 ``FxR_b = -(T_b3 / Re3 + T_b4 / Re4)`` (by the direction of rotation) is a known part of FxR:
 it is moved to the left of Y1 and only the rest, ``FxR - FxR_b`` (rolling resistance, the
 rear wheels' inertia, the model's errors), is estimated by the RLS; the output FxR is the
-sum. Measured against estimating all of FxR by the RLS, as the paper would (README
-"Friction brakes"): on the braking scenarios FxR's NRMSE falls from about 10-12 % to
-2-4 %, because the straight-driving RLS (memory about 0.2 s) lags the brake force's
-ramps by that much, while the rest changes slowly; FyF, FyR are the same either way (Y2,
-Y3 do not hold FxR). The left/right brake forces are equal (one pressure), so the yaw
-moment gets nothing from them.
+sum. Measured against estimating all of FxR by the RLS, as the paper's "FxR collects the
+error" would have it (README "Friction brakes", seed 0): FxR's NRMSE 7.9 % instead of
+20.7 % on the straight braking, 8.3 % instead of 8.9 % on the brake in a turn, 14.9 %
+instead of 18.8 % on the mixed drive. The straight-driving RLS (memory about 0.2 s) lags the
+brake force's ramps, while the rest changes slowly; in combined mode (memory one sample)
+the gain is small. Fx1, Fx2, FyF, FyR are the same either way (Y2, Y3 do not hold FxR).
+The rear wheels' inertia is left in the rest (the vehicle file has no rear Iw; about 100 N
+at 5.5 m/s^2), and so is what dominates the remaining error, the pitch angle's share of
+gravity in the measured ax (about 230 N at 5.5 m/s^2). The left/right brake forces are
+equal (one pressure), so the yaw moment gets nothing from them.
 
 Modes (paper section 2.1). Everything here advances only on steps that update (the caller
 calls :meth:`skip` on the others), so a gap in the inputs neither completes a switch nor

@@ -32,7 +32,8 @@ from tireforce.config import ConfigError, ConfigProblem, parse_vehicle
 from tireforce.params import TireforceConfig, VehicleParams, WheelValues
 
 PERTURBABLE_KEYS: tuple[str, ...] = tuple(
-    f.name for f in dataclasses.fields(VehicleParams) if f.name not in ("name", "drive", "brakes"))
+    f.name for f in dataclasses.fields(VehicleParams)
+    if f.name not in ("name", "drive", "brakes"))
 """The vehicle fields ``--perturb`` accepts (every numeric field of the vehicle file)."""
 
 PERTURB_RULE = ("KEY=VALUE with KEY a vehicle parameter and VALUE a number (absolute, "
