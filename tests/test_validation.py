@@ -229,8 +229,11 @@ def test_a_perturbation_that_breaks_a_physical_rule_is_an_error(
 
 
 def test_every_field_can_be_perturbed_and_round_trips(config: TireforceConfig) -> None:
+    # the sections (drive, the brakes' gains) are not numeric fields, nor is the optional
+    # pitch stiffness (None in files without it)
     assert set(PERTURBABLE_KEYS) == {f.name for f in dataclasses.fields(config.vehicle)} - {
-        "name", "drive"}
+        "name", "drive", "brakes", "pitch_stiffness_nmprad"}
+    assert config.vehicle.brakes is not None  # the section survives a case, too
     assert case_config(config, NOMINAL_CASE).vehicle == config.vehicle
     engine = hand_vehicle(drive={"torque_source": "engine", "engine": {
         "gear_ratios": [13.0, 8.0], "split_left": 0.5}})
@@ -240,6 +243,8 @@ def test_every_field_can_be_perturbed_and_round_trips(config: TireforceConfig) -
 EXPECTED_FIELDS = {
     "rear_mass_-200kg": {"mass_kg", "cog_to_front_axle_m", "yaw_inertia_kgm2",
                          "cog_above_roll_axis_m"},
+    "rear_mass_-200kg_load_at_rear": {"mass_kg", "cog_to_front_axle_m", "yaw_inertia_kgm2",
+                                      "cog_above_roll_axis_m"},
     "cog_height_x2": {"cog_height_m"},  # h' stays (the paper's Fig. 7)
     "roll_stiffness_x2": {"roll_stiffness_front_nmprad", "roll_stiffness_rear_nmprad"},
     "yaw_inertia_+20pct": {"yaw_inertia_kgm2"},

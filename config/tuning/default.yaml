@@ -72,3 +72,11 @@ online_mass:
   # Where a load the configuration does not know sits, from the front axle [m]; null: at
   # the configured CoG (lf, Iz unchanged). lf is not observable from these signals.
   load_from_front_axle_m: null
+
+# Friction brakes (optional section; absent: use_pressure true). true: while the brake is
+# applied, with the vehicle file's brakes: gains and a valid brake pressure on the bus, the
+# brake torque pressure x gain enters eq. 4 and the estimates stay valid (TF_STATUS.ADAPT
+# bit 4). false, or no gains or no pressure: braking flags Fx1, Fx2, FyF, FyR, FxR invalid,
+# as in the paper.
+brakes:
+  use_pressure: true

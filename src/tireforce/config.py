@@ -12,9 +12,11 @@ Three kinds of file:
 Every problem found is a :class:`ConfigProblem` naming the file, the key (dotted path), the
 value and the rule it breaks; :class:`ConfigError` carries all problems of a load, each
 printed as one line. Nothing here has a default for a physical value: a missing key is an
-error. The optional keys are ``cog_above_roll_axis_m`` (h'), derived when absent, and
+error. The optional keys are ``cog_above_roll_axis_m`` (h'), derived when absent,
 ``max_steering_wheel_angle_rad`` (the plausibility limit of the steering-wheel angle, 4 pi
-rad when absent).
+rad when absent) and the vehicle's ``brakes:`` section (the brake gains; without it braking
+invalidates eq. 4); the tuning file's ``brakes:`` section (``use_pressure``) is optional
+too, the brake model on when absent.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ import yaml
 from tireforce.params import (
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
     GRAVITY_MPS2,
+    BrakeGains,
+    BrakeTuning,
     BusOption,
     BusParams,
     DriveLayout,
@@ -49,6 +53,8 @@ from tireforce.params import (
 
 __all__ = [
     "GRAVITY_MPS2",
+    "BrakeGains",
+    "BrakeTuning",
     "BusParams",
     "ConfigError",
     "ConfigProblem",
@@ -233,6 +239,16 @@ class Section:
             values.append(self._check_number(f"{name}[{i}]", item, rule, rule_text))
         return tuple(values)
 
+    def flag(self, name: str) -> bool | None:
+        """A YAML boolean (true/false); None (and a problem recorded) when it is not one."""
+        raw = self.get(name)
+        if raw is None and not self.has(name):
+            return None
+        if not isinstance(raw, bool):
+            self.problem(name, raw, "must be true or false")
+            return None
+        return raw
+
     def text(self, name: str, choices: tuple[str, ...] | None = None) -> str:
         raw = self.get(name)
         if raw is None:
@@ -360,6 +376,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
 
     _check_magnitudes(s, radius)
     drive = _drive(s)
+    brakes = _brake_gains(s) if s.has("brakes") else None
     s.finish()
     if problems or radius is None or drive is None:
         raise ConfigError(problems)
@@ -372,6 +389,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
         roll_centre_height_rear_m=h_r, cog_height_m=h, cog_above_roll_axis_m=h_prime,
         steering_ratio=n_st, drive=drive, max_steering_wheel_angle_rad=max_steer,
         pitch_stiffness_nmprad=k_pitch,
+        brakes=brakes,
     )
 
 
@@ -423,6 +441,30 @@ def _wheel_values(s: Section, name: str) -> WheelValues | None:
     return WheelValues(value, value, value, value)
 
 
+BRAKE_GAIN_MIN_NMPBAR = 1.0
+"""Below this a brake gain is in the wrong unit (Nm/kPa: 100x too small); a small car's rear
+drum brake has about 10 Nm/bar."""
+BRAKE_GAIN_MAX_NMPBAR = 5000.0
+"""Above this a brake gain is in the wrong unit or not per wheel and bar: a heavy truck's air
+disc brake has about 2000 Nm/bar, a passenger car's 15-60."""
+
+
+def _brake_gains(s: Section) -> BrakeGains | None:
+    """The optional ``brakes:`` section: brake torque per wheel per bar, front and rear."""
+    b = s.section("brakes", required=False)
+    if b is None:
+        return None
+    lo, hi = BRAKE_GAIN_MIN_NMPBAR, BRAKE_GAIN_MAX_NMPBAR
+    rule = (f"must be in [{lo:g}, {hi:g}] Nm/bar per wheel (a gain per kPa or MPa, or of "
+            "the whole axle?)")
+    gains = [b.number(key, lambda v: lo <= v <= hi, rule)
+             for key in ("gain_front_nmpbar", "gain_rear_nmpbar")]
+    b.finish()
+    if not all(math.isfinite(g) for g in gains):
+        return None
+    return BrakeGains(gain_front_nmpbar=gains[0], gain_rear_nmpbar=gains[1])
+
+
 def _drive(s: Section) -> DriveLayout | None:
     d = s.section("drive")
     if d is None:
@@ -466,13 +508,14 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     combined = _rls(s, "combined_rls", 3, 3)
     modes = _modes(s)
     mass = _online_mass(s) if s.has("online_mass") else MassTuning()
+    brakes = _brake_tuning(s) if s.has("brakes") else BrakeTuning()
     s.finish()
     if (problems or wheel is None or straight is None or combined is None or modes is None
-            or mass is None):
+            or mass is None or brakes is None):
         raise ConfigError(problems)
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
                         straight_rls=straight, combined_rls=combined, modes=modes,
-                        online_mass=mass)
+                        online_mass=mass, brakes=brakes)
 
 
 def _online_mass(s: Section) -> MassTuning | None:
@@ -480,9 +523,7 @@ def _online_mass(s: Section) -> MassTuning | None:
     m = s.section("online_mass")
     if m is None:
         return None
-    enabled = m.get("enabled")
-    if not isinstance(enabled, bool):
-        m.problem("enabled", enabled, "must be true or false")
+    enabled = m.flag("enabled")
     pos, nonneg = "must be > 0", "must be >= 0"
     lam = m.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
     row_std = m.number("row_std_n", _positive, pos)
@@ -501,12 +542,22 @@ def _online_mass(s: Section) -> MassTuning | None:
     m.finish()
     values = (lam, row_std, std0, v_min, a_min, hold, n_min, frac, bias,
               0.0 if load_x is None else load_x)
-    if not isinstance(enabled, bool) or not all(math.isfinite(v) for v in values):
+    if enabled is None or not all(math.isfinite(v) for v in values):
         return None
     return MassTuning(enabled=enabled, forgetting_factor=lam, row_std_n=row_std,
                       initial_std_kg=std0, min_speed_mps=v_min, min_accel_mps2=a_min,
                       shift_hold_s=hold, min_updates=int(n_min), use_below_std_frac=frac,
                       accel_bias_std_mps2=bias, load_from_front_axle_m=load_x)
+
+
+def _brake_tuning(s: Section) -> BrakeTuning | None:
+    """The optional ``brakes:`` section: ``use_pressure``, the switch of the brake model."""
+    b = s.section("brakes", required=False)
+    if b is None:
+        return None
+    use = b.flag("use_pressure")
+    b.finish()
+    return None if use is None else BrakeTuning(use_pressure=use)
 
 
 def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
@@ -750,9 +801,9 @@ _VEHICLE_KEYS = frozenset({
     "rolling_radius_m", "rolling_resistance_offset_m", "roll_stiffness_front_nmprad",
     "roll_stiffness_rear_nmprad", "roll_centre_height_front_m", "roll_centre_height_rear_m",
     "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
-    "max_steering_wheel_angle_rad", "pitch_stiffness_nmprad"})
+    "max_steering_wheel_angle_rad", "pitch_stiffness_nmprad", "brakes"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
-                          "combined_rls", "modes", "online_mass"})
+                          "combined_rls", "modes", "online_mass", "brakes"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

@@ -18,7 +18,8 @@ gives ``f_x' = f_x (1 - m g h / k)`` with ``k`` the vehicle file's pitch stiffne
 1.5 deg/g): the caller passes f_x' (:meth:`VerticalLoads.correct_ax`). The front forces
 Fx1 + Fx2 come from eq. 4 (contact-patch forces: the front
 wheels' inertia and rolling resistance are in them). The rear wheels of this front-wheel-drive
-car roll freely: ``Fx3 + Fx4 = -(Fz3 + Fz4) e / Re - 2 Iw (dv/dt) / Re^2`` with eq. 2-3's
+car roll freely (but for their brake force, known with the brake model, which the caller adds
+to Fx1 + Fx2): ``Fx3 + Fx4 = -(Fz3 + Fz4) e / Re - 2 Iw (dv/dt) / Re^2`` with eq. 2-3's
 ``Fz3 + Fz4 = m (g lf + f_x h) / L``. Collecting what multiplies m::
 
     y   = Fx1 + Fx2 - F_drag - 2 Iw f_x' / Re_r^2                          [N]
@@ -136,10 +137,11 @@ class OnlineMass:
                 self.shift_t_s = t_s
             self.gear_prev = gear
 
-    def update(self, t_s: float, ax_mps2: float, fx_front_n: float, speed_mps: float) -> bool:
+    def update(self, t_s: float, ax_mps2: float, fx_known_n: float, speed_mps: float) -> bool:
         """One gated step (the caller checked Fx valid and straight driving) with the
-        pitch-corrected specific force ``ax_mps2``: the RLS on the balance; whether it
-        updated. Then :attr:`used`, :attr:`lf_m`, :attr:`iz_kgm2`."""
+        pitch-corrected specific force ``ax_mps2`` and the known longitudinal forces
+        ``fx_known_n`` (Fx1 + Fx2, plus the rear brake force while braking): the RLS on the
+        balance; whether it updated. Then :attr:`used`, :attr:`lf_m`, :attr:`iz_kgm2`."""
         if not self.enabled:
             return False
         f_x = ax_mps2  # f_x', the pitch's gravity already removed
@@ -147,7 +149,7 @@ class OnlineMass:
                 or t_s - self.shift_t_s < self.shift_hold_s):
             return False
         drag = self.drag_coef_kgpm * speed_mps * speed_mps  # eq. 16: 0.5 rho CdA vx^2
-        y = fx_front_n - drag - self.rear_inertia_kg * f_x  # Fx1 + Fx2 - F_drag - 2 Iw f_x'/Re^2
+        y = fx_known_n - drag - self.rear_inertia_kg * f_x  # Fx1 + Fx2 - F_drag - 2 Iw f_x'/Re^2
         phi = f_x + (GRAVITY_MPS2 * self.lf_m + f_x * self.cog_height_m) * self.coef_rr
         if not self.rls.update(y, phi):  # y = m phi
             return False

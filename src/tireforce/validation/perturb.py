@@ -32,7 +32,8 @@ from tireforce.config import ConfigError, ConfigProblem, parse_vehicle
 from tireforce.params import TireforceConfig, TuningParams, VehicleParams, WheelValues
 
 PERTURBABLE_KEYS: tuple[str, ...] = tuple(
-    f.name for f in dataclasses.fields(VehicleParams) if f.name not in ("name", "drive"))
+    f.name for f in dataclasses.fields(VehicleParams)
+    if f.name not in ("name", "drive", "brakes", "pitch_stiffness_nmprad"))
 """The vehicle fields ``--perturb`` accepts (every numeric field of the vehicle file)."""
 
 PERTURB_RULE = ("KEY=VALUE with KEY a vehicle parameter and VALUE a number (absolute, "
@@ -242,6 +243,10 @@ def vehicle_mapping(v: VehicleParams) -> dict[str, Any]:
                 drive["engine"] = {"gear_ratios": list(engine["gear_ratios"]),
                                    "split_left": engine["split_left"]}
             value = drive
+        elif value is None:  # an optional key or section absent
+            continue
+        elif f.name == "brakes":
+            value = dataclasses.asdict(value)
         data[f.name] = value
     return data
 
