@@ -13,6 +13,8 @@ messages:
 # Timeouts: 5 periods of the 100 Hz messages.
 # stuck_s: the IMU's noise moves each of its signals every frame or two (at most 2 equal
 # values in a row over the simulated scenarios): 20 equal frames are a frozen sensor.
+# radius_m: the ABS sends omega x its own fixed conversion radius (0.327 m, the
+# reference tyre's nominal Re), not the tyre's current effective radius; omega = v / 0.327.
 inputs:
   yaw_rate_radps: {signal: IMU_DATA.YAW_RATE, unit: deg/s, sign: 1, timeout_s: 0.05, stuck_s: 0.2,
                    fault: IMU_DATA.IMU_FAULT}
@@ -22,10 +24,14 @@ inputs:
             fault: IMU_DATA.IMU_FAULT}
   steering_wheel_angle_rad: {signal: STEERING.STEER_ANGLE, unit: deg, sign: 1, timeout_s: 0.05,
                              fault: STEERING.STEER_FAULT}
-  wheel_speed_fl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FL, unit: km/h, sign: 1, timeout_s: 0.05}
-  wheel_speed_fr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FR, unit: km/h, sign: 1, timeout_s: 0.05}
-  wheel_speed_rl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RL, unit: km/h, sign: 1, timeout_s: 0.05}
-  wheel_speed_rr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RR, unit: km/h, sign: 1, timeout_s: 0.05}
+  wheel_speed_fl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FL, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
+  wheel_speed_fr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FR, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
+  wheel_speed_rl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RL, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
+  wheel_speed_rr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RR, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
   torque_fl_nm: {signal: DRIVE_TORQUE.TORQUE_FL, unit: Nm, sign: 1, timeout_s: 0.05,
                  valid: DRIVE_TORQUE.TORQUE_VALID}
   torque_fr_nm: {signal: DRIVE_TORQUE.TORQUE_FR, unit: Nm, sign: 1, timeout_s: 0.05,

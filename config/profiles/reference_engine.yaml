@@ -14,6 +14,8 @@ messages:
 
 # Timeouts: 5 periods of the 100 Hz messages.
 # stuck_s: as in reference.yaml.
+# radius_m: the ABS sends omega x its own fixed conversion radius (0.327 m, the
+# reference tyre's nominal Re), not the tyre's current effective radius; omega = v / 0.327.
 inputs:
   yaw_rate_radps: {signal: IMU_DATA.YAW_RATE, unit: deg/s, sign: 1, timeout_s: 0.05, stuck_s: 0.2,
                    fault: IMU_DATA.IMU_FAULT}
@@ -23,10 +25,14 @@ inputs:
             fault: IMU_DATA.IMU_FAULT}
   steering_wheel_angle_rad: {signal: STEERING.STEER_ANGLE, unit: deg, sign: 1, timeout_s: 0.05,
                              fault: STEERING.STEER_FAULT}
-  wheel_speed_fl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FL, unit: km/h, sign: 1, timeout_s: 0.05}
-  wheel_speed_fr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FR, unit: km/h, sign: 1, timeout_s: 0.05}
-  wheel_speed_rl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RL, unit: km/h, sign: 1, timeout_s: 0.05}
-  wheel_speed_rr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RR, unit: km/h, sign: 1, timeout_s: 0.05}
+  wheel_speed_fl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FL, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
+  wheel_speed_fr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_FR, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
+  wheel_speed_rl_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RL, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
+  wheel_speed_rr_radps: {signal: WHEEL_SPEEDS.WHEEL_SPEED_RR, unit: km/h, sign: 1, timeout_s: 0.05,
+                         radius_m: 0.327}
   engine_torque_nm: {signal: ENGINE.ENGINE_TORQUE, unit: Nm, sign: 1, timeout_s: 0.05,
                      valid: ENGINE.ENGINE_TORQUE_VALID}
   gear: {signal: ENGINE.GEAR, unit: "", sign: 1, timeout_s: 0.05,

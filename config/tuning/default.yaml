@@ -52,3 +52,51 @@ modes:
   straight_hold_s: 2.0           # "close to zero for a few seconds" (paper, section 2.1)
   combined_hold_s: 0.05          # debounce of the switch to combined
   overlap_s: 0.3                 # both estimators run, the output blends over this time
+
+# Effective rolling radius Re per axle from the GNSS speed (issue 8, estimator/rolling_radius.py):
+# Deming regression through the origin of v_gnss = Re x omega_axle on exponentially forgotten
+# sums, one sample per new GNSS value (10 Hz) while every gate below has held for hold_s.
+# README "Rolling radius from GNSS" has the measured figures.
+rolling_radius:
+  enabled: true
+  # Per accepted sample: memory ~1000 samples = 100 s of gated driving. Re drifts with tyre
+  # temperature and pressure over minutes, with load and wear over journeys; at 20 m/s one
+  # sample's std is 0.8 mm, so the steady-state std is 0.8 / sqrt(2000) = 0.02 mm.
+  forgetting_factor: 0.999
+  # The noise model (the variance ratio of the Deming fit, the std's floor): the GNSS
+  # receiver's speed noise 0.05 m/s (simulator and data sheets of automotive GNSS, Doppler
+  # speed); one wheel: ABS noise 0.02 km/h and its 0.01 km/h resolution (0.01 / sqrt 12),
+  # sqrt(0.02^2 + 0.0029^2) / 3.6 / 0.327 m = 0.017 rad/s.
+  gnss_speed_std_mps: 0.05
+  wheel_speed_std_radps: 0.017
+  # Below 5 m/s one sample's relative noise (0.05 / v) exceeds 1 %, and a crawling car's
+  # wheel-speed sensors lose pulses.
+  min_speed_mps: 5.0
+  # Straight: the GNSS speed is the CoG's, the wheel speeds the axle's. 2 deg of steering
+  # wheel (modes' steer threshold), 0.02 rad/s of yaw (a 1 km radius at 20 m/s: the axle
+  # speeds differ from the CoG's by < 0.01 %), 0.5 m/s^2 of ay (the accelerometer's noise is
+  # 0.03).
+  max_steering_wheel_angle_rad: 0.035
+  max_yaw_rate_radps: 0.02
+  max_ay_mps2: 0.5
+  # GNSS latency against the wheel speeds turns ax into speed error ax x tau: a 20 ms
+  # mismatch at 1 m/s^2 and 10 m/s is 0.2 %, below the 0.5 % target. (The simulator's GNSS
+  # and wheel speeds share the chassis latency; measured: see README.)
+  max_ax_mps2: 1.0
+  # Slip under drive torque biases the front's Re by Fx / K_slip: at 51 Nm a wheel the
+  # simulated front wheels slip 0.11 % (cruise lift-off at 23 m/s), at 155 Nm 0.45 %.
+  max_front_torque_nm: 50.0
+  # |v / (Re_configured omega) - 1| above 10 %: wheel spin or lock, or a GNSS outlier; no
+  # tyre's Re is 10 % off its nominal.
+  max_deviation: 0.1
+  # Slip relaxation (a relaxation length of ~0.3 m: 15-60 ms) and the GNSS's sample-and-hold
+  # (0.1 s) after a gate opens.
+  hold_s: 0.2
+  # Used once 5 samples (0.5 s of GNSS) give the residuals 4 degrees of freedom to show model
+  # errors, and the std is <= 1 mm (0.3 % of 0.327 m, a sixth of the 2 % it corrects): 5
+  # samples at 8 m/s give 0.9 mm.
+  min_samples: 5
+  use_std_max_m: 0.001
+  # The front wheels of a FWD car are rarely at <= 50 Nm (coasting, neutral): until the
+  # front's own estimate qualifies, the rear's x the configured front/rear ratio (1 here).
+  front_from_rear: true

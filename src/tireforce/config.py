@@ -40,6 +40,7 @@ from tireforce.params import (
     EngineDrive,
     ModeTuning,
     RlsTuning,
+    RollingRadiusTuning,
     TireforceConfig,
     TuningParams,
     VehicleParams,
@@ -456,11 +457,14 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     straight = _rls(s, "straight_rls", 1, 1)
     combined = _rls(s, "combined_rls", 3, 3)
     modes = _modes(s)
+    radius = _rolling_radius(s) if s.has("rolling_radius") else RollingRadiusTuning()
     s.finish()
-    if problems or wheel is None or straight is None or combined is None or modes is None:
+    if problems or wheel is None or straight is None or combined is None or modes is None \
+            or radius is None:
         raise ConfigError(problems)
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
-                        straight_rls=straight, combined_rls=combined, modes=modes)
+                        straight_rls=straight, combined_rls=combined, modes=modes,
+                        rolling_radius=radius)
 
 
 def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
@@ -506,6 +510,48 @@ def _modes(s: Section) -> ModeTuning | None:
     if not all(math.isfinite(v) for v in values):
         return None
     return ModeTuning(*values)
+
+
+def _flag(sec: Section, name: str) -> bool | None:
+    raw = sec.get(name)
+    if not isinstance(raw, bool):
+        if name in sec.data:
+            sec.problem(name, raw, "must be true or false")
+        return None
+    return raw
+
+
+def _rolling_radius(s: Section) -> RollingRadiusTuning | None:
+    """The optional ``rolling_radius`` section: every key required when it is there."""
+    r = s.section("rolling_radius")
+    if r is None:
+        return None
+    pos = "must be > 0"
+    nonneg = "must be >= 0"
+    enabled = _flag(r, "enabled")
+    front_from_rear = _flag(r, "front_from_rear")
+    lam = r.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
+    values = (
+        r.number("gnss_speed_std_mps", _positive, pos),
+        r.number("wheel_speed_std_radps", _positive, pos),
+        r.number("min_speed_mps", _positive, pos + " (no radius from a standing car)"),
+        r.number("max_steering_wheel_angle_rad", _non_negative, nonneg),
+        r.number("max_yaw_rate_radps", _non_negative, nonneg),
+        r.number("max_ay_mps2", _non_negative, nonneg),
+        r.number("max_ax_mps2", _non_negative, nonneg),
+        r.number("max_front_torque_nm", _non_negative, nonneg),
+        r.number("max_deviation", lambda v: 0.0 < v < 1.0, "must be in (0, 1)"),
+        r.number("hold_s", _non_negative, nonneg),
+    )
+    min_samples = r.number("min_samples", lambda v: v == int(v) and v >= 2,
+                           "must be a whole number >= 2 (the residuals need one)")
+    use_std = r.number("use_std_max_m", lambda v: 0.0 < v <= 0.05, "must be in (0, 0.05] m")
+    r.finish()
+    if enabled is None or front_from_rear is None or not all(
+            math.isfinite(v) for v in (lam, *values, min_samples, use_std)):
+        return None
+    return RollingRadiusTuning(enabled, lam, *values, min_samples=int(min_samples),
+                               use_std_max_m=use_std, front_from_rear=front_from_rear)
 
 
 # --------------------------------------------------------------------------------------
@@ -706,7 +752,7 @@ _VEHICLE_KEYS = frozenset({
     "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
     "max_steering_wheel_angle_rad"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
-                          "combined_rls", "modes"})
+                          "combined_rls", "modes", "rolling_radius"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

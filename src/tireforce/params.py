@@ -132,6 +132,41 @@ class ModeTuning:
 
 
 @dataclass(frozen=True)
+class RollingRadiusTuning:
+    """Effective rolling radius per axle from the GNSS speed (issue 8;
+    :mod:`tireforce.estimator.rolling_radius`). The defaults are those of
+    ``config/tuning/default.yaml`` but off: a tuning file without the section runs as before."""
+
+    enabled: bool = False
+    """Estimate and use Re; off: the configured radii, ADAPT_RADIUS_* clear."""
+    forgetting_factor: float = 0.999
+    """lambda per accepted GNSS sample; the memory is about 1 / (1 - lambda) samples."""
+    gnss_speed_std_mps: float = 0.05
+    """sigma_v of the GNSS speed."""
+    wheel_speed_std_radps: float = 0.017
+    """sigma_w of one wheel's speed (noise and quantisation)."""
+    min_speed_mps: float = 5.0
+    """GNSS speed below this: no sample."""
+    max_steering_wheel_angle_rad: float = 0.035
+    max_yaw_rate_radps: float = 0.02
+    max_ay_mps2: float = 0.5
+    max_ax_mps2: float = 1.0
+    max_front_torque_nm: float = 50.0
+    """|T| of each front wheel at most this for a front-axle sample."""
+    max_deviation: float = 0.1
+    """A sample whose v / (Re_configured w) is further than this from 1 is rejected."""
+    hold_s: float = 0.2
+    """The gates must have held this long before a sample is taken."""
+    min_samples: int = 5
+    """An axle's estimate is used only after this many samples..."""
+    use_std_max_m: float = 0.001
+    """... and once its standard deviation is at most this."""
+    front_from_rear: bool = True
+    """Until the front's own estimate qualifies, use the rear's x the configured front/rear
+    ratio."""
+
+
+@dataclass(frozen=True)
 class TuningParams:
     sample_rate_hz: float
     warmup_s: float
@@ -140,6 +175,8 @@ class TuningParams:
     straight_rls: RlsTuning
     combined_rls: RlsTuning
     modes: ModeTuning
+    rolling_radius: RollingRadiusTuning = RollingRadiusTuning()
+    """Optional section ``rolling_radius``: off when absent."""
 
     @property
     def sample_time_s(self) -> float:

@@ -12,7 +12,7 @@ A profile (YAML, under ``config/profiles/``) makes a new vehicle a matter of con
                        fault: IMU_DATA.IMU_FAULT}
 
 Per input: ``signal`` (MESSAGE.SIGNAL), ``unit`` (the DBC signal's unit, converted to the
-input's SI unit; linear wheel speeds go through the vehicle's rolling radius of that wheel),
+input's SI unit; a wheel speed in a linear unit goes through its ``radius_m``, see below),
 ``sign`` (+1 or -1: the vehicle's axis convention against ISO 8855), ``timeout_s``, and
 optionally ``offset`` (in the signal's unit, subtracted before conversion), ``range``
 ([lo, hi] in the signal's unit; default the DBC's range, ``none`` for no check), ``valid``
@@ -24,6 +24,14 @@ whose noise moves them every few frames (an IMU's accelerations): a coarse steer
 or a quantised yaw rate is constant for seconds on a straight road.
 
 value_SI = sign * (raw * scale + dbc_offset - offset) * unit_factor
+
+A wheel speed in a linear unit (km/h, m/s, mph) is the ABS's omega x *its own* conversion
+radius, a fixed number in the ABS's software, not the tyre's current effective radius:
+``radius_m`` (optional, only on those inputs) is that sender's radius, and the input is
+``omega = v / radius_m``. Without it the vehicle file's rolling radius of that wheel is taken
+(right only when the ABS converts with the same number; a wrong configured radius then
+cancels in vx = omega Re and the GNSS speed cannot see it, see
+:mod:`tireforce.estimator.rolling_radius`).
 
 Inputs a profile leaves out are missing for good: without torque signals the estimator runs
 in its degraded mode (see the README), without a brake signal the outputs that need "no
@@ -108,6 +116,10 @@ class InputMapping:
     stuck_s: float = math.inf
     """The input counts as missing once its value has not changed for this long while its
     frames keep coming (a sensor frozen behind a live counter); inf: not checked."""
+    radius_m: float | None = None
+    """A wheel speed in a linear unit: the sender's conversion radius [m] the factor
+    divides by (the profile's ``radius_m``, else the vehicle's rolling radius of that
+    wheel); None for every other input."""
 
 
 @dataclass(frozen=True)
@@ -253,6 +265,20 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
         sec.problem("stuck_s", sec.data["stuck_s"],
                     f"must be > timeout_s ({timeout:g}): a value holds until its next frame")
         stuck = math.nan
+    radius = math.nan  # only a wheel speed in a linear unit has one
+    linear_wheel_speed = quantity == "wheel speed" and unit in _LINEAR_SPEED
+    if sec.has("radius_m"):
+        if not linear_wheel_speed:
+            sec.used.add("radius_m")
+            if unit:  # (an unknown unit is a problem of its own)
+                sec.problem("radius_m", sec.data["radius_m"], "only for a wheel speed in a "
+                            "linear unit (" + ", ".join(_LINEAR_SPEED) + f"), not {unit!r}")
+        else:
+            radius = sec.number("radius_m", lambda v: 0.1 <= v <= 1.0,
+                                "must be in [0.1, 1] m (the sender's conversion radius)")
+    elif linear_wheel_speed:
+        wheel = name.split("_")[2]  # wheel_speed_fl_radps -> fl
+        radius = getattr(vehicle.rolling_radius_m, wheel)
     lo = hi = math.nan
     if sec.has("range"):
         raw_range = sec.get("range")
@@ -292,13 +318,14 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
                                                  for v in (sign, timeout, offset)) \
             or math.isnan(stuck):
         return None
+    if sec.has("radius_m") and not math.isfinite(radius):
+        return None
     factor = sign * units[unit]
-    if quantity == "wheel speed" and unit in _LINEAR_SPEED:
-        wheel = name.split("_")[2]  # wheel_speed_fl_radps -> fl
-        factor /= getattr(vehicle.rolling_radius_m, wheel)  # omega = v / Re
+    if linear_wheel_speed:
+        factor /= radius  # omega = v / r_conversion
     return InputMapping(name=name, layout=layout, factor=factor, offset=offset, range_lo=lo,
                         range_hi=hi, timeout_s=timeout, flag=flag, flag_ok_value=ok_value,
-                        stuck_s=stuck)
+                        stuck_s=stuck, radius_m=radius if linear_wheel_speed else None)
 
 
 def _message_checks(sec: Section, name: str, database: Any) -> MessageChecks | None:

@@ -41,6 +41,7 @@ from tireforce.estimator.outputs import (
     EstimatorOutputs,
 )
 from tireforce.estimator.planar import PlanarForces
+from tireforce.estimator.rolling_radius import RollingRadii
 from tireforce.estimator.vertical import VerticalLoads
 from tireforce.estimator.wheel_forces import FrontWheelForces
 from tireforce.params import DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD, TuningParams, VehicleParams
@@ -91,6 +92,7 @@ class Estimator:
         "max_gap_s",
         "max_steer_rad",
         "planar",
+        "radii",
         "rear_radius_l_m",
         "rear_radius_r_m",
         "rr_rear_l",
@@ -122,7 +124,8 @@ class Estimator:
         self.wheels = FrontWheelForces(vehicle, tuning.wheel_force_rls, delay_steps)
         self.planar = PlanarForces(vehicle, tuning)
         self.inv_steering_ratio = 1.0 / vehicle.steering_ratio
-        self.rear_radius_l_m = vehicle.rolling_radius_m.rl
+        self.radii = RollingRadii(vehicle, tuning.rolling_radius)
+        self.rear_radius_l_m = vehicle.rolling_radius_m.rl  # Re3, Re4 of vx (from radii)
         self.rear_radius_r_m = vehicle.rolling_radius_m.rr
         e_half_track = vehicle.rolling_resistance_offset_m * 0.5 * vehicle.track_rear_m
         self.rr_rear_l = e_half_track / vehicle.rolling_radius_m.rl  # e (s_r/2) / Re3
@@ -294,6 +297,17 @@ class Estimator:
         if delayed_ok != torque_ok:
             health ^= HEALTH_TORQUE
             torque_ok = delayed_ok
+        # Effective rolling radii from the GNSS speed (issue 8): eq. 4 and vx use them.
+        radii = self.radii
+        radii.update(t_s, inp.gnss_speed_mps, inp.gnss_speed_valid,
+                     timing_ok and fz_ok and wheels_ok and not health & (
+                         HEALTH_YAW_RATE | HEALTH_STEERING),
+                     w_fl, w_fr, w_rl, w_rr, steer, yaw, ax, ay, wheels.delay.out_left,
+                     wheels.delay.out_right, not_braking)
+        wheels.radius_fl_m = radii.radius_fl_m
+        wheels.radius_fr_m = radii.radius_fr_m
+        self.rear_radius_l_m = radii.radius_rl_m
+        self.rear_radius_r_m = radii.radius_rr_m
         fx_ok = False
         if fz_ok and not_braking and _isfinite(dw_fl + dw_fr):
             fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2)
@@ -374,11 +388,11 @@ class Estimator:
         out.cog_to_front_axle_m = v.cog_to_front_axle_m
         out.std_cog_to_front_axle_m = 0.0
         out.yaw_inertia_kgm2 = v.yaw_inertia_kgm2
-        out.rolling_radius_front_m = self.wheels.radius_fl_m
-        out.rolling_radius_rear_m = self.rear_radius_l_m
-        out.std_rolling_radius_front_m = 0.0
-        out.std_rolling_radius_rear_m = 0.0
-        out.adapt = 0
+        out.rolling_radius_front_m = radii.radius_front_m
+        out.rolling_radius_rear_m = radii.radius_rear_m
+        out.std_rolling_radius_front_m = radii.std_front_m
+        out.std_rolling_radius_rear_m = radii.std_rear_m
+        out.adapt = radii.adapt
         out.t_s = t_s
         out.valid = valid
         out.input_health = health

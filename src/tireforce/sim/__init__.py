@@ -2,7 +2,9 @@
 
 ``simulate(name, config, seed)`` runs a scenario of :mod:`tireforce.sim.scenarios` with the
 vehicle of ``config`` (the true one: validation may configure the estimator with a wrong
-one), and returns the frames of the reference car's DBC (the DBC of ``config``'s profile,
+one; the ABS converts the wheel speeds to km/h with the profile's conversion radius
+``radius_m``, not the true rolling radius, as a real ABS does), and returns the frames of
+the reference car's DBC (the DBC of ``config``'s profile,
 ``dbc/tireforce_inputs.dbc``) and the true forces at 100 Hz on the frames' time base.
 Deterministic for a seed: the noise is the only random part.
 
@@ -21,12 +23,12 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from tireforce.can.profile import load_profile
+from tireforce.can.profile import Profile, load_profile
 from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import VALID_ALL
 from tireforce.logs.frames import LogFrame
 from tireforce.logs.writer import CandumpWriter
-from tireforce.params import TireforceConfig
+from tireforce.params import TireforceConfig, VehicleParams
 from tireforce.replay import CSV_COLUMNS
 from tireforce.sim.model import SimVehicleParams
 from tireforce.sim.powertrain import PowertrainParams
@@ -81,9 +83,8 @@ def simulate(name: str, config: TireforceConfig, seed: int = 0,
             "the simulator sends the reference car's messages (dbc/tireforce_inputs.dbc); "
             f"this DBC lacks {', '.join(sorted(missing))}")])
     rec = run_dynamics(sc, vehicle, SimVehicleParams(), PowertrainParams(), step_s)
-    re_m = (vehicle.rolling_radius_m.fl, vehicle.rolling_radius_m.fr,
-            vehicle.rolling_radius_m.rl, vehicle.rolling_radius_m.rr)
-    frames = sensor_frames(rec, database, re_m, seed, noise)
+    frames = sensor_frames(rec, database, abs_conversion_radii_m(profile, vehicle), seed,
+                           noise)
     every = round(1.0 / (TRUTH_RATE_HZ * step_s))
     idx = np.arange(0, len(rec.t_s), every)
     d = rec.data
@@ -97,6 +98,19 @@ def simulate(name: str, config: TireforceConfig, seed: int = 0,
         scenario=name, description=sc.description, frames=frames,
         truth_t_s=rec.t_s[idx] + CHASSIS_LATENCY_S,
         truth={c: x[idx].copy() for c, x in truth.items()}, record=rec)
+
+
+def abs_conversion_radii_m(profile: Profile, vehicle: VehicleParams) -> tuple[float, ...]:
+    """The radius the simulated ABS converts each wheel's omega to km/h with (fl, fr, rl,
+    rr): the profile's ``radius_m`` of that wheel speed, the one its receiver divides by, so
+    that the omega reaching the estimator is the true wheel speed whatever rolling radius
+    the estimator believes; the vehicle's (the true car's) where the profile has none."""
+    radii: list[float] = []
+    for wheel in ("fl", "fr", "rl", "rr"):
+        mapping = profile.inputs.get(f"wheel_speed_{wheel}_radps")
+        radius = mapping.radius_m if mapping is not None else None
+        radii.append(radius if radius is not None else getattr(vehicle.rolling_radius_m, wheel))
+    return tuple(radii)
 
 
 def write_log(result: SimResult, path: Path) -> None:

@@ -20,7 +20,7 @@ signal                 white noise     bias
 yaw rate               0.1 deg/s       0.1 deg/s
 ax, ay (body-fixed)    0.03 m/s^2      0.02 m/s^2
 steering-wheel angle   0.05 deg        0
-wheel speeds           0.02 km/h       0 (the rolling radius is the truth's)
+wheel speeds           0.02 km/h       0 (omega x the ABS's conversion radius)
 hub torques            2 Nm            0
 engine torque          2 Nm            0 (its overshoot is a model error, see powertrain)
 brake pressure         0.1 bar         0

@@ -2,8 +2,10 @@
 nominal estimator configuration and each perturbed one, compared with the truth.
 
 The simulator always drives the true vehicle (the configuration's); only the estimator's
-vehicle changes between cases, and with it the signal profile, which converts wheel speeds
-through the estimator's rolling radii.
+vehicle changes between cases. The wheel speeds' km/h are omega x the ABS's conversion
+radius (the profile's ``radius_m``) on both sides, so a case's wrong rolling radius reaches
+the estimator as a wrong Re in eq. 4 and vx, which the GNSS speed can reveal; a profile
+without ``radius_m`` converts through the case's own radii (and the error cancels in vx).
 """
 
 from __future__ import annotations
