@@ -14,6 +14,7 @@ import pytest
 
 from tireforce.config import TireforceConfig
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
+from tireforce.estimator.outputs import ADAPT_RADIUS_REAR
 from tireforce.synthetic import demo_drive, straight_acceleration, synthesize
 
 
@@ -87,4 +88,32 @@ def test_mode_switches_do_not_allocate_containers(config: TireforceConfig) -> No
     gc_objects, blocks, peak = measure(est, samples, out, 1700 * 3, 1700 * 6)
     assert gc_objects == 0
     assert abs(blocks) <= 2
+    assert peak < 1024
+
+
+def test_rolling_radius_updates_do_not_allocate(config: TireforceConfig) -> None:
+    """Straight driving at 0.5 m/s^2 with a 10 Hz GNSS speed (sample-and-hold, 1 % above the
+    rear wheels' v): the rolling-radius estimator takes a sample every 10 steps and its
+    estimate is in use during the measured steps."""
+    assert config.tuning.rolling_radius.enabled
+    man = straight_acceleration(v0_mps=15.0, accel_mps2=0.5, duration_s=30.0)
+    syn = synthesize(config.vehicle, config.tuning.sample_rate_hz, man)
+    re = config.vehicle.rolling_radius_m
+    samples = []
+    for k in range(100, 2100):
+        inp = EstimatorInputs()
+        syn.fill(k, inp)
+        inp.gnss_speed_mps = 1.01 * 0.5 * (re.rl + re.rr) * float(  # held for 10 steps
+            syn.signals["wheel_speed_rl_radps"][k - k % 10])
+        inp.gnss_speed_valid = True
+        samples.append(inp)
+    est = Estimator(config.vehicle, config.tuning)
+    out = EstimatorOutputs()
+    gc.collect()
+    run(est, samples, out, 0, 13_000)  # at most 1300 GNSS samples
+    gc_objects, blocks, peak = measure(est, samples, out, 13_000, 10_000)
+    assert est.radii.rear.n > 2000  # (a reference to n before would keep an int alive)
+    assert out.adapt & ADAPT_RADIUS_REAR
+    assert gc_objects == 0
+    assert blocks == 0
     assert peak < 1024

@@ -79,6 +79,12 @@ CASES = [
     ("messages.IMU_DATA.checksum.signal", "YAW_RATE", "messages.IMU_DATA.checksum.signal",
      "must be one whole byte"),
     ("dbc", "missing.dbc", "dbc", "file not found"),
+    ("inputs.wheel_speed_fl_radps.radius_m", 327, "inputs.wheel_speed_fl_radps.radius_m",
+     "must be in [0.1, 1] m (the sender's conversion radius)"),
+    ("inputs.wheel_speed_fl_radps.radius_m", "0.327 m", "inputs.wheel_speed_fl_radps.radius_m",
+     "must be a number"),
+    ("inputs.yaw_rate_radps.radius_m", 0.327, "inputs.yaw_rate_radps.radius_m",
+     "only for a wheel speed in a linear unit (m/s, km/h, mph), not 'deg/s'"),
 ]
 
 
@@ -145,3 +151,28 @@ def test_vehicle_file_with_a_misspelled_mass_is_still_checked_as_a_vehicle(
     assert f"{path}: mass_kgg: 1600.0: unknown key (did you mean 'mass_kg'?)" in err
     assert f"{path}: cog_to_front_axle_m: 3.0: must be < wheelbase_m (2.78)" in err
     assert f"{path}: mass_kg: missing: required key" in err
+
+
+def test_a_wheel_speed_in_km_h_is_converted_with_the_senders_radius(tmp_path: Path) -> None:
+    """radius_m is the ABS's conversion radius, not the vehicle's: a vehicle believed 2 %
+    larger still gets omega = v / 0.327 from the reference profile; without the key the
+    vehicle's radius of that wheel is taken (the RAV4 profile's case)."""
+    vehicle = hand_vehicle(rolling_radius_m=0.3335)
+    profile = load_profile(REFERENCE, vehicle)
+    fl = profile.inputs["wheel_speed_fl_radps"]
+    assert fl.radius_m == 0.327
+    assert fl.factor == pytest.approx(1.0 / 3.6 / 0.327, rel=1e-12)
+    assert profile.inputs["yaw_rate_radps"].radius_m is None
+    path = broken(tmp_path, "inputs.wheel_speed_rr_radps.radius_m", None)
+    rr = load_profile(path, vehicle).inputs["wheel_speed_rr_radps"]
+    assert rr.radius_m == 0.3335
+    assert rr.factor == pytest.approx(1.0 / 3.6 / 0.3335, rel=1e-12)
+
+
+def test_a_wheel_speed_in_rad_s_takes_no_radius(tmp_path: Path) -> None:
+    path = broken(tmp_path, "inputs.wheel_speed_fl_radps.unit", "rad/s")
+    with pytest.raises(ConfigError) as err:
+        load_profile(path, hand_vehicle())
+    assert str(err.value).splitlines() == [
+        f"{path}: inputs.wheel_speed_fl_radps.radius_m: 0.327: only for a wheel speed in a "
+        "linear unit (m/s, km/h, mph), not 'rad/s'"]
