@@ -117,6 +117,11 @@ def test_cog_height_x2_barely_changes_the_axle_lateral_forces(runs, scenario: st
             runs, scenario, "nominal", "fz_fl")
 
 
-def test_wrong_rolling_radius_shows_in_fx(runs) -> None:  # type: ignore[no-untyped-def]
-    nominal = nrmse(runs, "straight_acceleration", "nominal", "fx_fl")
-    assert nrmse(runs, "straight_acceleration", "rolling_radius_+2pct", "fx_fl") > nominal
+def test_a_wrong_rolling_radius_is_corrected_from_the_gnss_speed(runs) -> None:  # type: ignore[no-untyped-def]
+    """Fig. 5's case with Re 2 % too large: the rolling radius from the GNSS speed is in use
+    from 0.8 s, and Fx1, Fx2 are back at the nominal 2.90 % (3.47 / 3.48 % with the
+    estimation off: tests/test_rolling_radius_sim.py)."""
+    for column in ("fx_fl", "fx_fr"):
+        nominal = nrmse(runs, "straight_acceleration", "nominal", column)
+        assert nrmse(runs, "straight_acceleration", "rolling_radius_+2pct", column) <= (
+            nominal + 0.0005)
