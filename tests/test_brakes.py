@@ -142,13 +142,14 @@ def run(b: Braking, tu: TuningParams, pressure_valid: bool = True,
     """(valid, input_health, adapt, Fx1, FxR) of every step."""
     v = vehicle or b.v
     est, inp, out = Estimator(v, tu), EstimatorInputs(), EstimatorOutputs()
+    loads = VerticalLoads(v)
     re = v.rolling_radius_m.fl
     seen = []
     for k, t in enumerate(b.t_s):
         w = float(b.speed_mps[k]) / re if wheel_speed is None else wheel_speed
         inp.wheel_speed_fl_radps = inp.wheel_speed_fr_radps = w
         inp.wheel_speed_rl_radps = inp.wheel_speed_rr_radps = w
-        inp.ax_mps2 = float(b.ax_mps2[k])
+        inp.ax_mps2 = loads.measured_ax(float(b.ax_mps2[k]))  # with the pitch's gravity
         inp.ay_mps2 = inp.yaw_rate_radps = inp.steering_wheel_angle_rad = 0.0
         inp.torque_fl_nm = inp.torque_fr_nm = 0.0
         inp.brake_active = t >= BRAKE_FROM_S

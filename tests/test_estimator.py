@@ -221,7 +221,7 @@ def test_inf_torque_is_an_unhealthy_input() -> None:
 def test_braking_invalidates_eq4_and_the_planar_balance(config: TireforceConfig) -> None:
     d = Drive(config)
     d.steps(300)
-    for valid, health in d.steps(20, brake_active=True):
+    for valid, health in d.steps(20, brake_active=True, brake_pressure_valid=False):
         assert health & HEALTH_BRAKING
         assert not valid & (VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR)
         assert valid & VALID_FZ
