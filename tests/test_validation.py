@@ -395,6 +395,19 @@ def test_validate_writes_metrics_json_in_its_schema(validated: tuple[Path, str])
     assert doc["cases"]["mass_kg_x0_9"]["changes"]["mass_kg"] == [
         pytest.approx(1600.0), pytest.approx(1440.0)]
     assert doc["cases"]["nominal"]["changes"] == {}
+    # schema 2: the normalised errors per scenario and case, and pooled per case
+    keys = {"z_mean", "z_var", "z_mean_square", "coverage_1std", "coverage_2std", "n"}
+    with_std = ["fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear"]
+    for pooled_or_one in (scenario["confidence"], doc["confidence_pooled"]):
+        assert tuple(pooled_or_one) == CASES
+        for forces in pooled_or_one.values():
+            assert list(forces) == with_std
+            for m in forces.values():
+                assert set(m) == keys and m["n"] > 100
+                assert 0.0 <= m["coverage_1std"] <= m["coverage_2std"] <= 1.0
+                assert m["z_mean_square"] == pytest.approx(m["z_var"] + m["z_mean"] ** 2)
+    # one scenario: the pooled figures are the scenario's
+    assert doc["confidence_pooled"]["nominal"] == scenario["confidence"]["nominal"]
 
 
 def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
@@ -406,6 +419,12 @@ def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
         assert f"### {SCENARIO}: {case}" in text
     assert text.count("| force | RMSE [N] | NRMSE [%] | max error [N] | lag [ms] |") == 3
     assert "| case | FyF | FyR | Fx1 | Fx2 | Fz | plot |" in text
+    confidence = text.split("## Confidence")[1]
+    assert "| scenario | force | var(z) | mean(z^2) |" in confidence
+    rows = [line for line in confidence.splitlines() if line.startswith("| ")][2:]
+    assert [r.split(" | ")[:2] for r in rows] == [
+        [f"| {s}", f] for s in (SCENARIO, "**all (pooled)**")
+        for f in ("Fx1", "Fx2", "FyF", "FyR", "FxR")]
     assert f"![{SCENARIO}, nominal]({SCENARIO}.png)" in text
     assert f"({SCENARIO}.mass_+15pct.png)" in text
     sensitivity = text.split("### Sensitivity")[1].split("###")[0]

@@ -52,3 +52,25 @@ modes:
   straight_hold_s: 2.0           # "close to zero for a few seconds" (paper, section 2.1)
   combined_hold_s: 0.05          # debounce of the switch to combined
   overlap_s: 0.3                 # both estimators run, the output blends over this time
+
+# Calibration of the published standard deviations (issue 8): per output group
+# std_pub = sqrt((std_scale * std_rls)^2 + std_floor_n^2). The RLS covariance describes
+# only the rows' measurement noise; the floor [N] is the error it does not see (lag, model
+# error, bias), the scale corrects the noise level the row weights assume. Fitted by
+# maximum likelihood on the scenario library, seed 0, from the raw stds, and checked on
+# seed 1 (README "Validation", "Confidence"); re-fit after a change to the estimator with
+#   .venv/bin/python benchmarks/fit_confidence.py --config config/tireforce.yaml --seed 0
+# and paste its output here. `enabled: false` publishes the raw RLS stds.
+confidence:
+  enabled: true
+  # Fx1, Fx2: raw var(z) 1.8 (the tip-ins' lag); the fit trades scale for a 5 N floor.
+  fx_front: {std_scale: 0.779, std_floor_n: 5.13}
+  # FyF, FyR: the combined RLS's std is nearly right (raw var(z) 1.1); the floor covers
+  # the lag at turn-in. straight_std_n: the RMS of the true axle force in straight mode
+  # (20 / 12 N), in place of the bound from ay_threshold (147 / 93 N, var(z) 0.02).
+  fy_front: {std_scale: 0.961, std_floor_n: 39.2, straight_std_n: 20.5}
+  fy_rear: {std_scale: 0.951, std_floor_n: 37.2, straight_std_n: 12}
+  # FxR: biased (accelerometer bias x m, pitch; raw var(z) 9-12, 46-77 % within 2 std);
+  # the floor includes m x the ax bias's 0.02 m/s^2 data-sheet std (32 N) in quadrature,
+  # as one seed shows one draw of that bias, not its spread.
+  fx_rear: {std_scale: 0.558, std_floor_n: 47.5}

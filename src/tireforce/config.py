@@ -32,14 +32,17 @@ from typing import Any
 import yaml
 
 from tireforce.params import (
+    CONFIDENCE_GROUPS,
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
     GRAVITY_MPS2,
     BusOption,
     BusParams,
+    ConfidenceTuning,
     DriveLayout,
     EngineDrive,
     ModeTuning,
     RlsTuning,
+    StdCalibration,
     TireforceConfig,
     TuningParams,
     VehicleParams,
@@ -49,12 +52,14 @@ from tireforce.params import (
 __all__ = [
     "GRAVITY_MPS2",
     "BusParams",
+    "ConfidenceTuning",
     "ConfigError",
     "ConfigProblem",
     "DriveLayout",
     "EngineDrive",
     "ModeTuning",
     "RlsTuning",
+    "StdCalibration",
     "TireforceConfig",
     "TuningParams",
     "VehicleParams",
@@ -456,11 +461,52 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     straight = _rls(s, "straight_rls", 1, 1)
     combined = _rls(s, "combined_rls", 3, 3)
     modes = _modes(s)
+    confidence = _confidence(s) if s.has("confidence") else ConfidenceTuning()
     s.finish()
-    if problems or wheel is None or straight is None or combined is None or modes is None:
+    if (problems or wheel is None or straight is None or combined is None or modes is None
+            or confidence is None):
         raise ConfigError(problems)
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
-                        straight_rls=straight, combined_rls=combined, modes=modes)
+                        straight_rls=straight, combined_rls=combined, modes=modes,
+                        confidence=confidence)
+
+
+STRAIGHT_STD_GROUPS = ("fy_front", "fy_rear")
+"""The confidence groups with a ``straight_std_n`` (the assumed FyF = FyR = 0)."""
+
+
+def _confidence(s: Section) -> ConfidenceTuning | None:
+    """The optional ``confidence:`` section: ``enabled`` (a boolean) and, required when it
+    is true, one mapping per output group with ``std_scale`` > 0, ``std_floor_n`` >= 0 and,
+    for fy_front and fy_rear, ``straight_std_n`` >= 0."""
+    c = s.section("confidence", required=False)
+    if c is None:
+        return None
+    before = len(c.problems)
+    enabled = c.get("enabled")
+    if enabled is not None and not isinstance(enabled, bool):
+        c.problem("enabled", enabled, "must be true or false")
+    groups: dict[str, StdCalibration] = {}
+    for name in CONFIDENCE_GROUPS:
+        if enabled is not True and not c.has(name):
+            c.used.add(name)
+            continue
+        g = c.section(name)
+        if g is None:
+            continue
+        scale = g.number("std_scale", _positive, "must be > 0")
+        floor = g.number("std_floor_n", _non_negative, "must be >= 0")
+        straight: float | None = None
+        if name in STRAIGHT_STD_GROUPS:
+            straight = g.number("straight_std_n", _non_negative, "must be >= 0")
+        g.finish()
+        groups[name] = StdCalibration(scale, floor, straight)
+    c.finish()
+    if len(c.problems) > before or not isinstance(enabled, bool):
+        return None
+    if not enabled:
+        return ConfidenceTuning()
+    return ConfidenceTuning(enabled=True, **groups)
 
 
 def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
@@ -706,7 +752,7 @@ _VEHICLE_KEYS = frozenset({
     "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
     "max_steering_wheel_angle_rad"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
-                          "combined_rls", "modes"})
+                          "combined_rls", "modes", "confidence"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

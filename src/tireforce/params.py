@@ -132,6 +132,49 @@ class ModeTuning:
 
 
 @dataclass(frozen=True)
+class StdCalibration:
+    """The published standard deviation of one output group from the raw one:
+    ``std_pub = sqrt((std_scale * std_raw)^2 + std_floor_n^2)`` (see :class:`ConfidenceTuning`)."""
+
+    std_scale: float = 1.0
+    """a > 0: multiplies the RLS std (the measurement noise the row weights describe, with
+    the residual variance s2 shared by the rows)."""
+    std_floor_n: float = 0.0
+    """b >= 0 [N], added in quadrature: the error the RLS covariance does not see (model
+    error, bias, lag), taken as independent of the noise and of constant size."""
+    straight_std_n: float | None = None
+    """FyF, FyR only [N]: the std of straight driving's assumed FyF = FyR = 0 (the size of
+    the true axle force there), published as it is in straight mode (no scale, no floor: no
+    RLS has weight there), in place of the bound derived from ``modes.ay_threshold_mps2``.
+    None: that bound (the other groups have no such term)."""
+
+
+@dataclass(frozen=True)
+class ConfidenceTuning:
+    """Calibration of the published standard deviations (issue 8), per output group: Fx1
+    and Fx2 share ``fx_front``. ``enabled`` False: the raw RLS stds, as without this
+    section."""
+
+    enabled: bool = False
+    fx_front: StdCalibration = StdCalibration()
+    fy_front: StdCalibration = StdCalibration()
+    fy_rear: StdCalibration = StdCalibration()
+    fx_rear: StdCalibration = StdCalibration()
+
+
+CONFIDENCE_GROUPS: tuple[str, ...] = ("fx_front", "fy_front", "fy_rear", "fx_rear")
+"""The output groups of :class:`ConfidenceTuning`, in the order of the outputs."""
+
+CONFIDENCE_GROUP_COLUMNS: dict[str, tuple[str, ...]] = {
+    "fx_front": ("fx_fl", "fx_fr"),
+    "fy_front": ("fy_front",),
+    "fy_rear": ("fy_rear",),
+    "fx_rear": ("fx_rear",),
+}
+"""Output group -> the force columns (replay CSV names) whose std it calibrates."""
+
+
+@dataclass(frozen=True)
 class TuningParams:
     sample_rate_hz: float
     warmup_s: float
@@ -140,6 +183,9 @@ class TuningParams:
     straight_rls: RlsTuning
     combined_rls: RlsTuning
     modes: ModeTuning
+    confidence: ConfidenceTuning = ConfidenceTuning()
+    """Calibration of the published stds; a tuning file without ``confidence:`` publishes
+    the raw RLS stds."""
 
     @property
     def sample_time_s(self) -> float:

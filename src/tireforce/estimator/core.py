@@ -7,7 +7,17 @@ Order within a step (Fig. 1 of the paper):
 3. roll correction of ay and vertical forces (eq. 1-3);
 4. front longitudinal forces from the wheel dynamics (eq. 4);
 5. mode decision and the planar RLS for FyF, FyR, FxR (eq. 5-16), and Fy1, Fy2 (eq. 8);
-6. outputs with validity bits, input health bits and standard deviations.
+6. with ``confidence.enabled`` in the tuning, the calibration of the published stds;
+7. outputs with validity bits, input health bits and standard deviations.
+
+The RLS covariance describes only the measurement noise its row weights stand for (and the
+residual variance s2 it estimates, shared by the rows); the error it does not see (lag,
+model error, bias: FxR's accelerometer bias and pitch, eq. 8's load split) is taken as an
+independent error of constant size per output group, added in quadrature, with a scale of
+the RLS part for a misjudged noise level: ``std_pub = sqrt((a std_rls)^2 + b^2)``. a and b
+are fitted on the simulator's scenario library (``tireforce.validation.confidence``). In
+straight driving FyF = FyR = 0 is an assumption, not an estimate: its std is the tuning's
+``straight_std_n`` as it is (the planar part's), not scaled.
 
 An output group is valid only when every input it depends on is healthy at this step, its
 RLS was updated at this step and has warmed up. Otherwise the group holds its last value
@@ -83,7 +93,12 @@ class Estimator:
     """Tire force estimator of the paper for one vehicle and one tuning."""
 
     __slots__ = (
+        "calibrated",
         "dt_s",
+        "floor2_fx_front",
+        "floor2_fx_rear",
+        "floor2_fy_front",
+        "floor2_fy_rear",
         "fx_run",
         "gears",
         "inv_half_track_r",
@@ -95,6 +110,10 @@ class Estimator:
         "rear_radius_r_m",
         "rr_rear_l",
         "rr_rear_r",
+        "scale2_fx_front",
+        "scale2_fx_rear",
+        "scale2_fy_front",
+        "scale2_fy_rear",
         "steer_prev",
         "steps",
         "t_prev",
@@ -141,6 +160,16 @@ class Estimator:
         self.yaw_prev = _NAN
         self.steer_prev = _NAN
         self.max_steer_rad = vehicle.max_steering_wheel_angle_rad
+        conf = tuning.confidence  # std_pub = sqrt(a^2 std^2 + b^2): a^2 and b^2 per group
+        self.calibrated = conf.enabled
+        self.scale2_fx_front = conf.fx_front.std_scale ** 2
+        self.floor2_fx_front = conf.fx_front.std_floor_n ** 2
+        self.scale2_fy_front = conf.fy_front.std_scale ** 2
+        self.floor2_fy_front = conf.fy_front.std_floor_n ** 2
+        self.scale2_fy_rear = conf.fy_rear.std_scale ** 2
+        self.floor2_fy_rear = conf.fy_rear.std_floor_n ** 2
+        self.scale2_fx_rear = conf.fx_rear.std_scale ** 2
+        self.floor2_fx_rear = conf.fx_rear.std_floor_n ** 2
 
     def _input_faults(self, inp: EstimatorInputs, yaw: float, ax: float, ay: float,
                       steer: float, t_a: float, t_b: float) -> int:
@@ -367,7 +396,23 @@ class Estimator:
             out.fy_fr_n = fyf * fz2 / fz_front  # eq. 8: Fy2 = FyF Fz2 / (Fz1 + Fz2)
             valid |= VALID_FY_WHEEL | FLAG_FY_WHEEL_APPROXIMATE
 
-        # 6. Status, and the vehicle parameters used.
+        # 6. Calibrated stds (module docstring): std_pub = sqrt((a std_rls)^2 + b^2).
+        if self.calibrated:
+            s = out.std_fx_fl_n
+            out.std_fx_fl_n = math.sqrt(self.scale2_fx_front * s * s + self.floor2_fx_front)
+            s = out.std_fx_fr_n
+            out.std_fx_fr_n = math.sqrt(self.scale2_fx_front * s * s + self.floor2_fx_front)
+            if planar.weight > 0.0:  # straight driving's FyF = FyR = 0: its own std
+                s = out.std_fy_front_n
+                out.std_fy_front_n = math.sqrt(self.scale2_fy_front * s * s
+                                               + self.floor2_fy_front)  # sqrt(a^2 s^2 + b^2)
+                s = out.std_fy_rear_n
+                out.std_fy_rear_n = math.sqrt(self.scale2_fy_rear * s * s
+                                              + self.floor2_fy_rear)  # sqrt(a^2 s^2 + b^2)
+            s = out.std_fx_rear_n
+            out.std_fx_rear_n = math.sqrt(self.scale2_fx_rear * s * s + self.floor2_fx_rear)
+
+        # 7. Status, and the vehicle parameters used.
         v = self.vehicle
         out.mass_kg = v.mass_kg
         out.std_mass_kg = 0.0

@@ -53,7 +53,15 @@ FORCES: tuple[tuple[str, str, int], ...] = (
     ("fy_fr", "Fy2", VALID_FY_WHEEL),
 )
 """(column, paper's symbol, validity bit) of every force output."""
-
+FORCE_STDS: dict[str, str] = {
+    "fx_fl": "std_fx_fl_n",
+    "fx_fr": "std_fx_fr_n",
+    "fy_front": "std_fy_front_n",
+    "fy_rear": "std_fy_rear_n",
+    "fx_rear": "std_fx_rear_n",
+}
+"""Force column -> the attribute holding its published standard deviation [N] (the RLS
+estimates; the other forces publish none)."""
 
 
 # Input health bits (``input_health``): set = bad at this step.

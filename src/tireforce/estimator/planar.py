@@ -119,6 +119,13 @@ class PlanarForces:
         bound = v.mass_kg * m.ay_threshold_mps2 / v.wheelbase_m
         self.straight_std_fyf = 0.5 * bound * v.cog_to_rear_axle_m
         self.straight_std_fyr = 0.5 * bound * v.cog_to_front_axle_m
+        # A calibrated tuning gives the std of the assumption itself (the true axle force
+        # in straight driving, measured on the simulator: tireforce.validation.confidence).
+        conf = t.confidence
+        if conf.enabled and conf.fy_front.straight_std_n is not None:
+            self.straight_std_fyf = conf.fy_front.straight_std_n
+        if conf.enabled and conf.fy_rear.straight_std_n is not None:
+            self.straight_std_fyr = conf.fy_rear.straight_std_n
         self.mode = MODE_STRAIGHT
         self.target_combined = False
         self.weight = 0.0  # w: weight of the combined estimator in the output

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from tireforce.estimator.outputs import FORCES
+from tireforce.estimator.outputs import FORCE_STDS, FORCES
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -96,6 +96,107 @@ def compare(est_t_s: np.ndarray, estimates: dict[str, np.ndarray], valid: np.nda
             column=column, rmse_n=rmse, nrmse=nrmse, max_error_n=float(np.max(np.abs(err))),
             lag_s=estimate_lag_s(x, u, used, dt_s), valid_share=share)
     return result
+
+
+@dataclass(frozen=True)
+class ConfidenceMetrics:
+    """How well one force column's published standard deviation describes its errors:
+    statistics of the normalised errors z_i = (x_i - u_i) / s_i over the used steps (the
+    module docstring's, and a finite s_i > 0), x the estimate, u the truth, s the published
+    std. A calibrated std gives mean ~ 0, var ~ 1, mean_square ~ 1 and, for Gaussian
+    errors, coverage_1std ~ 0.683 and coverage_2std ~ 0.954. NaN (n = 0) without used steps.
+    """
+
+    column: str
+    z_mean: float
+    """mean(z)."""
+    z_var: float
+    """var(z) = mean((z - mean z)^2), the population variance (so that pooling is exact)."""
+    z_mean_square: float
+    """mean(z^2), the scalar normalised (NIS-like) error statistic: var + mean^2."""
+    coverage_1std: float
+    """Share of the used steps with |z| <= 1, in [0, 1]."""
+    coverage_2std: float
+    """Share of the used steps with |z| <= 2, in [0, 1]."""
+    n: int
+    """Used steps."""
+
+
+def normalised_errors(est_t_s: np.ndarray, estimate: np.ndarray, std: np.ndarray,
+                      valid: np.ndarray, bit: int, truth_t_s: np.ndarray,
+                      truth: np.ndarray) -> FloatArray:
+    """z = (estimate - truth) / std over the used steps of one column (validity ``bit``
+    set, estimate, truth and std finite, std > 0, within the truth's time span; truth
+    interpolated at the estimate times), in step order."""
+    t = np.asarray(est_t_s, dtype=np.float64)
+    tt = np.asarray(truth_t_s, dtype=np.float64)
+    x = np.asarray(estimate, dtype=np.float64)
+    s = np.asarray(std, dtype=np.float64)
+    bits = np.asarray(valid).astype(np.int64)
+    if not x.shape == s.shape == bits.shape == t.shape:
+        raise ValueError(f"estimate {x.shape}, std {s.shape}, valid {bits.shape} and "
+                         f"est_t_s {t.shape} must have one shape")
+    if tt.size == 0:
+        return np.zeros(0)
+    u = np.interp(t, tt, np.asarray(truth, dtype=np.float64))
+    in_span = (t >= tt[0] - 1e-9) & (t <= tt[-1] + 1e-9)
+    used = ((bits & bit) != 0) & in_span & np.isfinite(x) & np.isfinite(u) & (
+        np.isfinite(s) & (s > 0.0))
+    return np.asarray((x[used] - u[used]) / s[used], dtype=np.float64)
+
+
+def confidence_of(column: str, z: np.ndarray) -> ConfidenceMetrics:
+    """The statistics of the normalised errors ``z`` (:class:`ConfidenceMetrics`)."""
+    z = np.asarray(z, dtype=np.float64)
+    if z.size == 0:
+        return ConfidenceMetrics(column, math.nan, math.nan, math.nan, math.nan, math.nan, 0)
+    mean = float(np.mean(z))
+    size = np.abs(z)
+    return ConfidenceMetrics(
+        column=column, z_mean=mean, z_var=float(np.mean((z - mean) ** 2)),
+        z_mean_square=float(np.mean(z * z)),
+        coverage_1std=float(np.count_nonzero(size <= 1.0)) / z.size,
+        coverage_2std=float(np.count_nonzero(size <= 2.0)) / z.size, n=int(z.size))
+
+
+def confidence(est_t_s: np.ndarray, estimates: dict[str, np.ndarray],
+               stds: dict[str, np.ndarray], valid: np.ndarray, truth_t_s: np.ndarray,
+               truth: dict[str, np.ndarray]) -> dict[str, ConfidenceMetrics]:
+    """:class:`ConfidenceMetrics` of every column with a published std
+    (``tireforce.estimator.outputs.FORCE_STDS``) present in ``estimates``, ``stds`` and
+    ``truth``, in ``FORCES`` order; the arrays as for :func:`compare`, ``stds[c]`` the
+    std [N] published with each step's estimate."""
+    result: dict[str, ConfidenceMetrics] = {}
+    for column, _, bit in FORCES:
+        if column in FORCE_STDS and column in estimates and column in stds and column in truth:
+            z = normalised_errors(est_t_s, estimates[column], stds[column], valid, bit,
+                                  truth_t_s, truth[column])
+            result[column] = confidence_of(column, z)
+    return result
+
+
+def pool_confidence(parts: list[ConfidenceMetrics]) -> ConfidenceMetrics:
+    """The statistics of the union of the used steps of ``parts`` (one column, e.g. over
+    scenarios), exactly: means and shares weighted by n, var = mean_square - mean^2."""
+    if not parts:
+        raise ValueError("nothing to pool")
+    column = parts[0].column
+    if any(p.column != column for p in parts):
+        raise ValueError("the parts must be of one column")
+    used = [p for p in parts if p.n > 0]
+    n = sum(p.n for p in used)
+    if n == 0:
+        return ConfidenceMetrics(column, math.nan, math.nan, math.nan, math.nan, math.nan, 0)
+
+    def mean_of(values: list[float]) -> float:
+        return sum(v * p.n for v, p in zip(values, used, strict=True)) / n
+
+    mean = mean_of([p.z_mean for p in used])
+    square = mean_of([p.z_mean_square for p in used])
+    return ConfidenceMetrics(
+        column=column, z_mean=mean, z_var=max(square - mean * mean, 0.0),
+        z_mean_square=square, coverage_1std=mean_of([p.coverage_1std for p in used]),
+        coverage_2std=mean_of([p.coverage_2std for p in used]), n=n)
 
 
 def estimate_lag_s(estimate: np.ndarray, truth: np.ndarray, used: np.ndarray,

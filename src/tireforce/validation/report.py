@@ -2,10 +2,10 @@
 scenario and case (:func:`plot_name`: ``<scenario>.png`` for the nominal case,
 ``<scenario>.<case>.png`` for the others).
 
-``metrics.json`` (schema version 1; every number SI, NaN written as null)::
+``metrics.json`` (schema version 2; every number SI, NaN written as null)::
 
     {
-      "schema_version": 1,
+      "schema_version": 2,
       "config": "<the top-level configuration file>",
       "seed": <the simulator's seed>,
       "cases": {"<case>": {"description": "...",
@@ -17,11 +17,20 @@ scenario and case (:func:`plot_name`: ``<scenario>.png`` for the nominal case,
             "<case>": {
               "<force column>": {"rmse_n": .., "nrmse": .., "max_error_n": ..,
                                  "lag_s": .., "valid_share": ..}
-            }
+            },
+            "confidence": {"<case>": {"<force column with a std>": <confidence>}}
           }
         }
-      }
+      },
+      "confidence_pooled": {"<case>": {"<force column with a std>": <confidence>}}
     }
+
+with ``<confidence>`` = ``{"z_mean": .., "z_var": .., "z_mean_square": ..,
+"coverage_1std": .., "coverage_2std": .., "n": ..}``: the normalised errors z = (estimate -
+truth) / published std over the used steps (:class:`~tireforce.validation.metrics.
+ConfidenceMetrics`): mean, population variance, mean of z^2, shares with |z| <= 1 and <= 2
+(fractions), the number of steps; ``confidence_pooled`` is the same over the union of every
+scenario's used steps. Version 2 added ``confidence`` and ``confidence_pooled``.
 
 Force columns are the replay CSV's (``fx_fl`` .. ``fy_fr``); ``nrmse`` and ``valid_share``
 are fractions (the report shows them in %); the metrics are defined in
@@ -39,12 +48,17 @@ from pathlib import Path
 from typing import Any
 
 from tireforce.params import DriveLayout, WheelValues
-from tireforce.validation.metrics import FORCE_SYMBOLS, ForceMetrics
+from tireforce.validation.metrics import (
+    FORCE_SYMBOLS,
+    ConfidenceMetrics,
+    ForceMetrics,
+    pool_confidence,
+)
 from tireforce.validation.perturb import NOMINAL
 from tireforce.validation.plots import plot_forces
 from tireforce.validation.results import CaseRun, ValidationResult
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 SENSITIVITY_FORCES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("FyF", ("fy_front",)),
@@ -100,10 +114,48 @@ def metrics_document(result: ValidationResult) -> dict[str, Any]:
                                     for k, v in dataclasses.asdict(m).items() if k != "column"}
                            for column, m in run.metrics.items()}
                     for case, run in scenario.cases.items()},
+                "confidence": {case: {column: _confidence_json(m)
+                                      for column, m in run.confidence.items()}
+                               for case, run in scenario.cases.items()},
             }
             for name, scenario in result.scenarios.items()
         },
+        "confidence_pooled": {case: {column: _confidence_json(m) for column, m in
+                                     pooled_confidence(result, case).items()}
+                              for case in result.case_names},
     }
+
+
+def _confidence_json(m: ConfidenceMetrics) -> dict[str, Any]:
+    return {k: (v if isinstance(v, int) else _json_number(v))
+            for k, v in dataclasses.asdict(m).items() if k != "column"}
+
+
+def pooled_confidence(result: ValidationResult, case: str) -> dict[str, ConfidenceMetrics]:
+    """Per force column with a std, the confidence metrics of ``case`` pooled over the
+    scenarios (the union of their used steps)."""
+    runs = [s.cases[case] for s in result.scenarios.values() if case in s.cases]
+    columns = list(runs[0].confidence) if runs else []
+    return {c: pool_confidence([r.confidence[c] for r in runs if c in r.confidence])
+            for c in columns}
+
+
+def confidence_table(result: ValidationResult, case: str) -> list[str]:
+    """The markdown "Confidence" table of one case: per scenario and force, and pooled."""
+    lines = ["| scenario | force | var(z) | mean(z^2) | mean(z) | within 1 std [%] "
+             "| within 2 std [%] | n |", "|---|---|--:|--:|--:|--:|--:|--:|"]
+
+    def row(label: str, m: ConfidenceMetrics) -> str:
+        return (f"| {label} | {FORCE_SYMBOLS[m.column]} | {_fmt(m.z_var, 1, 2)} "
+                f"| {_fmt(m.z_mean_square, 1, 2)} | {_fmt(m.z_mean, 1, 2)} "
+                f"| {_fmt(m.coverage_1std, 100)} | {_fmt(m.coverage_2std, 100)} | {m.n} |")
+
+    for name, scenario in result.scenarios.items():
+        run = scenario.cases.get(case)
+        if run is not None:
+            lines += [row(name, m) for m in run.confidence.values()]
+    lines += [row("**all (pooled)**", m) for m in pooled_confidence(result, case).values()]
+    return lines
 
 
 def group_nrmse(metrics: dict[str, ForceMetrics], columns: Sequence[str]) -> float:
@@ -200,6 +252,13 @@ def report_markdown(result: ValidationResult) -> str:
             if case != NOMINAL:
                 out += [f"{run.case.description}. [Plot]({plot_name(name, case)}).", ""]
             out += [*force_table(run), ""]
+    if result.scenarios:
+        out += ["## Confidence", "",
+                "Whether each published standard deviation means what it says: the "
+                "normalised errors z = (estimate - truth) / std over the valid steps; "
+                "calibrated: var(z) and mean(z^2) near 1, 68 % within 1 std, 95 % within 2 "
+                "(Gaussian). The nominal case; the last rows pool every scenario's steps.", "",
+                *confidence_table(result, NOMINAL), ""]
     return "\n".join(out)
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from tireforce.validation.metrics import ForceMetrics
+from tireforce.validation.metrics import ConfidenceMetrics, ForceMetrics
 from tireforce.validation.perturb import Case
 
 FloatArray = npt.NDArray[np.float64]
@@ -31,6 +31,11 @@ class CaseRun:
     mode: IntArray
     """The estimator mode per step (0 straight, 1 combined, 2 to combined, 3 to straight)."""
     metrics: dict[str, ForceMetrics]
+    stds: dict[str, FloatArray] = field(default_factory=dict)
+    """Force column -> its published standard deviation [N] per step (the columns of
+    ``tireforce.estimator.outputs.FORCE_STDS``)."""
+    confidence: dict[str, ConfidenceMetrics] = field(default_factory=dict)
+    """Force column -> the normalised errors' statistics (the columns of ``stds``)."""
 
 
 @dataclass(frozen=True)

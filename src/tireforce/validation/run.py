@@ -19,11 +19,11 @@ import numpy as np
 from tqdm import tqdm
 
 from tireforce.config import ConfigError, ConfigProblem
-from tireforce.estimator.outputs import EstimatorOutputs
+from tireforce.estimator.outputs import FORCE_STDS, EstimatorOutputs
 from tireforce.params import TireforceConfig
 from tireforce.replay import load_estimates_db, load_replay_profile, replay_log
 from tireforce.sim import SCENARIOS, SimResult, simulate
-from tireforce.validation.metrics import FORCE_BITS, compare
+from tireforce.validation.metrics import FORCE_BITS, compare, confidence
 from tireforce.validation.perturb import NOMINAL_CASE, Case, case_config, changed_fields
 from tireforce.validation.plots import require_matplotlib
 from tireforce.validation.report import write_report
@@ -34,7 +34,11 @@ log = logging.getLogger(__name__)
 FORCE_COLUMNS: tuple[str, ...] = tuple(FORCE_BITS)
 """The force columns compared (the replay CSV's names), in the README's order."""
 
-_STEP_ATTRS = ("t_s", "valid", "mode", *(f"{c}_n" for c in FORCE_COLUMNS))
+STD_COLUMNS: tuple[str, ...] = tuple(c for c in FORCE_COLUMNS if c in FORCE_STDS)
+"""The force columns with a published standard deviation (recorded per step)."""
+
+_STEP_ATTRS = ("t_s", "valid", "mode", *(f"{c}_n" for c in FORCE_COLUMNS),
+               *(FORCE_STDS[c] for c in STD_COLUMNS))
 _STEP_VALUES = operator.attrgetter(*_STEP_ATTRS)
 
 
@@ -64,9 +68,13 @@ def run_case(config: TireforceConfig, sim: SimResult, case: Case, estimates_db: 
     valid = table[:, 1].astype(np.int64)
     mode = table[:, 2].astype(np.int64)
     estimates = {c: table[:, 3 + i] for i, c in enumerate(FORCE_COLUMNS)}
+    first_std = 3 + len(FORCE_COLUMNS)
+    stds = {c: table[:, first_std + i] for i, c in enumerate(STD_COLUMNS)}
     metrics = compare(t_s, estimates, valid, sim.truth_t_s, sim.truth)
+    calibration = confidence(t_s, estimates, stds, valid, sim.truth_t_s, sim.truth)
     return CaseRun(case=case, changes=changed_fields(nominal.vehicle, config.vehicle),
-                   t_s=t_s, estimates=estimates, valid=valid, mode=mode, metrics=metrics)
+                   t_s=t_s, estimates=estimates, valid=valid, mode=mode, metrics=metrics,
+                   stds=stds, confidence=calibration)
 
 
 def validate(config: TireforceConfig, scenarios: Sequence[str], cases: Sequence[Case],
