@@ -407,7 +407,8 @@ def test_validate_writes_metrics_json_in_its_schema(validated: tuple[Path, str])
                 assert 0.0 <= m["coverage_1std"] <= m["coverage_2std"] <= 1.0
                 assert m["z_mean_square"] == pytest.approx(m["z_var"] + m["z_mean"] ** 2)
     # one scenario: the pooled figures are the scenario's
-    assert doc["confidence_pooled"]["nominal"] == scenario["confidence"]["nominal"]
+    for column, m in doc["confidence_pooled"]["nominal"].items():
+        assert m == pytest.approx(scenario["confidence"]["nominal"][column])
 
 
 def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
@@ -421,7 +422,7 @@ def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
     assert "| case | FyF | FyR | Fx1 | Fx2 | Fz | plot |" in text
     confidence = text.split("## Confidence")[1]
     assert "| scenario | force | var(z) | mean(z^2) |" in confidence
-    rows = [line for line in confidence.splitlines() if line.startswith("| ")][2:]
+    rows = [line for line in confidence.splitlines() if line.startswith("| ")][1:]
     assert [r.split(" | ")[:2] for r in rows] == [
         [f"| {s}", f] for s in (SCENARIO, "**all (pooled)**")
         for f in ("Fx1", "Fx2", "FyF", "FyR", "FxR")]
