@@ -34,18 +34,21 @@ from typing import Any
 import yaml
 
 from tireforce.params import (
+    CONFIDENCE_GROUPS,
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
     GRAVITY_MPS2,
     BrakeGains,
     BrakeTuning,
     BusOption,
     BusParams,
+    ConfidenceTuning,
     DriveLayout,
     EngineDrive,
     MassTuning,
     ModeTuning,
     RlsTuning,
     RollingRadiusTuning,
+    StdCalibration,
     TireforceConfig,
     TuningParams,
     VehicleParams,
@@ -57,12 +60,14 @@ __all__ = [
     "BrakeGains",
     "BrakeTuning",
     "BusParams",
+    "ConfidenceTuning",
     "ConfigError",
     "ConfigProblem",
     "DriveLayout",
     "EngineDrive",
     "ModeTuning",
     "RlsTuning",
+    "StdCalibration",
     "TireforceConfig",
     "TuningParams",
     "VehicleParams",
@@ -511,13 +516,15 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     mass = _online_mass(s) if s.has("online_mass") else MassTuning()
     brakes = _brake_tuning(s) if s.has("brakes") else BrakeTuning()
     radius = _rolling_radius(s) if s.has("rolling_radius") else RollingRadiusTuning()
+    confidence = _confidence(s) if s.has("confidence") else ConfidenceTuning()
     s.finish()
     if (problems or wheel is None or straight is None or combined is None or modes is None
-            or mass is None or brakes is None or radius is None):
+            or mass is None or brakes is None or radius is None or confidence is None):
         raise ConfigError(problems)
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
                         straight_rls=straight, combined_rls=combined, modes=modes,
-                        online_mass=mass, brakes=brakes, rolling_radius=radius)
+                        online_mass=mass, brakes=brakes, rolling_radius=radius,
+                        confidence=confidence)
 
 
 def _online_mass(s: Section) -> MassTuning | None:
@@ -560,6 +567,44 @@ def _brake_tuning(s: Section) -> BrakeTuning | None:
     use = b.flag("use_pressure")
     b.finish()
     return None if use is None else BrakeTuning(use_pressure=use)
+
+
+STRAIGHT_STD_GROUPS = ("fy_front", "fy_rear")
+"""The confidence groups with a ``straight_std_n`` (the assumed FyF = FyR = 0)."""
+
+
+def _confidence(s: Section) -> ConfidenceTuning | None:
+    """The optional ``confidence:`` section: ``enabled`` (a boolean) and, required when it
+    is true, one mapping per output group with ``std_scale`` > 0, ``std_floor_n`` >= 0 and,
+    for fy_front and fy_rear, ``straight_std_n`` >= 0."""
+    c = s.section("confidence", required=False)
+    if c is None:
+        return None
+    before = len(c.problems)
+    enabled = c.get("enabled")
+    if enabled is not None and not isinstance(enabled, bool):
+        c.problem("enabled", enabled, "must be true or false")
+    groups: dict[str, StdCalibration] = {}
+    for name in CONFIDENCE_GROUPS:
+        if enabled is not True and not c.has(name):
+            c.used.add(name)
+            continue
+        g = c.section(name)
+        if g is None:
+            continue
+        scale = g.number("std_scale", _positive, "must be > 0")
+        floor = g.number("std_floor_n", _non_negative, "must be >= 0")
+        straight: float | None = None
+        if name in STRAIGHT_STD_GROUPS:
+            straight = g.number("straight_std_n", _non_negative, "must be >= 0")
+        g.finish()
+        groups[name] = StdCalibration(scale, floor, straight)
+    c.finish()
+    if len(c.problems) > before or not isinstance(enabled, bool):
+        return None
+    if not enabled:
+        return ConfidenceTuning()
+    return ConfidenceTuning(enabled=True, **groups)
 
 
 def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
@@ -847,7 +892,8 @@ _VEHICLE_KEYS = frozenset({
     "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
     "max_steering_wheel_angle_rad", "pitch_stiffness_nmprad", "brakes"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
-                          "combined_rls", "modes", "online_mass", "brakes", "rolling_radius"})
+                          "combined_rls", "modes", "online_mass", "brakes", "rolling_radius",
+                          "confidence"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 
