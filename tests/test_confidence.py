@@ -172,9 +172,9 @@ def shipped() -> dict[str, ConfidenceMetrics]:
 
 
 FXR_BIASED = pytest.mark.xfail(strict=True, reason=(
-    "FxR is biased (accelerometer bias x m, pitch under acceleration): on this subset "
-    "mean(z) ~ +1 and 72 % within 2 std; a constant floor fitted on the library (91 % "
-    "there) cannot cover it (README 'Confidence')"))
+    "FxR is biased by the accelerometer's bias x m (seed 1: mean(z) +0.85): on this subset "
+    "89 % within 2 std, var(z) 0.76; a constant floor fitted on the library cannot cover a "
+    "bias drawn once per run (README 'Confidence')"))
 
 
 @pytest.mark.parametrize("column", [

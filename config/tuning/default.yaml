@@ -138,13 +138,13 @@ rolling_radius:
 confidence:
   enabled: true
   # Fx1, Fx2: raw var(z) 1.8 (the tip-ins' lag); the fit trades scale for a 5 N floor.
-  fx_front: {std_scale: 0.779, std_floor_n: 5.13}
+  fx_front: {std_scale: 0.787, std_floor_n: 5.31}
   # FyF, FyR: the combined RLS's std is nearly right (raw var(z) 1.1); the floor covers
   # the lag at turn-in. straight_std_n: the RMS of the true axle force in straight mode
-  # (20 / 12 N), in place of the bound from ay_threshold (147 / 93 N, var(z) 0.02).
-  fy_front: {std_scale: 0.961, std_floor_n: 39.2, straight_std_n: 20.5}
-  fy_rear: {std_scale: 0.951, std_floor_n: 37.2, straight_std_n: 12}
-  # FxR: biased (accelerometer bias x m, pitch; raw var(z) 9-12, 46-77 % within 2 std);
-  # the floor includes m x the ax bias's 0.02 m/s^2 data-sheet std (32 N) in quadrature,
-  # as one seed shows one draw of that bias, not its spread.
-  fx_rear: {std_scale: 0.558, std_floor_n: 47.5}
+  # (20 / 11 N), in place of the bound from ay_threshold (147 / 93 N, var(z) 0.02).
+  fy_front: {std_scale: 0.957, std_floor_n: 39.5, straight_std_n: 19.6}
+  fy_rear: {std_scale: 0.954, std_floor_n: 37.4, straight_std_n: 11.2}
+  # FxR: since the pitch correction raw var(z) 1.6-3.2; the floor includes m x the ax
+  # bias's 0.02 m/s^2 data-sheet std (32 N) in quadrature, as one seed shows one draw of
+  # that bias, not its spread (so var(z) 0.3 on these seeds: conservative).
+  fx_rear: {std_scale: 0.853, std_floor_n: 33.6}

@@ -494,7 +494,7 @@ class Estimator:
             if mass.lf_m != mass.lf_nominal_m:
                 adapt |= ADAPT_LOAD_POSITION
         out.adapt = adapt
-        # 6. Calibrated stds (module docstring): std_pub = sqrt((a std_rls)^2 + b^2).
+        # 7. Calibrated stds (module docstring): std_pub = sqrt((a std_rls)^2 + b^2).
         if self.calibrated:
             s = out.std_fx_fl_n
             out.std_fx_fl_n = math.sqrt(self.scale2_fx_front * s * s + self.floor2_fx_front)
@@ -510,18 +510,6 @@ class Estimator:
             s = out.std_fx_rear_n
             out.std_fx_rear_n = math.sqrt(self.scale2_fx_rear * s * s + self.floor2_fx_rear)
 
-        # 7. Status, and the vehicle parameters used.
-        v = self.vehicle
-        out.mass_kg = v.mass_kg
-        out.std_mass_kg = 0.0
-        out.cog_to_front_axle_m = v.cog_to_front_axle_m
-        out.std_cog_to_front_axle_m = 0.0
-        out.yaw_inertia_kgm2 = v.yaw_inertia_kgm2
-        out.rolling_radius_front_m = self.wheels.radius_fl_m
-        out.rolling_radius_rear_m = self.rear_radius_l_m
-        out.std_rolling_radius_front_m = 0.0
-        out.std_rolling_radius_rear_m = 0.0
-        out.adapt = 0
         out.t_s = t_s
         out.valid = valid
         out.input_health = health

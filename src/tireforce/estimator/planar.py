@@ -93,6 +93,7 @@ class PlanarForces:
         "straight",
         "straight_hold_s",
         "straight_run",
+        "straight_std_fixed",
         "straight_std_fyf",
         "straight_std_fyr",
         "target_combined",
@@ -138,6 +139,8 @@ class PlanarForces:
         # A calibrated tuning gives the std of the assumption itself (the true axle force
         # in straight driving, measured on the simulator: tireforce.validation.confidence).
         conf = t.confidence
+        self.straight_std_fixed = conf.enabled and (conf.fy_front.straight_std_n is not None
+                                                    or conf.fy_rear.straight_std_n is not None)
         if conf.enabled and conf.fy_front.straight_std_n is not None:
             self.straight_std_fyf = conf.fy_front.straight_std_n
         if conf.enabled and conf.fy_rear.straight_std_n is not None:
@@ -163,9 +166,10 @@ class PlanarForces:
         self.lf_m = lf_m
         self.lr_m = wheelbase_m - lf_m
         self.yaw_inertia_kgm2 = iz_kgm2
-        bound = mass_kg * ay_threshold_mps2 / wheelbase_m  # |m ay| < m ay_threshold, by axle
-        self.straight_std_fyf = 0.5 * bound * self.lr_m
-        self.straight_std_fyr = 0.5 * bound * lf_m
+        if not self.straight_std_fixed:  # else the tuning's calibrated straight_std_n
+            bound = mass_kg * ay_threshold_mps2 / wheelbase_m  # |m ay| < m ay_thr., by axle
+            self.straight_std_fyf = 0.5 * bound * self.lr_m
+            self.straight_std_fyr = 0.5 * bound * lf_m
 
     def front_force_from_balance(self, ax_mps2: float, delta_rad: float, speed_mps: float,
                                  fxr_n: float) -> float:
