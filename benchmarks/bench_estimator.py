@@ -4,7 +4,8 @@ Run on demand (``make bench``); prints medians over repeated runs and ratios aga
 baselines measured in the same run. Not a test: the machines are shared and noisy.
 
 * full step: ``Estimator.step`` over the built-in demo drive (all modes, blends), median
-  us per step;
+  us per step, with the default tuning and with issue 8's adaptations off (the baseline,
+  interleaved in the same run: the ratio is what they cost);
 * RLS update: the same 3-parameter regression problem (one row per update, forgetting
   0.99) through ``Rls3.update_row``, a plain numpy RLS, and padasip's ``FilterRLS``;
   the three must give the same estimates (checked before timing).
@@ -15,6 +16,7 @@ Targets (issue 2): full step <= 10 us on this machine; RLS update >= 10x padasip
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
@@ -29,6 +31,7 @@ import padasip
 from tireforce.config import load_config
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
 from tireforce.estimator.rls import Rls3
+from tireforce.params import ConfidenceTuning, MassTuning, TuningParams
 from tireforce.synthetic import demo_drive, synthesize
 
 REPO = Path(__file__).resolve().parent.parent
@@ -87,20 +90,36 @@ def main() -> int:
         inp = EstimatorInputs()
         syn.fill(k, inp)
         samples.append(inp)
-    est = Estimator(config.vehicle, config.tuning)
-    out = EstimatorOutputs()
     m = len(samples)
-    clock = [0]
+    # The same drive with issue 8's adaptations off (online mass, rolling radius, calibrated
+    # stds): the paper's estimator, the baseline of what the adaptations cost.
+    paper_only = dataclasses.replace(
+        config.tuning, online_mass=MassTuning(enabled=False), confidence=ConfidenceTuning(),
+        rolling_radius=dataclasses.replace(config.tuning.rolling_radius, enabled=False))
 
-    def steps(n: int) -> None:
-        k0 = clock[0]
-        step = est.step
-        for k in range(k0, k0 + n):
-            step(k * 0.01, samples[k % m], out)
-        clock[0] = k0 + n
+    def stepper(tuning: TuningParams) -> Callable[[int], None]:
+        est = Estimator(config.vehicle, tuning)
+        out = EstimatorOutputs()
+        clock = [0]
 
-    steps(3 * m)  # warm-up
-    full = statistics.median(per_call_us(steps, m, args.repeats))
+        def steps(n: int) -> None:
+            k0 = clock[0]
+            step = est.step
+            for k in range(k0, k0 + n):
+                step(k * 0.01, samples[k % m], out)
+            clock[0] = k0 + n
+
+        steps(3 * m)  # warm-up
+        return steps
+
+    steps_all, steps_paper = stepper(config.tuning), stepper(paper_only)
+    runs_all: list[float] = []
+    runs_paper: list[float] = []
+    for _ in range(args.repeats):  # interleaved, so that the machine's load hits both
+        runs_all += per_call_us(steps_all, m, 1)
+        runs_paper += per_call_us(steps_paper, m, 1)
+    full = statistics.median(runs_all)
+    full_paper = statistics.median(runs_paper)
 
     # --- RLS on one regression problem ----------------------------------------------
     n = 5000
@@ -152,7 +171,9 @@ def main() -> int:
     print()
     print(f"{'what':<44}{'median us':>11}{'ratio':>10}")
     print(f"{'full estimator step (demo drive)':<44}{full:>11.2f}"
-          f"{'':>10}   target <= 10 us: {'met' if full <= 10.0 else 'NOT met'}")
+          f"{full / full_paper:>9.2f}x   target <= 10 us: {'met' if full <= 10.0 else 'NOT met'}")
+    print(f"{'  the same, adaptations off (baseline)':<44}{full_paper:>11.2f}{1.0:>9.2f}x"
+          "   (issue 8's online mass, rolling radius, calibrated stds)")
     print(f"{'RLS update, 3 parameters: tireforce Rls3':<44}{t_ours:>11.2f}{1.0:>9.1f}x")
     print(f"{'RLS update, plain numpy (baseline)':<44}{t_np:>11.2f}{t_np / t_ours:>9.1f}x")
     print(f"{'RLS update, padasip FilterRLS (baseline)':<44}{t_pa:>11.2f}{t_pa / t_ours:>9.1f}x"

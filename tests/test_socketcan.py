@@ -385,7 +385,10 @@ def test_kernel_filters_keep_other_ids_away_and_no_frame_is_lost(
     assert totals["fed"] <= totals["rx"] <= len(played)
     drive = [f for f in bus_frames(drive_log) if f[1] in profile_ids]
     assert played == [(f[1], f[3]) for f in drive[:len(played)]]  # the log as it is
-    assert len(fed) >= sum(1 for f in drive if f[0] < drive[0][0] + 0.8 * PLAY_S)
+    # A substantial run (the emulated canplayer keeps 70-75 % of the log's real rate, so
+    # the log's own first seconds are no bound): most of what came was fed, more than 100
+    # frames a second of it; the prefix above says none before the last one was lost.
+    assert len(fed) >= 0.8 * totals["rx"] and len(fed) > 100 * PLAY_S
 
 
 def load_replay_profile_ids(config: TireforceConfig) -> set[int]:
@@ -678,4 +681,4 @@ def test_the_fd_estimate_frames_on_vcan0_decode_alike_with_cantools_and_ours(
                   (item.split(": ") for item in match.group(1).split(", "))}
         assert {lay.name: lay.physical(frame[3]) for lay in layouts} == pytest.approx(
             theirs, abs=1e-9)
-        assert frame[3][47] == crc8_sae_j1850(frame[3], 47)
+        assert frame[3][63] == crc8_sae_j1850(frame[3], 63)

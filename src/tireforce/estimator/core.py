@@ -98,6 +98,10 @@ MAX_BRAKE_PRESSURE_BAR = 300.0
 MAX_STEERING_RATE_RADPS = 30.0
 """|d steering-wheel angle/dt| [rad/s]: 1700 deg/s, beyond a driver's fastest (about 1000)."""
 
+MASS_APPLY_STEP_KG = 0.1
+"""The online mass is applied (eq. 1-3 and 12-15 recomputed) when it has moved by this much
+since it last was: 6e-5 of a car's mass, a thousandth of its std; most steps skip the work."""
+
 _NAN = math.nan
 _isfinite = math.isfinite
 
@@ -430,7 +434,7 @@ class Estimator:
                     and -modes.ay_threshold_mps2 < ay < modes.ay_threshold_mps2):
                 mass.update(t_s, ax, fx1 + fx2 + fxr_brake_n, out.speed_mps)
             m_used = mass.mass_kg
-            if m_used != self.mass_applied_kg:
+            if not -MASS_APPLY_STEP_KG < m_used - self.mass_applied_kg < MASS_APPLY_STEP_KG:
                 self.mass_applied_kg = m_used
                 vert.set_mass(m_used, mass.lf_m)
                 planar.set_mass(m_used, mass.lf_m, mass.iz_kgm2, self.vehicle.wheelbase_m,

@@ -93,6 +93,7 @@ class OnlineMass:
         "rls",
         "shift_hold_s",
         "shift_t_s",
+        "std_used_kg",
         "use_below_std_frac",
         "used",
         "weight_sum",
@@ -125,6 +126,7 @@ class OnlineMass:
         self.weight_sum = 0.0  # sum lambda^k
         self.gear_prev = -1
         self.shift_t_s = -math.inf
+        self.std_used_kg = 0.0
         self.used = False
         """Whether :meth:`values` gives the estimate (else the configured m, lf, Iz)."""
         self.lf_m = self.lf_nominal_m
@@ -157,8 +159,10 @@ class OnlineMass:
         self.phi2_sum = rls.lam * self.phi2_sum + phi * phi  # sum lambda^k phi^2
         self.weight_sum = rls.lam * self.weight_sum + 1.0  # sum lambda^k
         m_hat = rls.theta
+        std = self.total_std_kg()
         self.used = (rls.n >= self.min_updates and m_hat > 0.0
-                     and self.total_std_kg() < self.use_below_std_frac * m_hat)
+                     and std < self.use_below_std_frac * m_hat)
+        self.std_used_kg = std if self.used else 0.0
         if self.used:
             m = self.configured_kg
             lf = self.lf_nominal_m
@@ -188,5 +192,6 @@ class OnlineMass:
         return math.sqrt(std_rls * std_rls + bias_kg * bias_kg)
 
     def std_kg(self) -> float:
-        """Standard deviation of the estimate in use [kg] (0 while the configured m is)."""
-        return self.total_std_kg() if self.used else 0.0
+        """Standard deviation of the estimate in use [kg] (0 while the configured m is), as
+        of the last update."""
+        return self.std_used_kg

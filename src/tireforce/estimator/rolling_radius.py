@@ -244,7 +244,7 @@ class RollingRadii:
                 if abs(gnss_speed_mps - self.cfg_front_m * w_front) <= (
                         max_dev * gnss_speed_mps):
                     self.front.add(w_front, gnss_speed_mps)
-        self._choose()
+            self._choose()  # the estimates change only with a sample
 
     def _qualifies(self, axle: DemingThroughOrigin) -> bool:
         return axle.n >= self.tuning.min_samples and axle.std_m <= self.tuning.use_std_max_m
