@@ -213,3 +213,13 @@ def test_without_the_load_position_the_rear_load_stays_a_rear_force_error(
     assert believed.tuning.online_mass.load_from_front_axle_m is None
     mass = OnlineMass(believed.vehicle, believed.tuning.online_mass)
     assert mass.load_x_m == believed.vehicle.cog_to_front_axle_m
+
+
+def test_not_with_the_engine_torque_estimate() -> None:
+    """The engine's and gearbox's inertia in eq. 4's Fx looks like mass (1721 kg for 1600
+    measured): with torque_source engine the configured m stays in use."""
+    engine = load_config(REPO / "config" / "tireforce_engine.yaml")
+    assert engine.vehicle.drive.torque_source == "engine" and engine.tuning.online_mass.enabled
+    mass = OnlineMass(engine.vehicle, engine.tuning.online_mass)
+    assert not mass.enabled
+    assert not mass.update(0.0, 1.0, balance(engine.vehicle, 1800.0, 1.0, 20.0), 20.0)

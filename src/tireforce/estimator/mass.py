@@ -44,6 +44,12 @@ estimate wrong by about m b / phi over one-signed excitation, so the published o
 with phi_rms the RMS of the regressor over the same forgetting (conservative when traction
 and braking both excite: the bias then partly cancels).
 
+**Torque source.** Only with measured wheel torques (torque hubs, e-motors): from the engine's
+torque estimate, eq. 4's Fx also carries the engine's and gearbox's inertia torque,
+``J_e i_g^2 / Re^2 x dv/dt``, which the balance cannot tell from mass (an apparent 100-350 kg
+in the low gears: measured, the simulator's straight acceleration gave 1721 kg for 1600 with
+a std of 18 kg). With ``torque_source: engine`` the configured m is used.
+
 **Use.** The estimate replaces the configured m once ``min_updates`` updates were made and its
 standard deviation (the RLS's, from the residuals) is below ``use_below_std_frac`` of it; until
 then, and whenever the switch ``enabled`` is off, the configured values.
@@ -102,7 +108,8 @@ class OnlineMass:
 
     def __init__(self, v: VehicleParams, t: MassTuning) -> None:
         m = v.mass_kg
-        self.enabled = t.enabled
+        # Measured wheel torques only (module docstring, "Torque source").
+        self.enabled = t.enabled and v.drive.torque_source == "measured"
         self.configured_kg = m
         self.lf_nominal_m = v.cog_to_front_axle_m
         self.iz_nominal_kgm2 = v.yaw_inertia_kgm2
