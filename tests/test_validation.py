@@ -414,6 +414,18 @@ def test_validate_writes_metrics_json_in_its_schema(validated: tuple[Path, str])
     # one scenario: the pooled figures are the scenario's
     for column, m in doc["confidence_pooled"]["nominal"].items():
         assert m == pytest.approx(scenario["confidence"]["nominal"][column])
+    # the adapted vehicle parameters: the lane change at constant speed has no longitudinal
+    # excitation (the configured mass, 1440 kg in the mass case), its GNSS speed the radii
+    assert doc["true_parameters"] == pytest.approx({
+        "mass_kg": 1600.0, "cog_to_front_axle_m": 1.08, "rolling_radius_front_m": 0.327,
+        "rolling_radius_rear_m": 0.327})
+    params = scenario["parameters"]
+    assert tuple(params) == CASES
+    assert params["nominal"]["mass_kg_end"] == 1600.0 and params["nominal"]["mass_share"] == 0.0
+    assert params["mass_kg_x0_9"]["mass_kg_end"] == pytest.approx(1440.0)
+    assert params["nominal"]["mass_kg_at_60s"] is None  # a 10 s scenario
+    assert params["nominal"]["rolling_radius_rear_m_end"] == pytest.approx(0.327, rel=0.005)
+    assert 0.5 < params["nominal"]["radius_rear_share"] <= 1.0
 
 
 def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
@@ -423,6 +435,7 @@ def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
     assert f"## {SCENARIO}" in text and SCENARIOS[SCENARIO] in text
     for case in CASES:
         assert f"### {SCENARIO}: {case}" in text
+    assert "### Adapted vehicle parameters" in text and "| mass_kg_x0_9 | - | 1440 (-10.00 %)" in text
     assert text.count("| force | RMSE [N] | NRMSE [%] | max error [N] | lag [ms] |") == 3
     assert "| case | FyF | FyR | Fx1 | Fx2 | Fz | plot |" in text
     confidence = text.split("## Confidence")[1]

@@ -18,11 +18,14 @@ scenario and case (:func:`plot_name`: ``<scenario>.png`` for the nominal case,
               "<force column>": {"rmse_n": .., "nrmse": .., "max_error_n": ..,
                                  "lag_s": .., "valid_share": ..}
             },
-            "confidence": {"<case>": {"<force column with a std>": <confidence>}}
+            "confidence": {"<case>": {"<force column with a std>": <confidence>}},
+            "parameters": {"<case>": <parameters>}
           }
         }
       },
-      "confidence_pooled": {"<case>": {"<force column with a std>": <confidence>}}
+      "confidence_pooled": {"<case>": {"<force column with a std>": <confidence>}},
+      "true_parameters": {"mass_kg": .., "cog_to_front_axle_m": ..,
+                          "rolling_radius_front_m": .., "rolling_radius_rear_m": ..}
     }
 
 with ``<confidence>`` = ``{"z_mean": .., "z_var": .., "z_mean_square": ..,
@@ -30,7 +33,14 @@ with ``<confidence>`` = ``{"z_mean": .., "z_var": .., "z_mean_square": ..,
 truth) / published std over the used steps (:class:`~tireforce.validation.metrics.
 ConfidenceMetrics`): mean, population variance, mean of z^2, shares with |z| <= 1 and <= 2
 (fractions), the number of steps; ``confidence_pooled`` is the same over the union of every
-scenario's used steps. Version 2 added ``confidence`` and ``confidence_pooled``.
+scenario's used steps. ``<parameters>`` (:func:`parameter_summary`): the vehicle parameters
+the estimator used at the scenario's end (``mass_kg_end``, ``std_mass_kg_end``,
+``cog_to_front_axle_m_end``, ``rolling_radius_front_m_end``, ``rolling_radius_rear_m_end``),
+the mass 60 s after the start (``mass_kg_at_60s``, null for a shorter scenario) and the shares
+of steps with the online mass, the rear rolling radius and the brake torque in use
+(``mass_share``, ``radius_rear_share``, ``brake_torque_share``); ``true_parameters`` the
+simulated car's (radii: axle means). Version 2 added ``confidence``, ``confidence_pooled``,
+``parameters`` and ``true_parameters``.
 
 Force columns are the replay CSV's (``fx_fl`` .. ``fy_fr``); ``nrmse`` and ``valid_share``
 are fractions (the report shows them in %); the metrics are defined in
@@ -47,7 +57,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tireforce.params import DriveLayout, WheelValues
+import numpy as np
+
+from tireforce.estimator.outputs import ADAPT_BRAKE_TORQUE, ADAPT_MASS, ADAPT_RADIUS_REAR
+from tireforce.params import DriveLayout, VehicleParams, WheelValues
 from tireforce.validation.metrics import (
     FORCE_SYMBOLS,
     ConfidenceMetrics,
@@ -56,7 +69,7 @@ from tireforce.validation.metrics import (
 )
 from tireforce.validation.perturb import NOMINAL
 from tireforce.validation.plots import plot_forces
-from tireforce.validation.results import CaseRun, ValidationResult
+from tireforce.validation.results import CaseRun, ScenarioRun, ValidationResult
 
 SCHEMA_VERSION = 2
 
@@ -117,13 +130,78 @@ def metrics_document(result: ValidationResult) -> dict[str, Any]:
                 "confidence": {case: {column: _confidence_json(m)
                                       for column, m in run.confidence.items()}
                                for case, run in scenario.cases.items()},
+                "parameters": {case: {k: _json_number(v)
+                                      for k, v in parameter_summary(run).items()}
+                               for case, run in scenario.cases.items()},
             }
             for name, scenario in result.scenarios.items()
         },
         "confidence_pooled": {case: {column: _confidence_json(m) for column, m in
                                      pooled_confidence(result, case).items()}
                               for case in result.case_names},
+        "true_parameters": ({k: _json_number(v) for k, v in true_parameters(
+            result.true_vehicle).items()} if result.true_vehicle is not None else None),
     }
+
+
+PARAMETER_AT_S = 60.0
+"""The mass is also reported this long after the scenario's start (issue 8's target)."""
+
+
+def true_parameters(v: VehicleParams) -> dict[str, float]:
+    """The simulated car's values of the adapted parameters (axle means of the radii)."""
+    re = v.rolling_radius_m
+    return {"mass_kg": v.mass_kg, "cog_to_front_axle_m": v.cog_to_front_axle_m,
+            "rolling_radius_front_m": 0.5 * (re.fl + re.fr),
+            "rolling_radius_rear_m": 0.5 * (re.rl + re.rr)}
+
+
+def parameter_summary(run: CaseRun) -> dict[str, float]:
+    """The parameters the estimator used: at the end (with the mass's std), the mass at
+    PARAMETER_AT_S (NaN for a shorter scenario), and the share of steps each adaptation
+    was in use (``adapt`` bits)."""
+    p = run.parameters
+    if not p or not run.t_s.size:
+        return {}
+    adapt = p["adapt"].astype(np.int64)
+    t = run.t_s - run.t_s[0]
+    at = int(np.searchsorted(t, PARAMETER_AT_S))
+    return {
+        "mass_kg_end": float(p["mass_kg"][-1]), "std_mass_kg_end": float(p["std_mass_kg"][-1]),
+        f"mass_kg_at_{PARAMETER_AT_S:g}s": float(p["mass_kg"][at]) if at < t.size else math.nan,
+        "cog_to_front_axle_m_end": float(p["cog_to_front_axle_m"][-1]),
+        "rolling_radius_front_m_end": float(p["rolling_radius_front_m"][-1]),
+        "rolling_radius_rear_m_end": float(p["rolling_radius_rear_m"][-1]),
+        "mass_share": float(np.mean(adapt & ADAPT_MASS != 0)),
+        "radius_rear_share": float(np.mean(adapt & ADAPT_RADIUS_REAR != 0)),
+        "brake_torque_share": float(np.mean(adapt & ADAPT_BRAKE_TORQUE != 0)),
+    }
+
+
+def parameter_table(result: ValidationResult, scenario: ScenarioRun) -> list[str]:
+    """report.md's table of the adapted vehicle parameters of one scenario, every case."""
+    if result.true_vehicle is None:
+        return []
+    true = true_parameters(result.true_vehicle)
+
+    def rel(x: float, ref: float) -> str:
+        return f"{x:.4g} ({100.0 * (x / ref - 1.0):+.2f} %)" if math.isfinite(x) else "-"
+
+    lines = ["| case | m at 60 s [kg] | m at the end [kg] (std) | lf [m] | Re front [m] | "
+             "Re rear [m] | m / Re rear / brake torque in use |", "|---|---|---|---|---|---|---|"]
+    for case, run in scenario.cases.items():
+        s = parameter_summary(run)
+        if not s:
+            continue
+        lines.append(
+            f"| {case} | {rel(s['mass_kg_at_60s'], true['mass_kg'])} | "
+            f"{rel(s['mass_kg_end'], true['mass_kg'])} ({s['std_mass_kg_end']:.0f}) | "
+            f"{rel(s['cog_to_front_axle_m_end'], true['cog_to_front_axle_m'])} | "
+            f"{rel(s['rolling_radius_front_m_end'], true['rolling_radius_front_m'])} | "
+            f"{rel(s['rolling_radius_rear_m_end'], true['rolling_radius_rear_m'])} | "
+            f"{100 * s['mass_share']:.0f} / {100 * s['radius_rear_share']:.0f} / "
+            f"{100 * s['brake_torque_share']:.0f} % |")
+    return lines
 
 
 def _confidence_json(m: ConfidenceMetrics) -> dict[str, Any]:
@@ -247,6 +325,12 @@ def report_markdown(result: ValidationResult) -> str:
                 out.append(f"| {case} | " + " | ".join(cells)
                            + f" | [png]({plot_name(name, case)}) |")
             out.append("")
+        params = parameter_table(result, scenario)
+        if params:
+            out += ["### Adapted vehicle parameters", "",
+                    "What the estimator used (issue 8's online mass, load position and rolling "
+                    "radii), against the simulated car's values (in brackets: the error); a "
+                    "std of 0 = the configured value in use.", "", *params, ""]
         for case, run in scenario.cases.items():
             out += [f"### {name}: {case}", ""]
             if case != NOMINAL:

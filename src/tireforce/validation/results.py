@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from tireforce.params import VehicleParams
 from tireforce.validation.metrics import ConfidenceMetrics, ForceMetrics
 from tireforce.validation.perturb import Case
 
@@ -36,6 +37,14 @@ class CaseRun:
     ``tireforce.estimator.outputs.FORCE_STDS``)."""
     confidence: dict[str, ConfidenceMetrics] = field(default_factory=dict)
     """Force column -> the normalised errors' statistics (the columns of ``stds``)."""
+    parameters: dict[str, FloatArray] = field(default_factory=dict)
+    """The vehicle parameters the estimator used per step (:data:`PARAMETER_ATTRS`: mass,
+    its std, lf, the rolling radii front and rear, the ``adapt`` bits)."""
+
+
+PARAMETER_ATTRS: tuple[str, ...] = ("mass_kg", "std_mass_kg", "cog_to_front_axle_m",
+                                    "rolling_radius_front_m", "rolling_radius_rear_m", "adapt")
+"""The :class:`EstimatorOutputs` attributes a validation run records besides the forces."""
 
 
 @dataclass(frozen=True)
@@ -58,3 +67,5 @@ class ValidationResult:
     """Every case run, the nominal one first."""
     files: tuple[Path, ...] = field(default=())
     """Every file written, in order: the PNGs, report.md, metrics.json."""
+    true_vehicle: VehicleParams | None = None
+    """The simulated car (the configuration's): the truth of the adapted parameters."""

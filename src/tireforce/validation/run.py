@@ -29,7 +29,12 @@ from tireforce.validation.metrics import FORCE_BITS, compare, confidence
 from tireforce.validation.perturb import NOMINAL_CASE, Case, case_config, changed_fields
 from tireforce.validation.plots import require_matplotlib
 from tireforce.validation.report import write_report
-from tireforce.validation.results import CaseRun, ScenarioRun, ValidationResult
+from tireforce.validation.results import (
+    PARAMETER_ATTRS,
+    CaseRun,
+    ScenarioRun,
+    ValidationResult,
+)
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +45,7 @@ STD_COLUMNS: tuple[str, ...] = tuple(c for c in FORCE_COLUMNS if c in FORCE_STDS
 """The force columns with a published standard deviation (recorded per step)."""
 
 _STEP_ATTRS = ("t_s", "valid", "mode", *(f"{c}_n" for c in FORCE_COLUMNS),
-               *(FORCE_STDS[c] for c in STD_COLUMNS))
+               *(FORCE_STDS[c] for c in STD_COLUMNS), *PARAMETER_ATTRS)
 _STEP_VALUES = operator.attrgetter(*_STEP_ATTRS)
 
 
@@ -72,11 +77,13 @@ def run_case(config: TireforceConfig, sim: SimResult, case: Case, estimates_db: 
     estimates = {c: table[:, 3 + i] for i, c in enumerate(FORCE_COLUMNS)}
     first_std = 3 + len(FORCE_COLUMNS)
     stds = {c: table[:, first_std + i] for i, c in enumerate(STD_COLUMNS)}
+    first_parameter = first_std + len(STD_COLUMNS)
+    parameters = {a: table[:, first_parameter + i] for i, a in enumerate(PARAMETER_ATTRS)}
     metrics = compare(t_s, estimates, valid, sim.truth_t_s, sim.truth)
     calibration = confidence(t_s, estimates, stds, valid, sim.truth_t_s, sim.truth)
     return CaseRun(case=case, changes=changed_fields(nominal.vehicle, config.vehicle),
                    t_s=t_s, estimates=estimates, valid=valid, mode=mode, metrics=metrics,
-                   stds=stds, confidence=calibration)
+                   stds=stds, confidence=calibration, parameters=parameters)
 
 
 def validate(config: TireforceConfig, scenarios: Sequence[str], cases: Sequence[Case],
@@ -131,6 +138,7 @@ def validate(config: TireforceConfig, scenarios: Sequence[str], cases: Sequence[
         if bar is not None:
             bar("report")
         result = ValidationResult(config_path=config.path, seed=seed, out_dir=out_dir,
+                                  true_vehicle=config.vehicle,
                                   scenarios=runs_by_scenario, case_names=tuple(names))
         return dataclasses.replace(result, files=tuple(write_report(result)))
     finally:
