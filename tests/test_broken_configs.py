@@ -200,9 +200,18 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ("confidence switch not a boolean", set_key(TUNING, "confidence.enabled", "yes"),
      "{T}: confidence.enabled: 'yes': must be true or false"),
     ("confidence scale <= 0", set_key(TUNING, "confidence.fx_front.std_scale", 0.0),
-     "{T}: confidence.fx_front.std_scale: 0.0: must be > 0"),
+     "{T}: confidence.fx_front.std_scale: 0.0: must be in [0.001, 1000]"),
+    ("confidence scale that overflows", set_key(TUNING, "confidence.fx_front.std_scale", 1e200),
+     "{T}: confidence.fx_front.std_scale: 1e+200: must be in [0.001, 1000]"),
     ("confidence floor < 0", set_key(TUNING, "confidence.fx_rear.std_floor_n", -5.0),
-     "{T}: confidence.fx_rear.std_floor_n: -5.0: must be >= 0"),
+     "{T}: confidence.fx_rear.std_floor_n: -5.0: must be in [0, 1e5] N"),
+    ("rolling radius: a wheel speed noise of 1e-300", set_key(
+        TUNING, "rolling_radius.wheel_speed_std_radps", 1e-300),
+     "{T}: rolling_radius.wheel_speed_std_radps: 1e-300: must be in [1e-6, 100] rad/s"),
+    ("online mass: the load's position in mm", set_key(
+        TUNING, "online_mass.load_from_front_axle_m", 2780.0),
+     "{T}: online_mass.load_from_front_axle_m: 2780.0: must be in [-2, 6] m from the front "
+     "axle, rearwards positive (a length in mm or cm?), or null (at the CoG)"),
     ("confidence straight std missing", set_key(TUNING, "confidence.fy_rear.straight_std_n",
                                                 None),
      "{T}: confidence.fy_rear.straight_std_n: missing: required key"),

@@ -40,6 +40,14 @@ def balance(v: VehicleParams, m_kg: float, fx_mps2: float, speed_mps: float) -> 
             + 2.0 * v.wheel_inertia_kgm2 / re_r ** 2 * fx_mps2)
 
 
+def on_level_road(mass: OnlineMass, t_s: float, fx_mps2: float, force_n: float,
+                  speed_mps: float) -> bool:
+    """One update on a level road: the rear wheels' speed rising at dv/dt = f_x."""
+    mass.track_speed(t_s - 0.01, speed_mps - 0.01 * fx_mps2, True)
+    mass.track_speed(t_s, speed_mps, True)
+    return mass.update(t_s, fx_mps2, force_n, speed_mps)
+
+
 def test_a_hand_worked_balance_gives_the_mass(config: TireforceConfig) -> None:
     v = config.vehicle
     # 1800 kg at 1.5 m/s^2 and 20 m/s: 2700 N + drag 0.5 * 1.225 * 0.66 * 400 = 161.7 N
@@ -48,7 +56,7 @@ def test_a_hand_worked_balance_gives_the_mass(config: TireforceConfig) -> None:
     assert balance(v, 1800.0, 1.5, 20.0) == pytest.approx(2970.0, abs=0.2)
     mass = OnlineMass(v, ON)
     for k in range(400):
-        assert mass.update(0.01 * k, 1.5 if k % 2 else -1.0, balance(v, 1800.0, 1.5 if k % 2
+        assert on_level_road(mass, 0.01 * k, 1.5 if k % 2 else -1.0, balance(v, 1800.0, 1.5 if k % 2
                                                                        else -1.0, 20.0), 20.0)
     assert mass.mass_kg == pytest.approx(1800.0, rel=1e-5) and mass.used
     # No noise: only the accelerometer-bias term, m sigma_b / phi_rms, is left in the std.
@@ -66,7 +74,7 @@ def test_the_load_moves_lf_and_iz_as_a_point_mass_would(config: TireforceConfig,
     mass = OnlineMass(v, dataclasses.replace(ON, load_from_front_axle_m=x, min_updates=1,
                                              use_below_std_frac=0.99))
     for k in range(50):
-        mass.update(0.01 * k, 2.0, balance(v, v.mass_kg + dm, 2.0, 10.0), 10.0)
+        on_level_road(mass, 0.01 * k, 2.0, balance(v, v.mass_kg + dm, 2.0, 10.0), 10.0)
     assert mass.used and abs(mass.mass_kg - v.mass_kg - dm) < 0.01 * v.mass_kg
     m1, lf1, iz1 = mass.mass_kg, mass.lf_m, mass.iz_kgm2
     dm = m1 - v.mass_kg  # the load as estimated
@@ -88,7 +96,7 @@ def test_200_kg_on_the_rear_axle_gives_the_true_car_back(config: TireforceConfig
         ON, load_from_front_axle_m=believed.wheelbase_m, min_updates=1,
         use_below_std_frac=0.99))
     for k in range(500):
-        mass.update(0.01 * k, 1.0, balance(config.vehicle, 1600.0, 1.0, 15.0), 15.0)
+        on_level_road(mass, 0.01 * k, 1.0, balance(config.vehicle, 1600.0, 1.0, 15.0), 15.0)
     assert mass.mass_kg == pytest.approx(1600.0, rel=1e-3)
     assert mass.lf_m == pytest.approx(config.vehicle.cog_to_front_axle_m, rel=2e-3)
     assert mass.iz_kgm2 == pytest.approx(config.vehicle.yaw_inertia_kgm2, rel=2e-3)
@@ -97,14 +105,14 @@ def test_200_kg_on_the_rear_axle_gives_the_true_car_back(config: TireforceConfig
 def test_the_gates(config: TireforceConfig) -> None:
     v = config.vehicle
     mass = OnlineMass(v, ON)
-    assert not mass.update(0.0, 0.1, balance(v, 1600.0, 0.1, 20.0), 20.0)  # no excitation
-    assert not mass.update(0.0, 1.0, balance(v, 1600.0, 1.0, 2.0), 2.0)  # too slow
+    assert not on_level_road(mass, 0.0, 0.1, balance(v, 1600.0, 0.1, 20.0), 20.0)  # no excitation
+    assert not on_level_road(mass, 0.0, 1.0, balance(v, 1600.0, 1.0, 2.0), 2.0)  # too slow
     mass.gear(0.0, 2)
     mass.gear(1.0, 3)  # a shift: no update for shift_hold_s
-    assert not mass.update(1.2, 1.0, balance(v, 1600.0, 1.0, 20.0), 20.0)
-    assert mass.update(1.6, 1.0, balance(v, 1600.0, 1.0, 20.0), 20.0)
+    assert not on_level_road(mass, 1.2, 1.0, balance(v, 1600.0, 1.0, 20.0), 20.0)
+    assert on_level_road(mass, 1.6, 1.0, balance(v, 1600.0, 1.0, 20.0), 20.0)
     off = OnlineMass(v, MassTuning(enabled=False))
-    assert not off.update(0.0, 1.0, balance(v, 1600.0, 1.0, 20.0), 20.0)
+    assert not on_level_road(off, 0.0, 1.0, balance(v, 1600.0, 1.0, 20.0), 20.0)
     assert off.mass_kg == v.mass_kg and off.std_kg() == 0.0
 
 
@@ -146,7 +154,8 @@ def test_the_estimator_adapts_on_a_straight_acceleration(config: TireforceConfig
     ("forgetting_factor", 1.5, "must be in (0, 1]"),
     ("min_updates", 2.5, "must be a whole number >= 1"),
     ("use_below_std_frac", 1.0, "must be in (0, 1)"),
-    ("load_from_front_axle_m", -1.0, "must be >= 0"),
+    ("load_from_front_axle_m", 2780.0, "must be in [-2, 6] m from the front axle"),
+    ("row_std_n", 1e-300, "must be in [0.001, 1e5] N"),
     ("accel_bias_std_mps2", -0.1, "must be >= 0"),
 ])
 def test_bad_online_mass_tuning_is_one_line(key: str, value: Any, rule: str) -> None:
@@ -222,4 +231,4 @@ def test_not_with_the_engine_torque_estimate() -> None:
     assert engine.vehicle.drive.torque_source == "engine" and engine.tuning.online_mass.enabled
     mass = OnlineMass(engine.vehicle, engine.tuning.online_mass)
     assert not mass.enabled
-    assert not mass.update(0.0, 1.0, balance(engine.vehicle, 1800.0, 1.0, 20.0), 20.0)
+    assert not on_level_road(mass, 0.0, 1.0, balance(engine.vehicle, 1800.0, 1.0, 20.0), 20.0)

@@ -435,7 +435,8 @@ def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
     assert f"## {SCENARIO}" in text and SCENARIOS[SCENARIO] in text
     for case in CASES:
         assert f"### {SCENARIO}: {case}" in text
-    assert "### Adapted vehicle parameters" in text and "| mass_kg_x0_9 | - | 1440 (-10.00 %)" in text
+    assert "### Adapted vehicle parameters" in text
+    assert "| mass_kg_x0_9 | - | 1440 (-10.00 %)" in text
     assert text.count("| force | RMSE [N] | NRMSE [%] | max error [N] | lag [ms] |") == 3
     assert "| case | FyF | FyR | Fx1 | Fx2 | Fz | plot |" in text
     confidence = text.split("## Confidence")[1]

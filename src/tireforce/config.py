@@ -535,8 +535,8 @@ def _online_mass(s: Section) -> MassTuning | None:
     enabled = m.flag("enabled")
     pos, nonneg = "must be > 0", "must be >= 0"
     lam = m.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
-    row_std = m.number("row_std_n", _positive, pos)
-    std0 = m.number("initial_std_kg", _positive, pos)
+    row_std = m.number("row_std_n", lambda v: 1e-3 <= v <= 1e5, "must be in [0.001, 1e5] N")
+    std0 = m.number("initial_std_kg", lambda v: 1.0 <= v <= 1e5, "must be in [1, 1e5] kg")
     v_min = m.number("min_speed_mps", _non_negative, nonneg)
     a_min = m.number("min_accel_mps2", _positive, pos)
     hold = m.number("shift_hold_s", _non_negative, nonneg)
@@ -546,8 +546,9 @@ def _online_mass(s: Section) -> MassTuning | None:
     load_x: float | None = None
     raw = m.get("load_from_front_axle_m", required=False)
     if raw is not None:
-        load_x = m.number("load_from_front_axle_m", _non_negative,
-                          "must be >= 0 (from the front axle, rearwards) or null (at the CoG)")
+        load_x = m.number("load_from_front_axle_m", lambda v: -2.0 <= v <= 6.0,
+                          "must be in [-2, 6] m from the front axle, rearwards positive (a "
+                          "length in mm or cm?), or null (at the CoG)")
     m.finish()
     values = (lam, row_std, std0, v_min, a_min, hold, n_min, frac, bias,
               0.0 if load_x is None else load_x)
@@ -592,11 +593,12 @@ def _confidence(s: Section) -> ConfidenceTuning | None:
         g = c.section(name)
         if g is None:
             continue
-        scale = g.number("std_scale", _positive, "must be > 0")
-        floor = g.number("std_floor_n", _non_negative, "must be >= 0")
+        scale = g.number("std_scale", lambda v: 1e-3 <= v <= 1e3, "must be in [0.001, 1000]")
+        floor = g.number("std_floor_n", lambda v: 0.0 <= v <= 1e5, "must be in [0, 1e5] N")
         straight: float | None = None
         if name in STRAIGHT_STD_GROUPS:
-            straight = g.number("straight_std_n", _non_negative, "must be >= 0")
+            straight = g.number("straight_std_n", lambda v: 0.0 <= v <= 1e5,
+                                "must be in [0, 1e5] N")
         g.finish()
         groups[name] = StdCalibration(scale, floor, straight)
     c.finish()
@@ -672,8 +674,9 @@ def _rolling_radius(s: Section) -> RollingRadiusTuning | None:
     front_from_rear = _flag(r, "front_from_rear")
     lam = r.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
     values = (
-        r.number("gnss_speed_std_mps", _positive, pos),
-        r.number("wheel_speed_std_radps", _positive, pos),
+        r.number("gnss_speed_std_mps", lambda v: 1e-6 <= v <= 100.0, "must be in [1e-6, 100] m/s"),
+        r.number("wheel_speed_std_radps", lambda v: 1e-6 <= v <= 100.0,
+                 "must be in [1e-6, 100] rad/s"),
         r.number("min_speed_mps", _positive, pos + " (no radius from a standing car)"),
         r.number("max_steering_wheel_angle_rad", _non_negative, nonneg),
         r.number("max_yaw_rate_radps", _non_negative, nonneg),

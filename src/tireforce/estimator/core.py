@@ -426,6 +426,7 @@ class Estimator:
         # step on.
         mass = self.mass
         if mass.enabled:
+            mass.track_speed(t_s, out.speed_mps, wheels_ok and timing_ok)
             if self.wheels.engine:
                 mass.gear(t_s, inp.gear)
             modes = self.tuning.modes

@@ -22,11 +22,13 @@ car roll freely (but for their brake force, known with the brake model, which th
 to Fx1 + Fx2): ``Fx3 + Fx4 = -(Fz3 + Fz4) e / Re - 2 Iw (dv/dt) / Re^2`` with eq. 2-3's
 ``Fz3 + Fz4 = m (g lf + f_x h) / L``. Collecting what multiplies m::
 
-    y   = Fx1 + Fx2 - F_drag - 2 Iw f_x' / Re_r^2                          [N]
+    y   = Fx1 + Fx2 - F_drag - 2 Iw (dv/dt) / Re_r^2                       [N]
     phi = f_x' + (g lf + f_x' h) e / (L Re_r)                              [m/s^2]
     y   = m phi
 
-(lf the one in use: the configured, or the load's, below).
+(lf the one in use: the configured, or the load's, below; dv/dt the backward difference of
+the rear wheels' speed, not f_x', which also holds the grade: on a 6 % climb that would be
+22 kg of error).
 
 **Gates** (an update only where the regression holds and is informative): Fx1, Fx2 valid at
 this step (eq. 4 held: no friction braking without its torque, healthy inputs and timing),
@@ -50,9 +52,11 @@ torque estimate, eq. 4's Fx also carries the engine's and gearbox's inertia torq
 in the low gears: measured, the simulator's straight acceleration gave 1721 kg for 1600 with
 a std of 18 kg). With ``torque_source: engine`` the configured m is used.
 
-**Use.** The estimate replaces the configured m once ``min_updates`` updates were made and its
-standard deviation (the RLS's, from the residuals) is below ``use_below_std_frac`` of it; until
-then, and whenever the switch ``enabled`` is off, the configured values.
+**Use.** The estimate replaces the configured m once ``min_updates`` updates were made, its
+standard deviation (std_m above) is below ``use_below_std_frac`` of it, and it lies within
+[0.5, 1.5] x the configured m and below 0.9 x what the roll and pitch stiffnesses can hold
+(``c_f + c_r > m g h'``, ``k > m g h``: the steady-state roll and pitch need it); until then,
+and whenever the switch ``enabled`` is off, the configured values.
 
 **The load's position.** lf is *not* observable from these signals: each step's three planar
 rows (eq. 12-15) are solved exactly by [FyF, FyR, FxR] for any lf, and the longitudinal balance
@@ -91,7 +95,9 @@ class OnlineMass:
         "lf_m",
         "lf_nominal_m",
         "load_x_m",
+        "max_kg",
         "min_accel_mps2",
+        "min_kg",
         "min_speed_mps",
         "min_updates",
         "phi2_sum",
@@ -99,10 +105,13 @@ class OnlineMass:
         "rls",
         "shift_hold_s",
         "shift_t_s",
+        "speed_prev_mps",
         "std_used_kg",
+        "t_prev_s",
         "use_below_std_frac",
         "used",
         "weight_sum",
+        "wheel_accel_mps2",
         "wheelbase_m",
     )
 
@@ -133,6 +142,17 @@ class OnlineMass:
         self.weight_sum = 0.0  # sum lambda^k
         self.gear_prev = -1
         self.shift_t_s = -math.inf
+        g = GRAVITY_MPS2
+        self.min_kg = 0.5 * m
+        self.max_kg = min(1.5 * m, 0.9 * (v.roll_stiffness_front_nmprad
+                                          + v.roll_stiffness_rear_nmprad)
+                          / (g * v.cog_above_roll_axis_m))  # c_f + c_r > m g h'
+        if v.pitch_stiffness_nmprad:
+            self.max_kg = min(self.max_kg, 0.9 * v.pitch_stiffness_nmprad
+                              / (g * v.cog_height_m))  # k > m g h
+        self.speed_prev_mps = math.nan
+        self.t_prev_s = math.nan
+        self.wheel_accel_mps2 = math.nan
         self.std_used_kg = 0.0
         self.used = False
         """Whether :meth:`values` gives the estimate (else the configured m, lf, Iz)."""
@@ -146,6 +166,21 @@ class OnlineMass:
                 self.shift_t_s = t_s
             self.gear_prev = gear
 
+    def track_speed(self, t_s: float, speed_mps: float, ok: bool) -> None:
+        """Every step: the rear wheels' speed (``ok`` False: not healthy, or no regular
+        timing), for dv/dt = its backward difference."""
+        h = t_s - self.t_prev_s  # NaN on the first step
+        if ok and h > 0.0:
+            self.wheel_accel_mps2 = (speed_mps - self.speed_prev_mps) / h  # dv/dt
+            self.speed_prev_mps = speed_mps
+            self.t_prev_s = t_s
+        elif ok:  # the first step, or a step without time: the next one differentiates
+            self.speed_prev_mps = speed_mps
+            self.t_prev_s = t_s
+            self.wheel_accel_mps2 = math.nan
+        else:
+            self.speed_prev_mps = self.wheel_accel_mps2 = math.nan
+
     def update(self, t_s: float, ax_mps2: float, fx_known_n: float, speed_mps: float) -> bool:
         """One gated step (the caller checked Fx valid and straight driving) with the
         pitch-corrected specific force ``ax_mps2`` and the known longitudinal forces
@@ -155,10 +190,11 @@ class OnlineMass:
             return False
         f_x = ax_mps2  # f_x', the pitch's gravity already removed
         if (speed_mps < self.min_speed_mps or -self.min_accel_mps2 < f_x < self.min_accel_mps2
-                or t_s - self.shift_t_s < self.shift_hold_s):
+                or t_s - self.shift_t_s < self.shift_hold_s
+                or not math.isfinite(self.wheel_accel_mps2)):
             return False
         drag = self.drag_coef_kgpm * speed_mps * speed_mps  # eq. 16: 0.5 rho CdA vx^2
-        y = fx_known_n - drag - self.rear_inertia_kg * f_x  # Fx1 + Fx2 - F_drag - 2 Iw f_x'/Re^2
+        y = fx_known_n - drag - self.rear_inertia_kg * self.wheel_accel_mps2  # - 2 Iw dv/dt/Re^2
         phi = f_x + (GRAVITY_MPS2 * self.lf_m + f_x * self.cog_height_m) * self.coef_rr
         if not self.rls.update(y, phi):  # y = m phi
             return False
@@ -167,10 +203,10 @@ class OnlineMass:
         self.weight_sum = rls.lam * self.weight_sum + 1.0  # sum lambda^k
         m_hat = rls.theta
         std = self.total_std_kg()
-        self.used = (rls.n >= self.min_updates and m_hat > 0.0
+        self.used = (rls.n >= self.min_updates and self.min_kg <= m_hat <= self.max_kg
                      and std < self.use_below_std_frac * m_hat)
         self.std_used_kg = std if self.used else 0.0
-        if self.used:
+        if self.used and self.load_x_m != self.lf_nominal_m:
             m = self.configured_kg
             lf = self.lf_nominal_m
             dm = m_hat - m  # the load the configuration does not know
