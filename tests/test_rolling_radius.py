@@ -61,8 +61,9 @@ def test_equals_batch_weighted_tls_by_svd(seed: int, lam: float, delta_log10: fl
 def test_ols_is_biased_and_deming_is_not(seed: int, radius: float, noise: float,
                                          ratio: float) -> None:
     """Noise in both variables, comparable to the spread of the true speeds (a low-speed
-    stretch): OLS of v on w shrinks Re by sigma_w^2 / mean(w*^2) (here 3-12 %); the Deming
-    fit with the known variance ratio stays within 3 %."""
+    stretch): OLS of v on w shrinks Re by about sigma_w^2 / mean(w*^2) (here 3.7-14 %; a run
+    of hypothesis found one 2.7 % short, so: at least half of it; 0 of 300 seeds below that
+    at the smallest noise); the Deming fit with the known variance ratio stays within 3 %."""
     rng = np.random.default_rng(seed)
     n = 4000
     true_omega = rng.uniform(10.0, 30.0, n)
@@ -72,7 +73,8 @@ def test_ols_is_biased_and_deming_is_not(seed: int, radius: float, noise: float,
     speed = radius * true_omega + rng.normal(0.0, sv, n)
     ols = float(np.sum(omega * speed) / np.sum(omega * omega))
     est = deming(omega, speed, 1.0, sv, sw)
-    assert ols < 0.97 * radius
+    shrink = sw * sw / float(np.mean(true_omega * true_omega))  # OLS: Re / (1 + shrink)
+    assert ols < radius * (1.0 - 0.5 * shrink)  # at least half the theory's bias (>= 1.8 %)
     assert est.radius_m == pytest.approx(radius, rel=0.03)
 
 
