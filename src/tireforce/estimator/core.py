@@ -422,8 +422,8 @@ class Estimator:
         degraded = not fx_ok and not torque_ok and fz_ok and not_braking and wheels_ok and (
             timing_ok)
         # Online mass (estimator/mass.py): on straight steps with Fx1, Fx2 valid; the
-        # estimate, once good, replaces m (and lf, Iz) in eq. 1-3 and 12-15 from the next
-        # step on.
+        # estimate, once good, replaces m (and lf, Iz) in eq. 12-15 from this step on and in
+        # eq. 1-3 from the next (this step's Fz are computed).
         mass = self.mass
         if mass.enabled:
             mass.track_speed(t_s, out.speed_mps, wheels_ok and timing_ok)
