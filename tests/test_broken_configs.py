@@ -115,6 +115,9 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
      "{V}: mass_kg: missing: required key"),
     ("wrong type", set_key(VEHICLE, "mass_kg", "heavy"),
      "{V}: mass_kg: 'heavy': must be a number"),
+    ("pitch stiffness in Nm/deg", set_key(VEHICLE, "pitch_stiffness_nmprad", 5585.0),
+     "{V}: pitch_stiffness_nmprad: 5585.0: must be >= 96629.9 Nm/rad (a pitch gradient of at "
+     "most 5.6 deg/g; passenger cars 1-3 deg/g): a value in Nm/deg?"),
     ("boolean for a number", set_key(VEHICLE, "steering_ratio", True),
      "{V}: steering_ratio: True: must be a number"),
     ("number with its unit", set_key(VEHICLE, "mass_kg", "1600 kg"),

@@ -315,6 +315,8 @@ def _non_negative(v: float) -> bool:
 # --------------------------------------------------------------------------------------
 
 DRIVE_LAYOUTS = ("front_wheel_drive",)
+MAX_PITCH_GRADIENT_RADPMPS2 = 0.01
+"""The largest steady-state pitch angle per m/s^2 a vehicle file may give (5.6 deg/g)."""
 TORQUE_SOURCES = ("measured", "engine")
 
 
@@ -352,10 +354,14 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
     k_pitch: float | None = None  # optional: the online mass's pitch correction
     if s.has("pitch_stiffness_nmprad"):
         k_pitch = s.number("pitch_stiffness_nmprad", _positive, pos, required=False)
-        if all(math.isfinite(v) for v in (k_pitch, m, h)) and k_pitch <= m * GRAVITY_MPS2 * h:
-            s.problem("pitch_stiffness_nmprad", k_pitch,
-                      f"must exceed m*g*h ({m * GRAVITY_MPS2 * h:.6g} Nm/rad), else the body "
-                      "has no static pitch equilibrium")
+        if all(math.isfinite(v) for v in (k_pitch, m, h)):
+            # a pitch gradient m h / (k - m g h) of at most 0.01 rad per m/s^2 (5.6 deg/g;
+            # passenger cars 1-3): k >= m h (100 + g)
+            k_min = m * h * (1.0 / MAX_PITCH_GRADIENT_RADPMPS2 + GRAVITY_MPS2)
+            if k_pitch < k_min:
+                s.problem("pitch_stiffness_nmprad", k_pitch,
+                          f"must be >= {k_min:.6g} Nm/rad (a pitch gradient of at most 5.6 "
+                          "deg/g; passenger cars 1-3 deg/g): a value in Nm/deg?")
 
     # h': height of the CoG above the roll axis, which joins the two roll centres.
     axis_at_cog = math.nan
