@@ -438,8 +438,7 @@ class Estimator:
             if not -MASS_APPLY_STEP_KG < m_used - self.mass_applied_kg < MASS_APPLY_STEP_KG:
                 self.mass_applied_kg = m_used
                 vert.set_mass(m_used, mass.lf_m)
-                planar.set_mass(m_used, mass.lf_m, mass.iz_kgm2, self.vehicle.wheelbase_m,
-                                modes.ay_threshold_mps2)
+                planar.set_mass(m_used, mass.lf_m, mass.iz_kgm2)
         if (fx_ok or degraded) and steer_ok and _isfinite(yaw_accel):
             delta = out.road_wheel_angle_rad
             vx = out.speed_mps

@@ -48,9 +48,8 @@ and braking both excite: the bias then partly cancels).
 
 **Torque source.** Only with measured wheel torques (torque hubs, e-motors): from the engine's
 torque estimate, eq. 4's Fx also carries the engine's and gearbox's inertia torque,
-``J_e i_g^2 / Re^2 x dv/dt``, which the balance cannot tell from mass (an apparent 100-350 kg
-in the low gears: measured, the simulator's straight acceleration gave 1721 kg for 1600 with
-a std of 18 kg). With ``torque_source: engine`` the configured m is used.
+``J_e i_g^2 / Re^2 x dv/dt``, which the balance cannot tell from mass (measured: the
+simulator's straight acceleration gave 1721 kg for 1600, with a std of 18 kg). With ``torque_source: engine`` the configured m is used.
 
 **Use.** The estimate replaces the configured m once ``min_updates`` updates were made, its
 standard deviation (std_m above) is below ``use_below_std_frac`` of it, and it lies within
@@ -112,7 +111,6 @@ class OnlineMass:
         "used",
         "weight_sum",
         "wheel_accel_mps2",
-        "wheelbase_m",
     )
 
     def __init__(self, v: VehicleParams, t: MassTuning) -> None:
@@ -122,7 +120,6 @@ class OnlineMass:
         self.configured_kg = m
         self.lf_nominal_m = v.cog_to_front_axle_m
         self.iz_nominal_kgm2 = v.yaw_inertia_kgm2
-        self.wheelbase_m = v.wheelbase_m
         self.cog_height_m = v.cog_height_m
         self.load_x_m = (t.load_from_front_axle_m if t.load_from_front_axle_m is not None
                          else v.cog_to_front_axle_m)

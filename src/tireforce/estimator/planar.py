@@ -158,16 +158,16 @@ class PlanarForces:
         self.std_fyr = self.straight_std_fyr
         self.std_fxr = self.straight.std()
 
-    def set_mass(self, mass_kg: float, lf_m: float, iz_kgm2: float, wheelbase_m: float,
-                 ay_threshold_mps2: float) -> None:
+    def set_mass(self, mass_kg: float, lf_m: float, iz_kgm2: float) -> None:
         """m, lf (lr = L - lf) and Iz of eq. 12-15 and the straight-mode bound: the configured
         ones or the online estimates (estimator/mass.py)."""
+        wheelbase_m = self.lf_m + self.lr_m  # L
         self.mass_kg = mass_kg
         self.lf_m = lf_m
         self.lr_m = wheelbase_m - lf_m
         self.yaw_inertia_kgm2 = iz_kgm2
         if not self.straight_std_fixed:  # else the tuning's calibrated straight_std_n
-            bound = mass_kg * ay_threshold_mps2 / wheelbase_m  # |m ay| < m ay_thr., by axle
+            bound = mass_kg * self.ay_threshold_mps2 / wheelbase_m  # |m ay| < m ay_thr.
             self.straight_std_fyf = 0.5 * bound * self.lr_m
             self.straight_std_fyr = 0.5 * bound * lf_m
 
