@@ -49,7 +49,8 @@ and braking both excite: the bias then partly cancels).
 **Torque source.** Only with measured wheel torques (torque hubs, e-motors): from the engine's
 torque estimate, eq. 4's Fx also carries the engine's and gearbox's inertia torque,
 ``J_e i_g^2 / Re^2 x dv/dt``, which the balance cannot tell from mass (measured: the
-simulator's straight acceleration gave 1721 kg for 1600, with a std of 18 kg). With ``torque_source: engine`` the configured m is used.
+simulator's straight acceleration gave 1721 kg for 1600, with a std of 18 kg). With
+``torque_source: engine`` the configured m is used.
 
 **Use.** The estimate replaces the configured m once ``min_updates`` updates were made, its
 standard deviation (std_m above) is below ``use_below_std_frac`` of it, and it lies within
