@@ -118,6 +118,11 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ("pitch stiffness in Nm/deg", set_key(VEHICLE, "pitch_stiffness_nmprad", 5585.0),
      "{V}: pitch_stiffness_nmprad: 5585.0: must be >= 96629.9 Nm/rad (a pitch gradient of at "
      "most 5.6 deg/g; passenger cars 1-3 deg/g): a value in Nm/deg?"),
+    ("roll damping in Nm s/deg", set_key(VEHICLE, "roll_damping_nmsprad", 78.1),
+     "{V}: roll_damping_nmsprad: 78.1: gives a roll damping ratio of 0.00611 (must be in "
+     "[0.05, 2]; passenger cars 0.2-0.6): the sum of front and rear, in Nm s/rad?"),
+    ("roll inertia in g m^2", set_key(VEHICLE, "roll_inertia_kgm2", 5.5e6),
+     "{V}: roll_inertia_kgm2: 5500000.0: must be in [1, 1e6] kg m^2 (sedans 450-650)"),
     ("boolean for a number", set_key(VEHICLE, "steering_ratio", True),
      "{V}: steering_ratio: True: must be a number"),
     ("number with its unit", set_key(VEHICLE, "mass_kg", "1600 kg"),
@@ -168,6 +173,8 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
      "{T}: combined_rls.forgetting_factor: 1.5: must be in (0, 1]"),
     ("forgetting factor 0", set_key(TUNING, "wheel_force_rls.forgetting_factor", 0.0),
      "{T}: wheel_force_rls.forgetting_factor: 0.0: must be in (0, 1]"),
+    ("unknown method", set_key(TUNING, "method", "lms"),
+     "{T}: method: 'lms': must be one of rls"),
     ("sample rate out of range", set_key(TUNING, "sample_rate_hz", 0.5),
      "{T}: sample_rate_hz: 0.5: must be in [1, 10000] Hz"),
     ("step not dividing the torque delay", set_key(TUNING, "sample_rate_hz", 30.0),

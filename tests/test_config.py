@@ -229,3 +229,24 @@ def test_cli_bad_config_exit_2_without_traceback(tmp_path: Path) -> None:
         assert proc.stderr.strip().splitlines() == [
             f"{(tmp_path / 'vehicle.yaml').resolve()}: cog_to_front_axle_m: 3.0: "
             "must be < wheelbase_m (2.5)"]
+
+
+def test_the_roll_dynamics_keys_reach_the_simulator_and_default_to_an_estimate() -> None:
+    """``roll_inertia_kgm2`` and ``roll_damping_nmsprad`` (optional): the simulator takes
+    them from the vehicle file (the reference car's give its damping ratio of 0.35); without
+    the inertia it is m ((s/4)^2 + h'^2), by hand for the hand-worked car."""
+    from tireforce.sim.model import sim_vehicle_params
+
+    car = load_config(CONFIG).vehicle
+    assert car.roll_inertia_kgm2 == 550.0
+    sim = sim_vehicle_params(car)
+    assert sim.roll_inertia_kgm2 == 550.0
+    assert abs(sim.roll_damping_ratio - 0.35) < 1e-4
+    from conftest import hand_vehicle
+
+    hand = hand_vehicle()
+    assert hand.roll_inertia_kgm2 is None and hand.roll_damping_nmsprad is None
+    # h' = 0.5 - 0.1 = 0.4; (1.5 / 4)^2 = 0.140625; 1000 (0.140625 + 0.16) = 300.625
+    assert abs(hand.roll_inertia_used_kgm2 - 300.625) < 1e-9
+    # c_net = 50000 - 1000 g 0.4 = 46077.34
+    assert abs(hand.roll_stiffness_net_nmprad - (50000.0 - 1000.0 * 9.80665 * 0.4)) < 1e-9

@@ -230,9 +230,10 @@ def test_a_perturbation_that_breaks_a_physical_rule_is_an_error(
 
 def test_every_field_can_be_perturbed_and_round_trips(config: TireforceConfig) -> None:
     # the sections (drive, the brakes' gains) are not numeric fields, nor is the optional
-    # pitch stiffness (None in files without it)
+    # pitch stiffness and roll dynamics (None in files without them)
     assert set(PERTURBABLE_KEYS) == {f.name for f in dataclasses.fields(config.vehicle)} - {
-        "name", "drive", "brakes", "pitch_stiffness_nmprad"}
+        "name", "drive", "brakes", "pitch_stiffness_nmprad", "roll_inertia_kgm2",
+        "roll_damping_nmsprad"}
     assert config.vehicle.brakes is not None  # the section survives a case, too
     assert case_config(config, NOMINAL_CASE).vehicle == config.vehicle
     engine = hand_vehicle(drive={"torque_source": "engine", "engine": {

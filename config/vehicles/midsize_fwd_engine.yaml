@@ -44,6 +44,14 @@ cog_height_m: 0.55
 # c_f + c_r = 81,400 Nm/rad, split 62/38 front/rear (front anti-roll bar, for understeer).
 roll_stiffness_front_nmprad: 50500.0
 roll_stiffness_rear_nmprad: 30900.0
+# Roll dynamics (optional; the kalman method's dynamic roll model, Ixx phi'' + d phi' + c phi
+# = m h' ay, where the paper's RLS uses the steady-state roll angle): Ixx of the body about
+# its roll axis, sedans 450-650 kg m^2; d of the dampers front and rear together for a roll
+# damping ratio of 0.35 (passenger cars 0.3-0.5): d = 2 * 0.35 * sqrt((c_f + c_r - m g h')
+# Ixx) = 2 * 0.35 * sqrt(74269 * 550) = 4474 Nm s/rad. Without roll_inertia_kgm2 it is
+# estimated as m ((s / 4)^2 + h'^2).
+roll_inertia_kgm2: 550.0
+roll_damping_nmsprad: 4474.0
 # Pitch stiffness of the springs front and rear together, for a pitch gradient of 1.6 deg/g
 # (passenger cars 1-2 deg/g): theta / f_x = m h / (k - m g h) = 880 / (320,000 - 8,633)
 # = 0.00283 rad per m/s^2. The online mass removes the pitch angle's gravity from ax with it

@@ -37,6 +37,7 @@ from tireforce.params import (
     CONFIDENCE_GROUPS,
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
     GRAVITY_MPS2,
+    METHODS,
     BrakeGains,
     BrakeTuning,
     BusOption,
@@ -53,6 +54,7 @@ from tireforce.params import (
     TuningParams,
     VehicleParams,
     WheelValues,
+    roll_inertia_estimate_kgm2,
 )
 
 __all__ = [
@@ -386,6 +388,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
                       f"roll_stiffness_front + rear must exceed m*g*h' ({gravity_moment:.6g} "
                       "Nm/rad), else the body has no static roll equilibrium")
 
+    roll_inertia, roll_damping = _roll_dynamics(s, c_f, c_r, m, h_prime, s_f, s_r)
     _check_magnitudes(s, radius)
     drive = _drive(s)
     brakes = _brake_gains(s) if s.has("brakes") else None
@@ -401,8 +404,43 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
         roll_centre_height_rear_m=h_r, cog_height_m=h, cog_above_roll_axis_m=h_prime,
         steering_ratio=n_st, drive=drive, max_steering_wheel_angle_rad=max_steer,
         pitch_stiffness_nmprad=k_pitch,
-        brakes=brakes,
+        brakes=brakes, roll_inertia_kgm2=roll_inertia, roll_damping_nmsprad=roll_damping,
     )
+
+
+ROLL_DAMPING_RATIO_RANGE = (0.05, 2.0)
+"""The roll mode's damping ratio d / (2 sqrt((c_f + c_r - m g h') Ixx)) a vehicle file may
+give (passenger cars 0.2-0.6): outside, a value in the wrong unit (Nm s/deg) or not the
+sum of front and rear."""
+
+
+def _roll_dynamics(s: Section, c_f: float, c_r: float, m: float, h_prime: float,
+                   s_f: float, s_r: float) -> tuple[float | None, float | None]:
+    """The optional ``roll_inertia_kgm2`` and ``roll_damping_nmsprad`` (the dynamic roll
+    model of the ``kalman`` method and of the simulator)."""
+    inertia: float | None = None
+    damping: float | None = None
+    if s.has("roll_inertia_kgm2"):
+        inertia = s.number("roll_inertia_kgm2", lambda v: 1.0 <= v <= 1e6,
+                           "must be in [1, 1e6] kg m^2 (sedans 450-650)", required=False)
+    if s.has("roll_damping_nmsprad"):
+        damping = s.number("roll_damping_nmsprad", _positive, "must be > 0", required=False)
+    if damping is None or not math.isfinite(damping):
+        return inertia, damping
+    if not all(math.isfinite(v) for v in (c_f, c_r, m, h_prime, s_f, s_r)):
+        return inertia, damping
+    c_net = c_f + c_r - m * GRAVITY_MPS2 * h_prime
+    if c_net <= 0.0:
+        return inertia, damping
+    ixx = inertia if inertia is not None and math.isfinite(inertia) else (
+        roll_inertia_estimate_kgm2(m, h_prime, 0.5 * (s_f + s_r)))
+    ratio = damping / (2.0 * math.sqrt(c_net * ixx))
+    lo, hi = ROLL_DAMPING_RATIO_RANGE
+    if not lo <= ratio <= hi:
+        s.problem("roll_damping_nmsprad", damping,
+                  f"gives a roll damping ratio of {ratio:.3g} (must be in [{lo:g}, {hi:g}]; "
+                  f"passenger cars 0.2-0.6): the sum of front and rear, in Nm s/rad?")
+    return inertia, damping
 
 
 PLAUSIBLE_MAXIMA: dict[str, tuple[float, str]] = {
@@ -523,6 +561,7 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     brakes = _brake_tuning(s) if s.has("brakes") else BrakeTuning()
     radius = _rolling_radius(s) if s.has("rolling_radius") else RollingRadiusTuning()
     confidence = _confidence(s) if s.has("confidence") else ConfidenceTuning()
+    method = s.text("method", METHODS) if s.has("method") else "rls"
     s.finish()
     if (problems or wheel is None or straight is None or combined is None or modes is None
             or mass is None or brakes is None or radius is None or confidence is None):
@@ -530,7 +569,7 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
                         straight_rls=straight, combined_rls=combined, modes=modes,
                         online_mass=mass, brakes=brakes, rolling_radius=radius,
-                        confidence=confidence)
+                        confidence=confidence, method=method)
 
 
 def _online_mass(s: Section) -> MassTuning | None:
@@ -899,10 +938,11 @@ _VEHICLE_KEYS = frozenset({
     "rolling_radius_m", "rolling_resistance_offset_m", "roll_stiffness_front_nmprad",
     "roll_stiffness_rear_nmprad", "roll_centre_height_front_m", "roll_centre_height_rear_m",
     "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
-    "max_steering_wheel_angle_rad", "pitch_stiffness_nmprad", "brakes"})
+    "max_steering_wheel_angle_rad", "pitch_stiffness_nmprad", "brakes", "roll_inertia_kgm2",
+    "roll_damping_nmsprad"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
                           "combined_rls", "modes", "online_mass", "brakes", "rolling_radius",
-                          "confidence"})
+                          "confidence", "method"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

@@ -109,11 +109,42 @@ class VehicleParams:
     brakes: BrakeGains | None = None
     """The friction brakes' gains (optional section ``brakes:``); None: braking makes eq. 4
     and the planar balance invalid, as in the paper."""
+    roll_inertia_kgm2: float | None = None
+    """Ixx of the sprung body about the roll axis [kg m^2] (optional key; sedans 450-650):
+    with ``roll_damping_nmsprad`` the dynamic roll model ``Ixx phi'' + d phi' + c phi =
+    m h' ay_meas`` of the ``kalman`` method; None: :func:`roll_inertia_estimate_kgm2`."""
+    roll_damping_nmsprad: float | None = None
+    """d, the roll damping of the dampers front and rear together [Nm s/rad] (optional key):
+    the dynamic roll model's damping (the ``kalman`` method; the paper's RLS uses the
+    steady-state roll angle). None: steady-state roll in every method."""
 
     @property
     def cog_to_rear_axle_m(self) -> float:
         """lr = L - lf."""
         return self.wheelbase_m - self.cog_to_front_axle_m
+
+    @property
+    def roll_stiffness_net_nmprad(self) -> float:
+        """c_f + c_r - m g h': what holds the body against roll (eq. 1's denominator)."""
+        return (self.roll_stiffness_front_nmprad + self.roll_stiffness_rear_nmprad
+                - self.mass_kg * GRAVITY_MPS2 * self.cog_above_roll_axis_m)
+
+    @property
+    def roll_inertia_used_kgm2(self) -> float:
+        """The vehicle file's ``roll_inertia_kgm2``, else :func:`roll_inertia_estimate_kgm2`."""
+        if self.roll_inertia_kgm2 is not None:
+            return self.roll_inertia_kgm2
+        return roll_inertia_estimate_kgm2(self.mass_kg, self.cog_above_roll_axis_m,
+                                          0.5 * (self.track_front_m + self.track_rear_m))
+
+
+def roll_inertia_estimate_kgm2(mass_kg: float, cog_above_roll_axis_m: float,
+                               track_m: float) -> float:
+    """Ixx about the roll axis when the vehicle file gives none: the body's own inertia
+    about its CoG with a radius of gyration of a quarter of the track, plus m h'^2 to move it
+    to the roll axis (parallel axes): ``m ((s / 4)^2 + h'^2)``. The reference sedan: 578 kg
+    m^2 against the 550 it is given (sedans 450-650)."""
+    return mass_kg * ((0.25 * track_m) ** 2 + cog_above_roll_axis_m ** 2)
 
 
 @dataclass(frozen=True)
@@ -263,6 +294,11 @@ CONFIDENCE_GROUP_COLUMNS: dict[str, tuple[str, ...]] = {
 """Output group -> the force columns (replay CSV names) whose std it calibrates."""
 
 
+METHODS: tuple[str, ...] = ("rls",)
+"""The estimation methods of the planar and front wheel forces (the tuning's ``method:``):
+``rls``, the paper's recursive least squares."""
+
+
 @dataclass(frozen=True)
 class TuningParams:
     sample_rate_hz: float
@@ -281,6 +317,9 @@ class TuningParams:
     confidence: ConfidenceTuning = ConfidenceTuning()
     """Calibration of the published stds; a tuning file without ``confidence:`` publishes
     the raw RLS stds."""
+    method: str = "rls"
+    """The estimation method (optional key ``method:``, one of :data:`METHODS`; absent:
+    ``rls``, the paper's)."""
 
     @property
     def sample_time_s(self) -> float:

@@ -127,10 +127,16 @@ class Forces:
 
 
 def sim_vehicle_params(vehicle: VehicleParams) -> SimVehicleParams:
-    """The simulator's parameters for ``vehicle``: the defaults, with the brake gains of the
-    vehicle file where it has them (so the true car and the configuration agree by
-    construction)."""
+    """The simulator's parameters for ``vehicle``: the defaults, with the brake gains, the roll
+    inertia and the roll damping of the vehicle file where it has them (so the true car and
+    the configuration agree by construction)."""
     sim = SimVehicleParams()
+    if vehicle.roll_inertia_kgm2 is not None:
+        sim = dataclasses.replace(sim, roll_inertia_kgm2=vehicle.roll_inertia_kgm2)
+    if vehicle.roll_damping_nmsprad is not None:  # d = 2 zeta sqrt(c_net Ixx)
+        zeta = vehicle.roll_damping_nmsprad / (
+            2.0 * math.sqrt(vehicle.roll_stiffness_net_nmprad * sim.roll_inertia_kgm2))
+        sim = dataclasses.replace(sim, roll_damping_ratio=zeta)
     if vehicle.brakes is None:
         return sim
     return dataclasses.replace(sim, brake_gain_front_nmpbar=vehicle.brakes.gain_front_nmpbar,

@@ -33,7 +33,8 @@ from tireforce.params import TireforceConfig, TuningParams, VehicleParams, Wheel
 
 PERTURBABLE_KEYS: tuple[str, ...] = tuple(
     f.name for f in dataclasses.fields(VehicleParams)
-    if f.name not in ("name", "drive", "brakes", "pitch_stiffness_nmprad"))
+    if f.name not in ("name", "drive", "brakes", "pitch_stiffness_nmprad", "roll_inertia_kgm2",
+                      "roll_damping_nmsprad"))
 """The vehicle fields ``--perturb`` accepts (every numeric field of the vehicle file)."""
 
 PERTURB_RULE = ("KEY=VALUE with KEY a vehicle parameter and VALUE a number (absolute, "
