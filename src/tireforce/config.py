@@ -45,6 +45,7 @@ from tireforce.params import (
     ConfidenceTuning,
     DriveLayout,
     EngineDrive,
+    KalmanTuning,
     MassTuning,
     ModeTuning,
     RlsTuning,
@@ -562,14 +563,16 @@ def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     radius = _rolling_radius(s) if s.has("rolling_radius") else RollingRadiusTuning()
     confidence = _confidence(s) if s.has("confidence") else ConfidenceTuning()
     method = s.text("method", METHODS) if s.has("method") else "rls"
+    kalman = _kalman(s) if s.has("kalman") else KalmanTuning()
     s.finish()
     if (problems or wheel is None or straight is None or combined is None or modes is None
-            or mass is None or brakes is None or radius is None or confidence is None):
+            or mass is None or brakes is None or radius is None or confidence is None
+            or kalman is None):
         raise ConfigError(problems)
     return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
                         straight_rls=straight, combined_rls=combined, modes=modes,
                         online_mass=mass, brakes=brakes, rolling_radius=radius,
-                        confidence=confidence, method=method)
+                        confidence=confidence, method=method, kalman=kalman)
 
 
 def _online_mass(s: Section) -> MassTuning | None:
@@ -619,10 +622,10 @@ STRAIGHT_STD_GROUPS = ("fy_front", "fy_rear")
 """The confidence groups with a ``straight_std_n`` (the assumed FyF = FyR = 0)."""
 
 
-def _confidence(s: Section) -> ConfidenceTuning | None:
+def _confidence(s: Section, straight_mode: bool = True) -> ConfidenceTuning | None:
     """The optional ``confidence:`` section: ``enabled`` (a boolean) and, required when it
     is true, one mapping per output group with ``std_scale`` > 0, ``std_floor_n`` >= 0 and,
-    for fy_front and fy_rear, ``straight_std_n`` >= 0."""
+    for fy_front and fy_rear of a method with a straight mode, ``straight_std_n`` >= 0."""
     c = s.section("confidence", required=False)
     if c is None:
         return None
@@ -641,7 +644,7 @@ def _confidence(s: Section) -> ConfidenceTuning | None:
         scale = g.number("std_scale", lambda v: 1e-3 <= v <= 1e3, "must be in [0.001, 1000]")
         floor = g.number("std_floor_n", lambda v: 0.0 <= v <= 1e5, "must be in [0, 1e5] N")
         straight: float | None = None
-        if name in STRAIGHT_STD_GROUPS:
+        if name in STRAIGHT_STD_GROUPS and straight_mode:
             straight = g.number("straight_std_n", lambda v: 0.0 <= v <= 1e5,
                                 "must be in [0, 1e5] N")
         g.finish()
@@ -652,6 +655,63 @@ def _confidence(s: Section) -> ConfidenceTuning | None:
     if not enabled:
         return ConfidenceTuning()
     return ConfidenceTuning(enabled=True, **groups)
+
+
+KALMAN_RULES: dict[str, tuple[Callable[[float], bool], str]] = {
+    "lateral_accel_noise_mps2": (lambda v: 1e-5 <= v <= 10.0, "must be in [1e-5, 10] m/s^2"),
+    "lateral_accel_psd_fast": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
+    "lateral_accel_psd_slow": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
+    "yaw_rate_noise_radps": (lambda v: 1e-6 <= v <= 1.0, "must be in [1e-6, 1] rad/s"),
+    "yaw_psd_fast": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
+    "yaw_psd_slow": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
+    "yaw_psd_model": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
+    "yaw_model_noise_nm": (lambda v: 1e-3 <= v <= 1e6, "must be in [0.001, 1e6] Nm"),
+    "yaw_model_forgetting_factor": (lambda v: 0.0 < v <= 1.0, "must be in (0, 1]"),
+    "yaw_model_min_speed_mps": (lambda v: 0.5 <= v <= 100.0, "must be in [0.5, 100] m/s"),
+    "yaw_model_min_updates": (lambda v: 1 <= v <= 1e7 and v == int(v),
+                              "must be a whole number in [1, 1e7]"),
+    "wheel_speed_noise_radps": (lambda v: 1e-6 <= v <= 10.0, "must be in [1e-6, 10] rad/s"),
+    "wheel_psd": (lambda v: 1e-6 <= v <= 1e10, "must be in [1e-6, 1e10]"),
+    "torque_noise_nm": (lambda v: 0.0 <= v <= 1e4, "must be in [0, 1e4] Nm"),
+    "torque_noise_fraction": (lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]"),
+    "torque_window_half_width": (lambda v: 0 <= v <= 50 and v == int(v),
+                                 "must be a whole number in [0, 50] samples"),
+    "steer_rate_full_radps": (lambda v: 1e-3 <= v <= 100.0, "must be in [0.001, 100] rad/s"),
+    "steer_angle_lowpass_s": (lambda v: 0.0 <= v <= 10.0, "must be in [0, 10] s"),
+    "steer_rate_lowpass_s": (lambda v: 0.0 <= v <= 10.0, "must be in [0, 10] s"),
+    "excitation_hold_s": (lambda v: 1e-3 <= v <= 100.0, "must be in [0.001, 100] s"),
+    "fx_rear_time_constant_s": (lambda v: 0.0 <= v <= 100.0, "must be in [0, 100] s"),
+}
+"""The rule of every number of the tuning's ``kalman:`` section (params.KalmanTuning)."""
+
+
+def _kalman(s: Section) -> KalmanTuning | None:
+    """The optional ``kalman:`` section: every key of :class:`KalmanTuning` (each optional,
+    its default where absent), ``predict_to_step`` a boolean, ``confidence`` as the
+    top-level section without the straight mode's ``straight_std_n``."""
+    k = s.section("kalman", required=False)
+    if k is None:
+        return None
+    before = len(k.problems)
+    values: dict[str, Any] = {}
+    for name, (rule, text) in KALMAN_RULES.items():
+        if k.has(name):
+            x = k.number(name, rule, text, required=False)
+            if math.isfinite(x):
+                values[name] = int(x) if name in ("yaw_model_min_updates",
+                                                  "torque_window_half_width") else x
+    if k.has("predict_to_step"):
+        flag = k.flag("predict_to_step")
+        if flag is not None:
+            values["predict_to_step"] = flag
+    if k.has("confidence"):
+        conf = _confidence(k, straight_mode=False)
+        if conf is not None:
+            values["confidence"] = conf
+    k.finish()
+    if len(k.problems) > before:
+        return None
+    return KalmanTuning(**values)
 
 
 def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
@@ -942,7 +1002,7 @@ _VEHICLE_KEYS = frozenset({
     "roll_damping_nmsprad"})
 _TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
                           "combined_rls", "modes", "online_mass", "brakes", "rolling_radius",
-                          "confidence", "method"})
+                          "confidence", "method", "kalman"})
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

@@ -294,9 +294,68 @@ CONFIDENCE_GROUP_COLUMNS: dict[str, tuple[str, ...]] = {
 """Output group -> the force columns (replay CSV names) whose std it calibrates."""
 
 
-METHODS: tuple[str, ...] = ("rls",)
+METHODS: tuple[str, ...] = ("rls", "kalman")
 """The estimation methods of the planar and front wheel forces (the tuning's ``method:``):
-``rls``, the paper's recursive least squares."""
+``rls``, the paper's recursive least squares; ``kalman``, the state-space filters of
+:mod:`tireforce.estimator.kalman` (:class:`KalmanTuning`)."""
+
+
+@dataclass(frozen=True)
+class KalmanTuning:
+    """The ``kalman`` method (tuning section ``kalman:``; absent: these defaults, the shipped
+    tuning's). Noise levels are 1 sigma of one sample; each ``*_psd`` is the power spectral
+    density of the white noise that drives the last state of a chain of integrators (the
+    filters' model of how the signal changes: the larger, the faster it follows and the
+    less it smooths). ``*_fast`` applies while the steering moves (the excitation below),
+    ``*_slow`` while it does not; the gains blend between the two."""
+
+    lateral_accel_noise_mps2: float = 0.05
+    """White noise of the lateral accelerometer."""
+    lateral_accel_psd_fast: float = 40.0
+    """[(m/s^4)^2 s]: ay as an integrated random walk (its second derivative white)."""
+    lateral_accel_psd_slow: float = 0.4
+    yaw_rate_noise_radps: float = 0.00175
+    """White noise of the yaw-rate sensor (0.1 deg/s)."""
+    yaw_psd_fast: float = 40.0
+    """[(rad/s^4)^2 s]: the yaw rate as the triple integral of white noise."""
+    yaw_psd_slow: float = 0.13
+    """While the tyre model (below) is not ready yet."""
+    yaw_psd_model: float = 1.3
+    """With the tyre model's yaw moment as a second measurement."""
+    yaw_model_noise_nm: float = 70.0
+    """The tyre model's yaw moment [Nm]: its noise and error, 1 sigma."""
+    yaw_model_forgetting_factor: float = 0.999
+    """The model's regression (Rls3), per step: a memory of about 10 s."""
+    yaw_model_min_speed_mps: float = 5.0
+    """Below this the slip-angle difference delta - L r / v is no measurement."""
+    yaw_model_min_updates: int = 200
+    """Regression steps before the model's moment is used (2 s)."""
+    wheel_speed_noise_radps: float = 0.0425
+    """White noise of one ABS wheel speed (0.05 km/h at 0.327 m)."""
+    wheel_psd: float = 1000.0
+    """[(rad/s^4)^2 s]: the wheel speed as the triple integral of white noise."""
+    torque_noise_nm: float = 2.0
+    """A wheel torque sample's white noise [Nm], for the published std..."""
+    torque_noise_fraction: float = 0.02
+    """... plus this share of the torque."""
+    torque_window_half_width: int = 2
+    """The drive torque is averaged over 2 n + 1 samples centred on the time it acts (the
+    torque delay leaves that many newer samples in the buffer; fewer where it does not)."""
+    steer_rate_full_radps: float = 1.0
+    """Steering-wheel rate [rad/s] at which the excitation is 1 (the fast gains)."""
+    steer_angle_lowpass_s: float = 0.03
+    """The steering-wheel angle is low-passed with this time constant before its rate is
+    taken (the sensor's 0.1 deg of noise alone is 10 deg/s of rate a sample)..."""
+    steer_rate_lowpass_s: float = 0.05
+    """... and |the rate| with this one."""
+    excitation_hold_s: float = 0.5
+    """The excitation falls back with this time constant after the steering stops."""
+    fx_rear_time_constant_s: float = 0.2
+    """FxR from the longitudinal balance (eq. 5), smoothed with this time constant."""
+    predict_to_step: bool = True
+    """Extrapolate each estimate from its measurement's time to the step's (the data's age)."""
+    confidence: ConfidenceTuning = ConfidenceTuning()
+    """The calibration of this method's published stds (the ``confidence:`` section's form)."""
 
 
 @dataclass(frozen=True)
@@ -320,6 +379,8 @@ class TuningParams:
     method: str = "rls"
     """The estimation method (optional key ``method:``, one of :data:`METHODS`; absent:
     ``rls``, the paper's)."""
+    kalman: KalmanTuning = KalmanTuning()
+    """The ``kalman`` method's tuning (optional section ``kalman:``)."""
 
     @property
     def sample_time_s(self) -> float:

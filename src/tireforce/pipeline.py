@@ -57,10 +57,11 @@ class Pipeline:
         self.encoder = EstimateEncoder(estimates_db)
         self.inputs = EstimatorInputs()
         self.outputs = EstimatorOutputs()
-        self.steps = 0
-        self.invalid_steps = 0
-        """Steps after which not every output group was valid."""
-        self.valid_patterns: dict[int, int] = {}
+        # Counters are floats: an int past 256 is a new object every step (the step
+        # allocates nothing in steady state, tests/test_alloc_calls.py).
+        self.steps_f = 0.0
+        self.invalid_steps_f = 0.0
+        self.valid_patterns: dict[int, float] = {}
         """Steps by their ``valid`` bit field (see :meth:`valid_steps`)."""
 
     def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
@@ -82,17 +83,27 @@ class Pipeline:
         if bus_fault:
             out.input_health |= HEALTH_BUS_FAULT
             out.valid = 0
-        self.steps += 1
+        self.steps_f += 1.0
         valid = out.valid
         if valid & VALID_ALL != VALID_ALL:
-            self.invalid_steps += 1
+            self.invalid_steps_f += 1.0
         patterns = self.valid_patterns
-        patterns[valid] = patterns.get(valid, 0) + 1
+        patterns[valid] = patterns.get(valid, 0.0) + 1.0
         return self.encoder.encode(out) if encode else _NO_FRAMES
+
+    @property
+    def steps(self) -> int:
+        """Steps run."""
+        return int(self.steps_f)
+
+    @property
+    def invalid_steps(self) -> int:
+        """Steps after which not every output group was valid."""
+        return int(self.invalid_steps_f)
 
     def valid_steps(self) -> dict[str, int]:
         """Steps on which each output group of :data:`VALID_GROUPS` was valid (or flagged)."""
-        return {name: sum(n for v, n in self.valid_patterns.items() if v & bit)
+        return {name: int(sum(n for v, n in self.valid_patterns.items() if v & bit))
                 for name, bit in VALID_GROUPS}
 
 

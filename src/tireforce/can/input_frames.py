@@ -140,6 +140,11 @@ class InputDecoder:
             dec.needs_big = any(layouts)
             dec.needs_little = not all(layouts)
         source = vehicle.drive.torque_source
+        # Inputs whose sample time the estimator gets (EstimatorInputs.*_t_s).
+        self.timed = {"yaw_rate_radps": "yaw_rate_t_s", "ay_mps2": "ay_t_s",
+                      "wheel_speed_fl_radps": "wheel_speed_t_s",
+                      ("engine_torque_nm" if source == "engine" else "torque_fl_nm"):
+                      "torque_t_s"}
         groups = dict(GROUPS)
         groups["torque_valid"] = TORQUE_INPUTS[source]
         self.groups: list[tuple[str, list[_Slot] | None]] = []
@@ -292,7 +297,7 @@ class InputDecoder:
     def _generate_fill(self) -> Callable[[float, EstimatorInputs], None]:
         """Straight-line Python for :meth:`fill`, compiled at start-up: each input's latest
         value, then each validity flag = every input of its group fresh and flagged ok."""
-        ns: dict[str, Any] = {}
+        ns: dict[str, Any] = {"floor": math.floor}
         code = ["def fill(t, inp):"]
         names = {}
         for i, (name, slot) in enumerate(self.slots.items()):
@@ -302,10 +307,13 @@ class InputDecoder:
                 code.append(f"    inp.brake_active = s{i}.value != 0.0 and s{i}.value == "
                             f"s{i}.value")
             elif name == "gear":
-                code.append(f"    inp.gear = round(s{i}.value) if s{i}.value == s{i}.value "
+                # floor(x + 0.5), not round(): round() allocates its bound method each call
+                code.append(f"    inp.gear = floor(s{i}.value + 0.5) if s{i}.value == s{i}.value "
                             "else -1")
             else:
                 code.append(f"    inp.{name} = s{i}.value")
+            if name in self.timed:  # the frame's time stamp (-inf: never received)
+                code.append(f"    inp.{self.timed[name]} = s{i}.t")
         for flag, slots in self.groups:
             if slots is None:  # an input the profile does not map: missing for good
                 code.append(f"    inp.{flag} = False")

@@ -36,6 +36,8 @@ from __future__ import annotations
 import math
 
 from tireforce.estimator.inputs import EstimatorInputs
+from tireforce.estimator.kalman import KalmanPlanar
+from tireforce.estimator.kalman_wheels import KalmanWheelForces
 from tireforce.estimator.mass import OnlineMass
 from tireforce.estimator.outputs import (
     ADAPT_BRAKE_TORQUE,
@@ -60,6 +62,7 @@ from tireforce.estimator.outputs import (
     EstimatorOutputs,
 )
 from tireforce.estimator.planar import PlanarForces
+from tireforce.estimator.roll import DynamicVerticalLoads
 from tireforce.estimator.rolling_radius import RollingRadii
 from tireforce.estimator.vertical import VerticalLoads
 from tireforce.estimator.wheel_forces import FrontWheelForces
@@ -123,6 +126,7 @@ class Estimator:
         "gears",
         "inv_half_track_r",
         "inv_steering_ratio",
+        "kalman",
         "mass",
         "mass_applied_kg",
         "max_gap_s",
@@ -160,9 +164,22 @@ class Estimator:
         delay_steps = round(vehicle.drive.torque_delay_s / self.dt_s)
         if abs(delay_steps * self.dt_s - vehicle.drive.torque_delay_s) > 1e-6 * self.dt_s:
             raise ValueError("torque_delay_s must be a whole number of sample times")
-        self.vertical = VerticalLoads(vehicle)
-        self.wheels = FrontWheelForces(vehicle, tuning.wheel_force_rls, delay_steps)
-        self.planar = PlanarForces(vehicle, tuning)
+        # The method (tuning's method:): the paper's RLS, or the state-space filters of
+        # estimator/kalman.py, with the dynamic roll model where the vehicle has a damping.
+        self.kalman = tuning.method == "kalman"
+        self.vertical: VerticalLoads
+        self.wheels: FrontWheelForces
+        self.planar: PlanarForces | KalmanPlanar
+        if self.kalman:
+            self.vertical = (DynamicVerticalLoads(vehicle, self.dt_s)
+                             if vehicle.roll_damping_nmsprad is not None
+                             else VerticalLoads(vehicle))
+            self.wheels = KalmanWheelForces(vehicle, tuning, delay_steps)
+            self.planar = KalmanPlanar(vehicle, tuning)
+        else:
+            self.vertical = VerticalLoads(vehicle)
+            self.wheels = FrontWheelForces(vehicle, tuning.wheel_force_rls, delay_steps)
+            self.planar = PlanarForces(vehicle, tuning)
         self.mass = OnlineMass(vehicle, tuning.online_mass)
         self.mass_applied_kg = vehicle.mass_kg
         self.inv_steering_ratio = 1.0 / vehicle.steering_ratio
@@ -178,7 +195,7 @@ class Estimator:
                              else MAX_WHEEL_TORQUE_NM)
         self.gears = len(vehicle.drive.engine.gear_ratios) if vehicle.drive.engine else 0
         self.fx_run = 0  # consecutive steps with Fx1, Fx2 updated, up to warmup_steps
-        self.steps = 0
+        self.steps = 0.0  # a float: an int past 256 would be allocated every step
         self.timing_faults = 0
         self.t_prev = _NAN
         self.w_fl_prev = _NAN
@@ -196,7 +213,8 @@ class Estimator:
             # the rear brake force per bar, (1/Re3 + 1/Re4) gain_r: FxR_b = -it x p
             self.brake_rear_npbar = gains.gain_rear_nmpbar * (
                 1.0 / vehicle.rolling_radius_m.rl + 1.0 / vehicle.rolling_radius_m.rr)
-        conf = tuning.confidence  # std_pub = sqrt(a^2 std^2 + b^2): a^2 and b^2 per group
+        # std_pub = sqrt(a^2 std^2 + b^2): a^2 and b^2 per group, the method's own
+        conf = tuning.kalman.confidence if self.kalman else tuning.confidence
         self.calibrated = conf.enabled
         self.scale2_fx_front = conf.fx_front.std_scale ** 2
         self.floor2_fx_front = conf.fx_front.std_floor_n ** 2
@@ -234,21 +252,17 @@ class Estimator:
 
     @property
     def rls_resets(self) -> int:
-        """Resets of any RLS after a non-finite or indefinite result, since the start."""
-        p = self.planar
-        return self.wheels.rls_fl.resets + self.wheels.rls_fr.resets + p.combined.resets + (
-            p.straight.resets)
+        """Resets of any RLS (or filter) after a non-finite or indefinite result."""
+        return self.wheels.resets + self.planar.resets
 
     @property
     def rls_nonfinite_inputs(self) -> int:
-        """Rows any RLS skipped for a non-finite value, since the start."""
-        p = self.planar
-        return (self.wheels.rls_fl.nonfinite_inputs + self.wheels.rls_fr.nonfinite_inputs
-                + p.combined.nonfinite_inputs + p.straight.nonfinite_inputs)
+        """Rows any RLS skipped (or filter steps dropped) for a non-finite value."""
+        return self.wheels.nonfinite_inputs + self.planar.nonfinite_inputs
 
     def step(self, t_s: float, inp: EstimatorInputs, out: EstimatorOutputs) -> None:
         """Run one step at time ``t_s`` [s] on ``inp``; fill ``out`` in place."""
-        self.steps += 1
+        self.steps += 1.0
         # 1. Timing: derivatives over h = t - t_prev.
         h = t_s - self.t_prev  # NaN on the first step
         self.t_prev = t_s
@@ -256,7 +270,7 @@ class Estimator:
         health = 0
         if not timing_ok:
             health |= HEALTH_TIMING
-            if self.steps > 1:
+            if self.steps > 1.0:
                 self.timing_faults += 1
 
         # 2. Input health: one check on the common path, the details only when it fails.
@@ -351,13 +365,16 @@ class Estimator:
         vert = self.vertical
         fz_ok = not health & (HEALTH_AX | HEALTH_AY)
         if fz_ok:
+            if not timing_ok:
+                vert.gap()  # a dynamic roll restarts from steady state
             ax = vert.correct_ax(ax)  # pitch's gravity removed (see vertical.py)
             ay = vert.correct_ay(ay_meas)
             vert.update(ax, ay)
             out.ay_corrected_mps2 = ay
-            out.roll_angle_rad = vert.roll_gain_radpmps2 * ay  # phi = K ay
+            out.roll_angle_rad = vert.roll_angle(ay)  # phi = K ay, or the roll model's
             valid |= VALID_FZ
         else:
+            vert.gap()
             ay = out.ay_corrected_mps2
         fz1 = vert.fz1
         fz2 = vert.fz2
@@ -373,7 +390,8 @@ class Estimator:
         # The torque this step uses is the one pushed torque_delay_s ago: its health is what
         # counts (a dropout shows torque_delay_s late, and so does the recovery).
         delayed_ok = wheels.wheel_torques(inp.torque_fl_nm, inp.torque_fr_nm,
-                                          inp.engine_torque_nm, inp.gear, torque_ok)
+                                          inp.engine_torque_nm, inp.gear, torque_ok, t_s,
+                                          inp.torque_t_s)
         if delayed_ok != torque_ok:
             health ^= HEALTH_TORQUE
             torque_ok = delayed_ok
@@ -382,25 +400,24 @@ class Estimator:
         radii.update(t_s, inp.gnss_speed_mps, inp.gnss_speed_valid,
                      timing_ok and fz_ok and wheels_ok and not health & (
                          HEALTH_YAW_RATE | HEALTH_STEERING),
-                     w_fl, w_fr, w_rl, w_rr, steer, yaw, ax, ay, wheels.delay.out_left,
-                     wheels.delay.out_right, not_braking)
+                     w_fl, w_fr, w_rl, w_rr, steer, yaw, ax, ay, wheels.torque_fl_nm,
+                     wheels.torque_fr_nm, not_braking)
         wheels.radius_fl_m = radii.radius_fl_m
         wheels.radius_fr_m = radii.radius_fr_m
         self.rear_radius_l_m = radii.radius_rl_m
         self.rear_radius_r_m = radii.radius_rr_m
         fx_ok = False
         if fz_ok and brake_known and _isfinite(dw_fl + dw_fr):
-            fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2, brake_nm)
+            fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2, brake_nm, t_s,
+                                  inp.wheel_speed_t_s)
             if not not_braking:
                 adapt |= ADAPT_BRAKE_TORQUE
-        rls_fl = wheels.rls_fl
-        rls_fr = wheels.rls_fr
-        fx1 = rls_fl.theta
-        fx2 = rls_fr.theta
+        fx1 = wheels.fx_fl_n
+        fx2 = wheels.fx_fr_n
         out.fx_fl_n = fx1
         out.fx_fr_n = fx2
-        out.std_fx_fl_n = rls_fl.std()
-        out.std_fx_fr_n = rls_fr.std()
+        out.std_fx_fl_n = wheels.std_fl_n()
+        out.std_fx_fr_n = wheels.std_fr_n()
         # Valid after warmup_s of consecutive updates: a gap leaves a stale estimate.
         if not fx_ok:
             self.fx_run = 0
@@ -458,7 +475,7 @@ class Estimator:
                 out.fx_fl_n = fx1
                 out.fx_fr_n = fx2
             planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2, m_rr,
-                          fxr_brake_n)
+                          fxr_brake_n, yaw, inp.yaw_rate_t_s, inp.ay_t_s)
             if planar.valid:
                 if degraded:
                     valid |= VALID_FY_AXLE | FLAG_DEGRADED_NO_TORQUE

@@ -8,12 +8,15 @@ value for finiteness on its own.
 
 from __future__ import annotations
 
+import math
+
 
 class EstimatorInputs:
     __slots__ = (
         "ax_mps2",
         "ax_valid",
         "ay_mps2",
+        "ay_t_s",
         "ay_valid",
         "brake_active",
         "brake_pressure_bar",
@@ -27,13 +30,16 @@ class EstimatorInputs:
         "steering_wheel_angle_rad",
         "torque_fl_nm",
         "torque_fr_nm",
+        "torque_t_s",
         "torque_valid",
         "wheel_speed_fl_radps",
         "wheel_speed_fr_radps",
         "wheel_speed_rl_radps",
         "wheel_speed_rr_radps",
+        "wheel_speed_t_s",
         "wheel_speed_valid",
         "yaw_rate_radps",
+        "yaw_rate_t_s",
         "yaw_rate_valid",
     )
 
@@ -79,3 +85,13 @@ class EstimatorInputs:
         """The brake pressure is there and fresh (False when the profile has none)."""
         self.gnss_speed_valid = False
         """The GNSS speed is there, fresh and with a valid fix."""
+        # The samples' own times [s] on the step clock (the CAN layer fills them from the
+        # frames' time stamps; NaN: unknown, taken as the step's time). The ``kalman``
+        # method extrapolates to the step's time by their age, aligns the torque with the
+        # chassis signals by them, and updates a filter only on a sample whose time moved.
+        self.yaw_rate_t_s = math.nan
+        self.ay_t_s = math.nan
+        self.wheel_speed_t_s = math.nan
+        """Of the front left wheel's speed (the wheel speeds come in one message)."""
+        self.torque_t_s = math.nan
+        """Of the front left wheel's torque, or of the engine torque (engine source)."""

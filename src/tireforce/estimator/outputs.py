@@ -182,8 +182,9 @@ class EstimatorOutputs:
         """delta = steering-wheel angle / steering ratio."""
         self.speed_mps = 0.0
         """vx from the non-driven (rear) wheel speeds, used for drag (eq. 16)."""
-        self.steps = 0
-        """Steps run since the estimator was made."""
+        self.steps = 0.0
+        """Steps run since the estimator was made (a float: counting with an int past 256
+        would allocate a new one every step)."""
         self.timing_faults = 0
         """Steps whose time since the previous step was out of range."""
         self.mass_kg = 0.0

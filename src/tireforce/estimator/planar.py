@@ -158,6 +158,14 @@ class PlanarForces:
         self.std_fyr = self.straight_std_fyr
         self.std_fxr = self.straight.std()
 
+    @property
+    def resets(self) -> int:
+        return self.combined.resets + self.straight.resets
+
+    @property
+    def nonfinite_inputs(self) -> int:
+        return self.combined.nonfinite_inputs + self.straight.nonfinite_inputs
+
     def set_mass(self, mass_kg: float, lf_m: float, iz_kgm2: float) -> None:
         """m, lf (lr = L - lf) and Iz of eq. 12-15 and the straight-mode bound: the configured
         ones or the online estimates (estimator/mass.py)."""
@@ -191,11 +199,13 @@ class PlanarForces:
     def update(self, t_s: float, ax_mps2: float, ay_mps2: float, yaw_accel_radps2: float,
                steer_rad: float, delta_rad: float, speed_mps: float, fx1_n: float,
                fx2_n: float, fz1_n: float, fz2_n: float, rear_rr_moment_nm: float,
-               fxr_known_n: float = 0.0) -> None:
+               fxr_known_n: float = 0.0, yaw_rate_radps: float = math.nan,
+               yaw_t_s: float = math.nan, ay_t_s: float = math.nan) -> None:
         """Mode decision, one step of the RLS that run, then the (blended) output.
 
         ``fxr_known_n``: the known part of FxR at this step (the rear brake force, 0 without
-        braking); the RLS estimate the rest."""
+        braking); the RLS estimate the rest. (The yaw rate and the samples' times are the
+        ``kalman`` method's: this one uses the differentiated yaw rate.)"""
         self._decide(t_s, steer_rad, ay_mps2)
         sd = math.sin(delta_rad)
         cd = math.cos(delta_rad)

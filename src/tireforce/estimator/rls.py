@@ -70,11 +70,11 @@ class ScalarRls:
         self.trace_max = trace_max
         self.resets = 0
         self.nonfinite_inputs = 0
-        self.bound_hits = 0
+        self.bound_hits = 0.0
         self.theta = theta0
         self.p = self.p0
         self.s2 = 1.0
-        self.n = 0
+        self.n = 0.0  # a float: a growing int allocates every step
         self.lam_n = 1.0
         self.restart(theta0)
 
@@ -83,7 +83,7 @@ class ScalarRls:
         self.theta = theta
         self.p = self.p0
         self.s2 = 1.0
-        self.n = 0
+        self.n = 0.0  # a float: a growing int allocates every step
         self.lam_n = 1.0
 
     def update(self, y: float, phi: float) -> bool:
@@ -105,11 +105,11 @@ class ScalarRls:
             return False
         if p > self.trace_max:  # wind-up bound: trace(P) <= trace_max
             p = self.trace_max
-            self.bound_hits += 1
+            self.bound_hits += 1.0
         elif p < self.trace_min:  # alertness bound: trace(P) >= trace_min
             p = self.trace_min
-            self.bound_hits += 1
-        n = self.n + 1
+            self.bound_hits += 1.0
+        n = self.n + 1.0  # a float: an int past 256 would be allocated every step
         alpha = 1.0 / n if n * (1.0 - lam) < 1.0 else 1.0 - lam  # mean, then EWMA
         # Var(eps) = sigma^2 / w (1 + q f), q = w phi P phi, f = (1 + lam^n) / (1 + lam)
         f = (1.0 + self.lam_n) / (1.0 + lam)
@@ -175,12 +175,12 @@ class Rls3:
         self.trace_max = trace_max
         self.resets = 0
         self.nonfinite_inputs = 0
-        self.bound_hits = 0
+        self.bound_hits = 0.0
         self.t0 = self.t1 = self.t2 = 0.0
         self.p00 = self.p01 = self.p02 = self.p11 = self.p12 = self.p22 = 0.0
         self.s2 = 1.0
-        self.n = 0
-        self.rows = 0
+        self.n = 0.0  # counters are floats: a growing int allocates every step
+        self.rows = 0.0
         self.lam_n = 1.0
         self.restart(theta0[0], theta0[1], theta0[2])
 
@@ -192,8 +192,8 @@ class Rls3:
         self.p00, self.p11, self.p22 = self.p0
         self.p01 = self.p02 = self.p12 = 0.0
         self.s2 = 1.0
-        self.n = 0
-        self.rows = 0
+        self.n = 0.0  # counters are floats: a growing int allocates every step
+        self.rows = 0.0
         self.lam_n = 1.0
 
     def update_row(self, y: float, h0: float, h1: float, h2: float, w: float,
@@ -248,7 +248,7 @@ class Rls3:
             p11 *= scale
             p12 *= scale
             p22 *= scale
-            self.bound_hits += 1
+            self.bound_hits += 1.0
         self.t0 = t0
         self.t1 = t1
         self.t2 = t2
@@ -259,14 +259,14 @@ class Rls3:
         self.p12 = p12
         self.p22 = p22
         if first:  # a new time step
-            self.n += 1
+            self.n += 1.0
             self.lam_n *= lam
         # s2 <- mean over the rows, then EWMA with weight (1 - lambda) per step shared by its
         # rows, of w eps^2 / (1 + q f): Var(eps) = sigma^2 / w (1 + q f), q = w h' P h,
         # f = (1 + lambda^n) / (1 + lambda). (w eps^2 = ge eps denom.)
         sample = ge * eps * denom / (1.0 + (denom - lam) * (1.0 + self.lam_n) * self.inv_1p_lam)
         if self.rows < self.mean_rows:
-            self.rows += 1
+            self.rows += 1.0
             self.s2 += (sample - self.s2) / self.rows
         else:
             self.s2 += self.row_alpha * (sample - self.s2)

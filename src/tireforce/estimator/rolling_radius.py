@@ -88,7 +88,7 @@ class DemingThroughOrigin:
         self.var_v = speed_std_mps * speed_std_mps
         self.var_w = omega_std_radps * omega_std_radps
         self.delta = self.var_v / self.var_w  # delta = sigma_v^2 / sigma_w^2 [m^2]
-        self.n = 0
+        self.n = 0.0  # samples (a float: a growing int allocates every sample)
         self.s1 = self.sww = self.svv = self.swv = self.s2ww = 0.0
         self.radius_m = _NAN
         self.std_m = math.inf
@@ -104,7 +104,7 @@ class DemingThroughOrigin:
         self.svv = lam * self.svv + v * v  # S_vv = sum lambda^(n-k) v^2
         self.swv = lam * self.swv + w * v  # S_wv = sum lambda^(n-k) w v
         self.s2ww = lam2 * self.s2ww + w * w  # S2_ww = sum lambda^(2(n-k)) w^2
-        self.n += 1
+        self.n += 1.0
         self._solve()
 
     def _solve(self) -> None:

@@ -93,6 +93,9 @@ class VerticalLoads:
         """Steady-state roll angle [rad] for road-frame ay: phi = K ay."""
         return self.roll_gain_radpmps2 * ay_mps2
 
+    def gap(self) -> None:
+        """A step without the accelerations (nothing to do for the steady state)."""
+
     def measured_ay(self, ay_mps2: float) -> float:
         """What a body-fixed accelerometer reads: ay cos(phi) + g sin(phi), phi = K ay."""
         phi = self.roll_gain_radpmps2 * ay_mps2

@@ -50,14 +50,19 @@ class TorqueDelay:
         self.right[i] = right_nm
 
     @property
+    def oldest(self) -> int:
+        """The ring position of the sample pushed ``steps`` pushes ago: the one after the
+        newest (never a negative int: those below -5 are allocated every time)."""
+        j = self.index + 1
+        return j if j <= self.steps else 0
+
+    @property
     def out_left(self) -> float:
-        j = self.index - self.steps
-        return self.left[j]  # negative index wraps around the ring
+        return self.left[self.oldest]
 
     @property
     def out_right(self) -> float:
-        j = self.index - self.steps
-        return self.right[j]
+        return self.right[self.oldest]
 
 
 class FrontWheelForces:
@@ -98,29 +103,70 @@ class FrontWheelForces:
         self.split_right = eng.split_right if eng is not None else 0.5
         self.updated = False
 
-    def wheel_torques(self, torque_fl_nm: float, torque_fr_nm: float, engine_torque_nm: float,
-                      gear: int, valid: bool) -> bool:
-        """Push this step's wheel torques (from the configured source) into the delay;
-        returns whether the delayed torque this step uses is valid."""
+    def push_source_torques(self, delay: TorqueDelay, torque_fl_nm: float,
+                            torque_fr_nm: float, engine_torque_nm: float, gear: int,
+                            valid: bool) -> None:
+        """Push this step's front wheel torques from the configured source into ``delay``
+        (NaN when invalid): measured per wheel, or engine torque x ratio x split."""
         if not valid:
-            self.delay.push(_NAN, _NAN)
+            delay.push(_NAN, _NAN)
         elif self.engine:
             if gear == 0:  # neutral: no drive torque reaches the wheels
-                self.delay.push(0.0, 0.0)
+                delay.push(0.0, 0.0)
             elif 0 < gear <= len(self.gear_ratios):
                 axle_nm = engine_torque_nm * self.gear_ratios[gear - 1]  # T_axle = T_eng i_g
-                self.delay.push(axle_nm * self.split_left, axle_nm * self.split_right)
+                delay.push(axle_nm * self.split_left, axle_nm * self.split_right)
             else:  # a gear the vehicle file does not know
-                self.delay.push(_NAN, _NAN)
+                delay.push(_NAN, _NAN)
         else:
-            self.delay.push(torque_fl_nm, torque_fr_nm)
+            delay.push(torque_fl_nm, torque_fr_nm)
+
+    @property
+    def torque_fl_nm(self) -> float:
+        """The (delayed) drive torque of the front left wheel this step uses [Nm]."""
+        return self.delay.out_left
+
+    @property
+    def torque_fr_nm(self) -> float:
+        return self.delay.out_right
+
+    @property
+    def fx_fl_n(self) -> float:
+        return self.rls_fl.theta
+
+    @property
+    def fx_fr_n(self) -> float:
+        return self.rls_fr.theta
+
+    def std_fl_n(self) -> float:
+        return self.rls_fl.std()
+
+    def std_fr_n(self) -> float:
+        return self.rls_fr.std()
+
+    @property
+    def resets(self) -> int:
+        return self.rls_fl.resets + self.rls_fr.resets
+
+    @property
+    def nonfinite_inputs(self) -> int:
+        return self.rls_fl.nonfinite_inputs + self.rls_fr.nonfinite_inputs
+
+    def wheel_torques(self, torque_fl_nm: float, torque_fr_nm: float, engine_torque_nm: float,
+                      gear: int, valid: bool, t_s: float = _NAN,
+                      torque_t_s: float = _NAN) -> bool:
+        """Push this step's wheel torques (from the configured source) into the delay;
+        returns whether the delayed torque this step uses is valid. (The times are the
+        ``kalman`` method's; this one delays by whole steps.)"""
+        self.push_source_torques(self.delay, torque_fl_nm, torque_fr_nm, engine_torque_nm,
+                                 gear, valid)
         delay = self.delay
-        j = delay.index - delay.steps
+        j = delay.oldest
         return delay.left[j] + delay.right[j] == delay.left[j] + delay.right[j]  # not NaN
 
     def update(self, w_fl_radps: float, w_fr_radps: float, dw_fl_radps2: float,
                dw_fr_radps2: float, fz1_n: float, fz2_n: float,
-               brake_nm: float = 0.0) -> bool:
+               brake_nm: float = 0.0, t_s: float = _NAN, wheel_t_s: float = _NAN) -> bool:
         """One RLS step per wheel with the delayed torque; False if the torque is invalid.
 
         ``brake_nm`` (>= 0) is the friction brake's torque of each front wheel. It and the
@@ -129,7 +175,7 @@ class FrontWheelForces:
         with the chassis signals (the wheel speeds), not with the leading drive torque.
         """
         delay = self.delay
-        j = delay.index - delay.steps  # the sample pushed ``steps`` pushes ago
+        j = delay.oldest  # the sample pushed ``steps`` pushes ago
         t1 = delay.left[j]
         t2 = delay.right[j]
         if not (math.isfinite(t1) and math.isfinite(t2)):
