@@ -204,7 +204,7 @@ def test_every_scenario_is_documented_and_runs(config) -> None:  # type: ignore[
 def test_frames_decode_to_the_simulated_values(config, lane_change) -> None:  # type: ignore[no-untyped-def]
     """Without noise, each frame decodes (cantools) to the record's value at its
     measurement time, within the DBC's resolution; each message at its own rate."""
-    r = simulate("lane_change", config, seed=3, noise=False)
+    r = simulate("lane_change", config, seed=3, noise="none")
     db = cantools.database.load_file(REPO / "dbc" / "tireforce_inputs.dbc")
     d = r.record.data
     periods: dict[str, list[float]] = {}
@@ -259,7 +259,7 @@ def test_deterministic_for_a_seed(config) -> None:  # type: ignore[no-untyped-de
 def test_accelerometers_see_gravity_through_roll_and_bank(config) -> None:  # type: ignore[no-untyped-def]
     """On the banked bend the tires push left while the car turns right (Fig. 9): the
     body-fixed ay reads the tire force per mass, roll-lean included."""
-    r = simulate("banked_corner", config, seed=1, noise=False)
+    r = simulate("banked_corner", config, seed=1, noise="none")
     d = r.record.data
     mid = slice(8000, 10000)  # bend and bank held
     assert np.all(d["r"][mid] < 0.0)  # turning right
@@ -316,7 +316,7 @@ def test_cli_simulate_writes_a_log_that_replays_and_the_truth(
 def test_hub_torques_see_the_driveline_inertia_the_engine_estimate_does_not(config) -> None:  # type: ignore[no-untyped-def]
     """Accelerating, the hubs get engine torque x ratio less I_e ratio^2 dw/dt: what the
     engine reports (its own torque) overstates the wheel torque by that much."""
-    r = simulate("straight_acceleration", config, seed=0, noise=False)
+    r = simulate("straight_acceleration", config, seed=0, noise="none")
     d = r.record.data
     pt = PowertrainParams()
     i = int(4.0 / 1e-3)  # mid tip-in, steady acceleration
@@ -329,7 +329,7 @@ def test_hub_torques_see_the_driveline_inertia_the_engine_estimate_does_not(conf
 
 
 def test_free_rolling_in_neutral_and_cruising_in_top_gear(config) -> None:  # type: ignore[no-untyped-def]
-    r = simulate("cruise_free_rolling", config, seed=0, noise=False)
+    r = simulate("cruise_free_rolling", config, seed=0, noise="none")
     d = r.record.data
     assert set(d["gear"][:7000]) == {len(GEAR_RATIOS)}  # light load: top gear
     assert set(d["gear"][9000:]) == {0}  # neutral reads 0

@@ -1,17 +1,20 @@
 """The reference vehicle simulator: true tire forces, and the CAN frames a car would send.
 
-``simulate(name, config, seed)`` runs a scenario of :mod:`tireforce.sim.scenarios` with the
-vehicle of ``config`` (the true one: validation may configure the estimator with a wrong
-one; the ABS converts the wheel speeds to km/h with the profile's conversion radius
-``radius_m``, not the true rolling radius, as a real ABS does), and returns the frames of
-the reference car's DBC (the DBC of ``config``'s profile,
-``dbc/tireforce_inputs.dbc``) and the true forces at 100 Hz on the frames' time base.
-Deterministic for a seed: the noise is the only random part.
+``simulate(name, config, seed, noise=..., tire=...)`` runs a scenario of
+:mod:`tireforce.sim.scenarios` with the vehicle of ``config`` (the true one: validation may
+configure the estimator with a wrong one; the ABS converts the wheel speeds to km/h with the
+profile's conversion radius ``radius_m``, not the true rolling radius, as a real ABS does)
+on a tyre set of :mod:`tireforce.sim.tire_sets`, and returns the frames of the reference
+car's DBC (the DBC of ``config``'s profile, ``dbc/tireforce_inputs.dbc``) with a sensor-noise
+preset of :mod:`tireforce.sim.noise`, and the true forces at 100 Hz on the frames' time base.
+Deterministic for a seed: the noise is the only random part. It is :func:`drive` (the
+dynamics and the truth, which the noise and the seed do not change) followed by
+:func:`drive_frames` (the sensors), which a caller may run several times on one drive.
 
-Modules: :mod:`.tire` (Magic Formula), :mod:`.model` (the two-track model with roll and
-pitch, RK4), :mod:`.powertrain` (engine, gears, differential, the engine's torque
-estimate), :mod:`.drivers`, :mod:`.scenarios`, :mod:`.run` (the loop), :mod:`.sensors`
-(the frames).
+Modules: :mod:`.tire` (Magic Formula), :mod:`.tire_sets` (the named tyres), :mod:`.model`
+(the two-track model with roll and pitch, RK4), :mod:`.powertrain` (engine, gears,
+differential, the engine's torque estimate), :mod:`.drivers`, :mod:`.scenarios`, :mod:`.run`
+(the loop), :mod:`.noise` (the presets), :mod:`.sensors` (the frames).
 """
 
 from __future__ import annotations
@@ -31,12 +34,16 @@ from tireforce.logs.writer import CandumpWriter
 from tireforce.params import TireforceConfig, VehicleParams
 from tireforce.replay import CSV_COLUMNS
 from tireforce.sim.model import sim_vehicle_params
+from tireforce.sim.noise import DEFAULT_NOISE, NOISE_PRESETS, NoisePreset
 from tireforce.sim.powertrain import PowertrainParams
 from tireforce.sim.run import Record, run_dynamics
 from tireforce.sim.scenarios import LIBRARY, SCENARIOS, Scenario
 from tireforce.sim.sensors import CHANNEL, CHASSIS_LATENCY_S, sensor_frames
+from tireforce.sim.tire import TireParams
+from tireforce.sim.tire_sets import DEFAULT_TIRE, TIRES
 
-__all__ = ["LIBRARY", "SCENARIOS", "Scenario", "SimResult", "simulate", "write_log",
+__all__ = ["DEFAULT_NOISE", "DEFAULT_TIRE", "LIBRARY", "NOISE_PRESETS", "SCENARIOS", "TIRES",
+           "Drive", "Scenario", "SimResult", "drive", "drive_frames", "simulate", "write_log",
            "write_truth_csv"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -44,6 +51,22 @@ FloatArray = npt.NDArray[np.float64]
 TRUTH_RATE_HZ = 100.0
 SIM_STEP_S = 1e-3
 """RK4 step; halving it changes the forces by far less than 0.1 % (tests/test_sim.py)."""
+
+
+@dataclass(frozen=True)
+class Drive:
+    """One scenario driven by one car on one tyre: what the sensor noise and the seed do
+    not change."""
+
+    scenario: str
+    description: str
+    tire: TireParams
+    truth_t_s: FloatArray
+    """Times of the truth rows [s] (100 Hz), on the frames' time base."""
+    truth: dict[str, FloatArray]
+    """True forces [N] by the replay CSV's force column names."""
+    record: Record
+    """The simulation at every integration step (physical time, no latency)."""
 
 
 @dataclass(frozen=True)
@@ -60,15 +83,79 @@ class SimResult:
     """The simulation at every integration step (physical time, no latency)."""
 
 
-def simulate(name: str, config: TireforceConfig, seed: int = 0,
-             step_s: float = SIM_STEP_S, noise: bool = True) -> SimResult:
-    """Simulate scenario ``name`` for ``config``'s vehicle (the true one); ``noise`` False
-    sends the exact values (quantised by the DBC only).
+def noise_preset(noise: NoisePreset | str) -> NoisePreset:
+    """A preset or its name in :data:`NOISE_PRESETS` (KeyError naming them all)."""
+    if isinstance(noise, NoisePreset):
+        return noise
+    if noise not in NOISE_PRESETS:
+        raise KeyError(f"unknown noise preset {noise!r} (one of {', '.join(NOISE_PRESETS)})")
+    return NOISE_PRESETS[noise]
 
-    :raises KeyError: an unknown scenario name.
+
+def tire_params(tire: TireParams | str) -> TireParams:
+    """A tyre set or its name in :data:`TIRES` (KeyError naming them all)."""
+    if isinstance(tire, TireParams):
+        return tire
+    if tire not in TIRES:
+        raise KeyError(f"unknown tyre {tire!r} (one of {', '.join(TIRES)})")
+    return TIRES[tire]
+
+
+def simulate(name: str, config: TireforceConfig, seed: int = 0,
+             step_s: float = SIM_STEP_S, noise: NoisePreset | str = DEFAULT_NOISE,
+             tire: TireParams | str = DEFAULT_TIRE) -> SimResult:
+    """Simulate scenario ``name`` for ``config``'s vehicle (the true one) on ``tire`` with
+    the sensor noise of ``noise`` (``"none"``: the exact values, quantised by the DBC only).
+
+    :raises KeyError: an unknown scenario, noise preset or tyre name.
     :raises ConfigError: ``config``'s profile does not use the reference car's DBC.
     """
+    preset = noise_preset(noise)
+    d = drive(name, config, tire, step_s)
+    return SimResult(scenario=d.scenario, description=d.description,
+                     frames=drive_frames(d, config, seed, preset), truth_t_s=d.truth_t_s,
+                     truth=d.truth, record=d.record)
+
+
+def drive(name: str, config: TireforceConfig, tire: TireParams | str = DEFAULT_TIRE,
+          step_s: float = SIM_STEP_S) -> Drive:
+    """The dynamics of scenario ``name`` for ``config``'s vehicle on ``tire``, and the truth.
+
+    :raises KeyError: an unknown scenario or tyre name.
+    :raises ConfigError: ``config``'s profile does not use the reference car's DBC (checked
+        first: no minutes of simulation for frames that cannot be sent).
+    """
     sc = LIBRARY[name]
+    params = tire_params(tire)
+    _sensor_setup(config)
+    vehicle = config.vehicle
+    rec = run_dynamics(sc, vehicle, sim_vehicle_params(vehicle, params), PowertrainParams(),
+                       step_s)
+    every = round(1.0 / (TRUTH_RATE_HZ * step_s))
+    idx = np.arange(0, len(rec.t_s), every)
+    d = rec.data
+    truth = {
+        "fx_fl": d["fx_w1"], "fx_fr": d["fx_w2"], "fy_front": d["fy_w1"] + d["fy_w2"],
+        "fy_rear": d["fy_w3"] + d["fy_w4"], "fx_rear": d["fx_w3"] + d["fx_w4"],
+        "fz_fl": d["fz1"], "fz_fr": d["fz2"], "fz_rl": d["fz3"], "fz_rr": d["fz4"],
+        "fy_fl": d["fy_w1"], "fy_fr": d["fy_w2"],
+    }
+    return Drive(scenario=name, description=sc.description, tire=params,
+                 truth_t_s=rec.t_s[idx] + CHASSIS_LATENCY_S,
+                 truth={c: x[idx].copy() for c, x in truth.items()}, record=rec)
+
+
+def drive_frames(d: Drive, config: TireforceConfig, seed: int,
+                 noise: NoisePreset | str = DEFAULT_NOISE) -> list[LogFrame]:
+    """The frames the car of ``config`` sends over the drive ``d`` (made with the same
+    ``config``), with the sensor noise of ``noise`` drawn from ``seed``."""
+    database, radii = _sensor_setup(config)
+    return sensor_frames(d.record, database, radii, seed, noise_preset(noise))
+
+
+def _sensor_setup(config: TireforceConfig) -> tuple[object, tuple[float, ...]]:
+    """The DBC of ``config``'s profile and the ABS's conversion radii; a ConfigError when
+    the profile's DBC is not the reference car's."""
     vehicle = config.vehicle
     if config.profile_path is None:
         raise ConfigError([ConfigProblem(str(config.path), "profile", "missing",
@@ -82,22 +169,7 @@ def simulate(name: str, config: TireforceConfig, seed: int = 0,
             str(config.profile_path), "dbc", str(profile.dbc_path),
             "the simulator sends the reference car's messages (dbc/tireforce_inputs.dbc); "
             f"this DBC lacks {', '.join(sorted(missing))}")])
-    rec = run_dynamics(sc, vehicle, sim_vehicle_params(vehicle), PowertrainParams(), step_s)
-    frames = sensor_frames(rec, database, abs_conversion_radii_m(profile, vehicle), seed,
-                           noise)
-    every = round(1.0 / (TRUTH_RATE_HZ * step_s))
-    idx = np.arange(0, len(rec.t_s), every)
-    d = rec.data
-    truth = {
-        "fx_fl": d["fx_w1"], "fx_fr": d["fx_w2"], "fy_front": d["fy_w1"] + d["fy_w2"],
-        "fy_rear": d["fy_w3"] + d["fy_w4"], "fx_rear": d["fx_w3"] + d["fx_w4"],
-        "fz_fl": d["fz1"], "fz_fr": d["fz2"], "fz_rl": d["fz3"], "fz_rr": d["fz4"],
-        "fy_fl": d["fy_w1"], "fy_fr": d["fy_w2"],
-    }
-    return SimResult(
-        scenario=name, description=sc.description, frames=frames,
-        truth_t_s=rec.t_s[idx] + CHASSIS_LATENCY_S,
-        truth={c: x[idx].copy() for c, x in truth.items()}, record=rec)
+    return database, abs_conversion_radii_m(profile, vehicle)
 
 
 def abs_conversion_radii_m(profile: Profile, vehicle: VehicleParams) -> tuple[float, ...]:

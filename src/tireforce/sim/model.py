@@ -60,9 +60,11 @@ class SimVehicleParams:
     roll_damping_ratio: float = 0.35
     """Of the body roll mode (passenger cars 0.3-0.5); split front/rear like the stiffness."""
     pitch_inertia_kgm2: float = 2500.0
-    """Iyy of the body (sedans 2000-3000 kg m^2)."""
+    """Iyy of the body (sedans 2000-3000 kg m^2); :func:`sim_vehicle_params` scales it by
+    m L^2 for other cars."""
     pitch_stiffness_nmprad: float = 320000.0
-    """For a pitch gradient of about 1.5 deg/g (m h / k)."""
+    """For a pitch gradient of about 1.5 deg/g (m h / k); :func:`sim_vehicle_params` takes
+    the vehicle file's ``pitch_stiffness_nmprad`` where it has one."""
     pitch_damping_ratio: float = 0.4
     rear_wheel_inertia_kgm2: float = 1.0
     """Iw of a rear wheel (no driveline)."""
@@ -126,11 +128,25 @@ class Forces:
     """Front and rear axle lateral force in body axes [N] (for the roll-centre share)."""
 
 
-def sim_vehicle_params(vehicle: VehicleParams) -> SimVehicleParams:
-    """The simulator's parameters for ``vehicle``: the defaults, with the brake gains, the roll
-    inertia and the roll damping of the vehicle file where it has them (so the true car and
-    the configuration agree by construction)."""
+REFERENCE_MASS_KG = 1600.0
+REFERENCE_WHEELBASE_M = 2.78
+"""The mid-size sedan's m and L, which :class:`SimVehicleParams`'s pitch inertia is of."""
+
+
+def sim_vehicle_params(vehicle: VehicleParams, tire: TireParams | None = None) -> SimVehicleParams:
+    """The simulator's parameters for ``vehicle`` on ``tire`` (None: :class:`TireParams`'s
+    defaults): the defaults, with the brake gains, the roll inertia, the roll damping and the
+    pitch stiffness of the vehicle file where it has them (so the true car and the
+    configuration agree by construction), and the pitch inertia scaled from the sedan's by
+    m L^2 (a body's Iyy = m k^2 with its radius of gyration k in proportion to the wheelbase;
+    the reference car: exactly the default)."""
+    scale = (vehicle.mass_kg / REFERENCE_MASS_KG) * (
+        vehicle.wheelbase_m / REFERENCE_WHEELBASE_M) ** 2
     sim = SimVehicleParams()
+    sim = dataclasses.replace(sim, pitch_inertia_kgm2=sim.pitch_inertia_kgm2 * scale,
+                              tire=TireParams() if tire is None else tire)
+    if vehicle.pitch_stiffness_nmprad is not None:
+        sim = dataclasses.replace(sim, pitch_stiffness_nmprad=vehicle.pitch_stiffness_nmprad)
     if vehicle.roll_inertia_kgm2 is not None:
         sim = dataclasses.replace(sim, roll_inertia_kgm2=vehicle.roll_inertia_kgm2)
     if vehicle.roll_damping_nmsprad is not None:  # d = 2 zeta sqrt(c_net Ixx)

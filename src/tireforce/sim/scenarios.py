@@ -145,6 +145,19 @@ def _tip_in(t: float) -> float:
             + 120.0 * (smooth(t, 9.0, 9.1) - smooth(t, 11.0, 11.3)))
 
 
+LANE_KEEPING_DEG = ((3.0, 0.13, 0.0), (2.0, 0.31, 1.0), (1.5, 0.57, 2.0))
+"""The lane-keeping corrections of ``cruise_small_steering``: (steering-wheel amplitude
+[deg], frequency [Hz], phase [rad]) of each sine."""
+
+
+def _lane_keeping(t: float) -> float:
+    """Small steering-wheel corrections [deg]: three sines (LANE_KEEPING_DEG) faded in over
+    1-3 s, at most 6.5 deg together."""
+    x = t - 1.0
+    return smooth(t, 1.0, 3.0) * sum(a * math.sin(2.0 * math.pi * f * x + p)
+                                     for a, f, p in LANE_KEEPING_DEG)
+
+
 def _mixed_curvature(t: float) -> float:
     left = smooth(t, 20.0, 24.0) - smooth(t, 34.0, 38.0)
     right = smooth(t, 50.0, 53.0) - smooth(t, 60.0, 63.0)
@@ -209,6 +222,30 @@ LIBRARY: dict[str, Scenario] = {s.name: s for s in (
         paper="", duration_s=11.0, initial_speed_mps=16.7,
         speed_mps=Knots(((0.0, 16.7),)), mu=0.35,
         steering_wheel_deg=_sine_steer(2.0, 3.5, 45.0),
+    ),
+    Scenario(
+        name="cruise_small_steering",
+        description="cruise at 25 m/s with small lane-keeping corrections: three "
+                    "steering-wheel sines (3, 2, 1.5 deg at 0.13, 0.31, 0.57 Hz), ay a few "
+                    "tenths of a m/s^2 up to about 1; high mu",
+        paper="", duration_s=30.0, initial_speed_mps=25.0,
+        speed_mps=Knots(((0.0, 25.0),)), steering_wheel_deg=_lane_keeping,
+    ),
+    Scenario(
+        name="fast_damped_sine",
+        description="fast damped-sine steering at 25 m/s: 60 deg, 0.7 Hz, decaying over 6 s; "
+                    "high mu",
+        paper="", duration_s=10.0, initial_speed_mps=25.0,
+        speed_mps=Knots(((0.0, 25.0),)),
+        steering_wheel_deg=_sine_steer(2.0, 1.0 / 0.7, 60.0, decay_1ps=0.5),
+    ),
+    Scenario(
+        name="lane_change_20",
+        description="quick single lane change at 20 m/s: one steering-wheel sine of 50 deg "
+                    "over 2.5 s, high mu",
+        paper="", duration_s=8.0, initial_speed_mps=20.0,
+        speed_mps=Knots(((0.0, 20.0),)),
+        steering_wheel_deg=_sine_steer(2.0, 2.5, 50.0),
     ),
     Scenario(
         name="mixed_drive",

@@ -11,21 +11,8 @@ at once, i.e. they lead the others by that much (the paper's 70 ms; the referenc
 file's ``torque_delay_s``). The truth is written on the chassis signals' time base: the truth
 row at bus time t is the car's state at t - CHASSIS_LATENCY_S.
 
-Noise and bias (1 sigma; the bias is drawn once per run), from automotive sensor data sheets
-(MEMS IMUs of ESC systems, ABS wheel-speed sensors, hub torque transducers):
-
-=====================  ==============  ===========================================
-signal                 white noise     bias
-=====================  ==============  ===========================================
-yaw rate               0.1 deg/s       0.1 deg/s
-ax, ay (body-fixed)    0.03 m/s^2      0.02 m/s^2
-steering-wheel angle   0.05 deg        0
-wheel speeds           0.02 km/h       0 (omega x the ABS's conversion radius)
-hub torques            2 Nm            0
-engine torque          2 Nm            0 (its overshoot is a model error, see powertrain)
-brake pressure         0.1 bar         0
-GNSS speed             0.05 m/s        0
-=====================  ==============  ===========================================
+Noise and bias: a preset of :mod:`tireforce.sim.noise` (``nominal`` by default), whose
+docstring has each preset's table and sources.
 
 The accelerometers are body-fixed at the CoG: they read the specific force f = a - g turned
 by the body's roll phi and pitch theta relative to the road, so gravity enters through roll,
@@ -44,6 +31,7 @@ import numpy.typing as npt
 
 from tireforce.can.checksums import crc8_sae_j1850
 from tireforce.logs.frames import LogFrame
+from tireforce.sim.noise import DEFAULT_NOISE, NOISE_PRESETS, SIGNALS, NoisePreset
 from tireforce.sim.run import Record
 
 FloatArray = npt.NDArray[np.float64]
@@ -58,13 +46,6 @@ LEADING = frozenset({"DRIVE_TORQUE"})
 """Messages without the chassis latency."""
 CHANNEL = "can0"
 
-NOISE = {
-    "yaw_rate_degps": (0.1, 0.1), "ax_mps2": (0.03, 0.02), "ay_mps2": (0.03, 0.02),
-    "steering_deg": (0.05, 0.0), "wheel_speed_kph": (0.02, 0.0), "torque_nm": (2.0, 0.0),
-    "engine_torque_nm": (2.0, 0.0), "brake_bar": (0.1, 0.0), "gnss_speed_mps": (0.05, 0.0),
-}
-"""(white noise, bias) 1 sigma per signal, in the signal's unit (the table above)."""
-
 BRAKE_ACTIVE_BAR = 0.5
 """The brake switch closes above this pressure."""
 
@@ -72,13 +53,13 @@ BRAKE_ACTIVE_BAR = 0.5
 class _Signals:
     """Noisy physical values of every DBC signal at a record index."""
 
-    def __init__(self, rec: Record, rng: np.random.Generator, noise: bool) -> None:
+    def __init__(self, rec: Record, rng: np.random.Generator, noise: NoisePreset) -> None:
         d = rec.data
         self.d = d
         self.rng = rng
-        self.noise = noise
-        self.bias = {k: float(rng.normal(0.0, b)) if b and noise else 0.0
-                     for k, (_, b) in NOISE.items()}
+        self.noise = noise.signals
+        self.bias = {k: self.noise[k].draw_bias(rng) if k in self.noise else 0.0
+                     for k in SIGNALS}
         # body-fixed specific force (IMU at the CoG)
         sp, cp = np.sin(d["phi"]), np.cos(d["phi"])
         st, ct = np.sin(d["theta"]), np.cos(d["theta"])
@@ -92,9 +73,10 @@ class _Signals:
         self.course_deg = np.degrees(d["psi"] + np.arctan2(d["vy"], d["vx"])) % 360.0
 
     def noisy(self, key: str, value: float) -> float:
-        if not self.noise:
+        model = self.noise.get(key)
+        if model is None:
             return value
-        return value + self.bias[key] + float(self.rng.normal(0.0, NOISE[key][0]))
+        return value + self.bias[key] + float(self.rng.normal(0.0, model.std(value)))
 
     def values(self, name: str, i: int, re_m: tuple[float, ...]) -> dict[str, float]:
         d = self.d
@@ -152,10 +134,11 @@ def _encoder(msg: Any) -> Callable[[dict[str, float], int], bytes]:
     return encode
 
 
-def sensor_frames(rec: Record, database: Any, re_m: tuple[float, ...],
-                  seed: int, noise: bool = True) -> list[LogFrame]:
-    """Every message of ``database`` over the record, in time order (``noise`` False: exact
-    values, only quantised by the DBC; the timing jitter stays)."""
+def sensor_frames(rec: Record, database: Any, re_m: tuple[float, ...], seed: int,
+                  noise: NoisePreset = NOISE_PRESETS[DEFAULT_NOISE]) -> list[LogFrame]:
+    """Every message of ``database`` over the record, in time order, with the sensor noise
+    of ``noise`` (``none``: exact values, only quantised by the DBC; the timing jitter
+    stays in every preset)."""
     rng = np.random.default_rng(seed)
     signals = _Signals(rec, rng, noise)
     end_s = float(rec.t_s[-1])

@@ -51,7 +51,7 @@ from tireforce.params import (
 )
 from tireforce.replay import load_estimates_db
 from tireforce.sim import simulate
-from tireforce.sim.sensors import NOISE
+from tireforce.sim.noise import NOISE_PRESETS
 from tireforce.validation.metrics import (
     FORCE_BITS,
     ConfidenceMetrics,
@@ -195,8 +195,9 @@ def straight_std_n(truth_n: FloatArray) -> float:
 
 
 def bias_floor_n(config: TireforceConfig) -> float:
-    """m x the simulator's ax bias std [N] (module docstring, step 2)."""
-    return config.vehicle.mass_kg * NOISE["ax_mps2"][1]
+    """m x the simulator's ax bias std [N] (module docstring, step 2; the ``nominal``
+    preset's, a normal bias)."""
+    return config.vehicle.mass_kg * NOISE_PRESETS["nominal"].signals["ax_mps2"].bias
 
 
 def fit_confidence(runs: Sequence[RunArrays], fx_rear_bias_n: float = 0.0,
