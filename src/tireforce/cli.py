@@ -47,6 +47,7 @@ from tireforce.live_demo import (
     write_plot,
 )
 from tireforce.logs.frames import LogError
+from tireforce.params import METHODS
 from tireforce.replay import (
     STOP,
     format_summary,
@@ -55,7 +56,16 @@ from tireforce.replay import (
     read_step_times,
     replay_log,
 )
-from tireforce.sim import SCENARIOS, simulate, write_log, write_truth_csv
+from tireforce.sim import (
+    DEFAULT_NOISE,
+    DEFAULT_TIRE,
+    NOISE_PRESETS,
+    SCENARIOS,
+    TIRES,
+    simulate,
+    write_log,
+    write_truth_csv,
+)
 from tireforce.synthetic import MANOEUVRES
 from tireforce.validation.perturb import (
     ALL_SENSITIVITY,
@@ -90,6 +100,30 @@ def _seed(text: str) -> int:
         value = -1
     if value < 0:
         raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number >= 0")
+    return value
+
+
+def _seeds(text: str) -> list[int]:
+    """Seeds of ``validate``: N or a range A-B (both included, A <= B), whole numbers >= 0."""
+    first, dash, last = text.partition("-")
+    try:
+        low = int(first)
+        high = int(last) if dash else low
+    except ValueError:
+        low = high = -1
+    if low < 0 or high < low:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: must be a whole number >= 0 or a range A-B of them (A <= B)")
+    return list(range(low, high + 1))
+
+
+def _jobs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number >= 1")
     return value
 
 
@@ -205,19 +239,37 @@ def _parser() -> argparse.ArgumentParser:
                      help="directory of the outputs (created)")
     sim.add_argument("--seed", type=_seed, default=0, metavar="N",
                      help="the sensor noise's seed (default: 0)")
+    sim.add_argument("--noise", choices=list(NOISE_PRESETS), default=DEFAULT_NOISE,
+                     metavar="PRESET", help="the sensor-noise preset: "
+                     + ", ".join(NOISE_PRESETS) + f" (default: {DEFAULT_NOISE})")
+    sim.add_argument("--tire", choices=list(TIRES), default=DEFAULT_TIRE, metavar="NAME",
+                     help="the tyre set: " + ", ".join(TIRES) + f" (default: {DEFAULT_TIRE})")
 
     val = sub.add_parser(
         "validate", help="compare the estimator with the simulator's truth: a report",
-        description="Simulate each scenario with the configuration's vehicle and replay its "
-                    "frames through the pipeline with the nominal estimator and with each "
-                    "perturbed one; write DIR/report.md, DIR/metrics.json and a PNG per "
-                    "scenario and case.")
-    val.add_argument("--config", type=Path, required=True, help="top-level configuration")
+        description="Simulate each scenario per car (--config), tyre, noise preset and seed "
+                    "and replay its frames through the pipeline per method with the nominal "
+                    "estimator and with each perturbed one; write DIR/report.md (the methods "
+                    "side by side), DIR/metrics.json and a PNG per scenario, car, tyre, noise "
+                    "preset and case.")
+    val.add_argument("--config", type=Path, required=True, action="append", metavar="CFG",
+                     help="top-level configuration: a car, simulated as it is and estimated "
+                          "with it (repeatable: each car in turn)")
     val.add_argument("--out", type=Path, required=True, metavar="DIR",
                      help="directory of the report (created)")
     val.add_argument("--scenario", action="append", metavar="NAME",
                      help="a scenario (repeatable; default: all of " + ", ".join(SCENARIOS)
                           + ")")
+    val.add_argument("--noise", action="append", choices=list(NOISE_PRESETS), metavar="PRESET",
+                     help="a sensor-noise preset (repeatable; default: " + DEFAULT_NOISE
+                          + "): " + ", ".join(NOISE_PRESETS))
+    val.add_argument("--tire", action="append", choices=list(TIRES), metavar="NAME",
+                     help="a tyre set (repeatable; default: " + DEFAULT_TIRE + "): "
+                          + ", ".join(TIRES))
+    val.add_argument("--method", action="append", choices=list(METHODS), metavar="NAME",
+                     help="an estimation method, the tuning's method: (repeatable; default: "
+                          "every one, " + ", ".join(METHODS) + "; the first is the reference "
+                          "of the NRMSE ratios)")
     val.add_argument("--perturb", action="append", metavar="KEY=VALUE",
                      help="one extra case with the estimator's vehicle changed: KEY a vehicle "
                           "parameter, VALUE absolute (mass_kg=1400) or relative "
@@ -229,9 +281,13 @@ def _parser() -> argparse.ArgumentParser:
                      help="one extra case per file: the estimator configured by another "
                           "top-level file (e.g. config/tireforce_engine.yaml, the engine's "
                           "torque estimate as torque source); the simulated car stays that "
-                          "of --config")
-    val.add_argument("--seed", type=_seed, default=0, metavar="N",
-                     help="the simulator's seed (default: 0)")
+                          "of --config (with one --config only)")
+    val.add_argument("--seed", type=_seeds, action="append", metavar="N|A-B",
+                     help="the simulator's seed, or a range of them (repeatable; default: 0); "
+                          "the report gives the worst over them and each one")
+    val.add_argument("--jobs", type=_jobs, default=1, metavar="N",
+                     help="processes the matrix runs in (default: 1; the machine's cores at "
+                          "most are useful)")
     return parser
 
 
@@ -498,7 +554,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"tireforce simulate: {exc}", file=sys.stderr)
         return EXIT_FAILURE
-    result = simulate(args.scenario, config, args.seed)
+    result = simulate(args.scenario, config, args.seed, noise=args.noise, tire=args.tire)
     try:
         write_log(result, log_path)
         write_truth_csv(result, truth_path)
@@ -507,6 +563,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         return EXIT_FAILURE
     span_s = result.frames[-1][0] - result.frames[0][0] if result.frames else 0.0
     print(f"{args.scenario}: {result.description}")
+    print(f"  noise {args.noise}, tyre {args.tire}, seed {args.seed}")
     print(f"  {len(result.frames)} frames over {span_s:.2f} s: {log_path}")
     print(f"  {len(result.truth_t_s)} truth rows: {truth_path}")
     return EXIT_OK
@@ -523,9 +580,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if args.perturb:
         cases.append(perturbation_case(args.perturb))
     cases.extend(config_case(load_config(path)) for path in args.case_config or [])
-    config = load_config(args.config)
+    cars = [load_config(path) for path in args.config]
+    seeds = [seed for group in args.seed or [[0]] for seed in group]
     try:
-        result = validate(config, scenarios, cases, args.out, args.seed, progress=True)
+        result = validate(cars, scenarios, cases, args.out, seeds=seeds,
+                          noises=args.noise or [DEFAULT_NOISE], tires=args.tire or [DEFAULT_TIRE],
+                          methods=args.method or list(METHODS), jobs=args.jobs, progress=True)
     except (PlotsUnavailableError, ValidationError, OSError) as exc:
         print(f"tireforce validate: {exc}", file=sys.stderr)
         return EXIT_FAILURE

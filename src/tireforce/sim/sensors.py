@@ -112,7 +112,10 @@ class _Signals:
 
 
 def _encoder(msg: Any) -> Callable[[dict[str, float], int], bytes]:
-    """cantools encoding with the values clipped to the DBC ranges, counter and CRC-8."""
+    """cantools encoding with the values clipped to the DBC ranges, counter and CRC-8.
+    cantools checks the signal set and the ranges (``strict``) on a message's first frame
+    (``counter`` 0): the signals :class:`_Signals` gives a message are always the same ones,
+    and the values are within the ranges by the clipping (a third of the sensors' time)."""
     names = {s.name for s in msg.signals}
     ranges = {s.name: (s.minimum, s.maximum) for s in msg.signals}
     checksum = next((s for s in msg.signals if s.name == "CHECKSUM"), None)
@@ -126,7 +129,7 @@ def _encoder(msg: Any) -> Callable[[dict[str, float], int], bytes]:
             vals["COUNTER"] = counter & 0xF
         if checksum is not None:
             vals["CHECKSUM"] = 0
-        data = bytearray(msg.encode(vals, scaling=True, strict=True))
+        data = bytearray(msg.encode(vals, scaling=True, strict=counter == 0))
         if checksum is not None:
             index = checksum.start // 8
             data[index] = crc8_sae_j1850(data, index)
@@ -151,7 +154,7 @@ def sensor_frames(rec: Record, database: Any, re_m: tuple[float, ...], seed: int
         while True:
             # bus time; the first frames go out once the chassis latency has passed
             t_bus = CHASSIS_LATENCY_S + PHASE_S[msg.name] + k * period
-            t_bus += float(np.clip(rng.normal(0.0, JITTER_S), -3 * JITTER_S, 3 * JITTER_S))
+            t_bus += min(max(float(rng.normal(0.0, JITTER_S)), -3 * JITTER_S), 3 * JITTER_S)
             t_measured = t_bus - latency
             if t_measured > end_s:
                 break

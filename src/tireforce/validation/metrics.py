@@ -10,6 +10,7 @@ the estimate times (``np.interp``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -259,3 +260,33 @@ def estimate_lag_s(estimate: np.ndarray, truth: np.ndarray, used: np.ndarray,
         if curvature < 0.0:
             shift += 0.5 * (left - right) / curvature
     return shift * dt_s
+
+
+def worst_over_seeds(runs: Sequence[dict[str, ForceMetrics]]) -> dict[str, ForceMetrics]:
+    """Per force column of ``runs`` (one metrics dict per seed, the same scenario, car, tyre,
+    noise, method and case), the worst over the seeds: the largest ``rmse_n``, ``nrmse`` and
+    ``max_error_n``, the ``lag_s`` of largest magnitude (its sign kept) and the smallest
+    ``valid_share``, each over the seeds where it is finite (NaN where it is on none).
+    Columns in the first run's order."""
+    if not runs:
+        return {}
+    out: dict[str, ForceMetrics] = {}
+    for column in runs[0]:
+        ms = [r[column] for r in runs if column in r]
+
+        def finite(values: list[float]) -> list[float]:
+            return [v for v in values if math.isfinite(v)]
+
+        def largest(values: list[float]) -> float:
+            kept = finite(values)
+            return max(kept) if kept else math.nan
+
+        lags = finite([m.lag_s for m in ms])
+        shares = finite([m.valid_share for m in ms])
+        out[column] = ForceMetrics(
+            column=column, rmse_n=largest([m.rmse_n for m in ms]),
+            nrmse=largest([m.nrmse for m in ms]),
+            max_error_n=largest([m.max_error_n for m in ms]),
+            lag_s=max(lags, key=abs) if lags else math.nan,
+            valid_share=min(shares) if shares else math.nan)
+    return out

@@ -1,50 +1,63 @@
 """The validation report: in one directory, ``report.md``, ``metrics.json`` and a PNG per
-scenario and case (:func:`plot_name`: ``<scenario>.png`` for the nominal case,
-``<scenario>.<case>.png`` for the others).
+scenario, car, tyre, noise preset and case (:func:`plot_name`:
+``<scenario>.<car>.<tyre>.<noise>.png`` for the nominal case,
+``<scenario>.<car>.<tyre>.<noise>.<case>.png`` for the others), each with every method's
+estimate against the truth on the first seed.
 
-``metrics.json`` (schema version 2; every number SI, NaN written as null)::
+``metrics.json`` (schema version 3; every number SI, NaN written as null; the same for the
+same matrix, whatever ``--jobs``)::
 
     {
-      "schema_version": 2,
-      "config": "<the top-level configuration file>",
-      "seed": <the simulator's seed>,
+      "schema_version": 3,
+      "scenarios": {"<scenario>": "<description>"},
+      "cars": {"<car>": {"config": "<top-level file>", "vehicle": "<vehicle name>",
+                         "true_parameters": {"mass_kg": .., "cog_to_front_axle_m": ..,
+                                             "rolling_radius_front_m": ..,
+                                             "rolling_radius_rear_m": ..}}},
+      "tires": ["<tyre>", ...], "noise": ["<preset>", ...], "seeds": [<seed>, ...],
+      "methods": ["<method>", ...], "reference_method": "<the first method>",
       "cases": {"<case>": {"description": "...",
-                           "changes": {"<vehicle field>": [<true value>, <estimator's>]}}},
-      "scenarios": {
-        "<scenario>": {
-          "description": "...",
-          "cases": {
-            "<case>": {
-              "<force column>": {"rmse_n": .., "nrmse": .., "max_error_n": ..,
-                                 "lag_s": .., "valid_share": ..}
-            },
-            "confidence": {"<case>": {"<force column with a std>": <confidence>}},
-            "parameters": {"<case>": <parameters>}
-          }
-        }
-      },
-      "confidence_pooled": {"<case>": {"<force column with a std>": <confidence>}},
-      "true_parameters": {"mass_kg": .., "cog_to_front_axle_m": ..,
-                          "rolling_radius_front_m": .., "rolling_radius_rear_m": ..}
+                           "changes": {"<car>": {"<vehicle field>": [<true>, <estimator's>]}}}},
+      "runs": [{"scenario": .., "car": .., "tire": .., "noise": .., "seed": .., "method": ..,
+                "case": .., "forces": {"<force column>": <metrics>},
+                "confidence": {"<force column with a std>": <confidence>},
+                "parameters": <parameters>}, ...],
+      "worst_over_seeds": [{"scenario": .., "car": .., "tire": .., "noise": .., "method": ..,
+                            "case": .., "forces": {"<force column>": <metrics>},
+                            "nrmse_ratio": {"<force column>": ..}}, ...],
+      "confidence_pooled": [{"car": .., "tire": .., "noise": .., "seed": .., "method": ..,
+                             "case": .., "forces": {"<force column with a std>":
+                                                    <confidence>}}, ...]
     }
 
-with ``<confidence>`` = ``{"z_mean": .., "z_var": .., "z_mean_square": ..,
-"coverage_1std": .., "coverage_2std": .., "n": ..}``: the normalised errors z = (estimate -
-truth) / published std over the used steps (:class:`~tireforce.validation.metrics.
-ConfidenceMetrics`): mean, population variance, mean of z^2, shares with |z| <= 1 and <= 2
-(fractions), the number of steps; ``confidence_pooled`` is the same over the union of every
-scenario's used steps. ``<parameters>`` (:func:`parameter_summary`): the vehicle parameters
-the estimator used at the scenario's end (``mass_kg_end``, ``std_mass_kg_end``,
+``runs`` has one entry per replay (scenario x car x tyre x noise x seed x method x case, in
+that nesting order). ``<metrics>`` = ``{"rmse_n": .., "nrmse": .., "max_error_n": ..,
+"lag_s": .., "valid_share": ..}`` (:class:`~tireforce.validation.metrics.ForceMetrics`; in
+``worst_over_seeds`` each the worst over the seeds,
+:func:`~tireforce.validation.metrics.worst_over_seeds`: the largest RMSE, NRMSE and max
+error, the lag of largest magnitude, the smallest valid share). ``nrmse_ratio``: the
+method's worst NRMSE over the reference method's (the first of ``methods``; 1 for itself).
+``<confidence>`` = ``{"z_mean": .., "z_var": .., "z_mean_square": .., "coverage_1std": ..,
+"coverage_2std": .., "n": ..}``: the normalised errors z = (estimate - truth) / published
+std over the used steps (:class:`~tireforce.validation.metrics.ConfidenceMetrics`): mean,
+population variance, mean of z^2, shares with |z| <= 1 and <= 2 (fractions), the number of
+steps; ``confidence_pooled`` is the same over the union of every scenario's used steps of one
+car, tyre, noise, seed, method and case. ``<parameters>``
+(:func:`~tireforce.validation.results.parameter_summary`): the vehicle parameters the
+estimator used at the scenario's end (``mass_kg_end``, ``std_mass_kg_end``,
 ``cog_to_front_axle_m_end``, ``rolling_radius_front_m_end``, ``rolling_radius_rear_m_end``),
-the mass 60 s after the start (``mass_kg_at_60s``, null for a shorter scenario) and the shares
-of steps with the online mass, the rear rolling radius and the brake torque in use
+the mass 60 s after the start (``mass_kg_at_60s``, null for a shorter scenario) and the
+shares of steps with the online mass, the rear rolling radius and the brake torque in use
 (``mass_share``, ``radius_rear_share``, ``brake_torque_share``); ``true_parameters`` the
 simulated car's (radii: axle means). Version 2 added ``confidence``, ``confidence_pooled``,
-``parameters`` and ``true_parameters``.
+``parameters`` and ``true_parameters``; version 3 the matrix (cars, tyres, noise presets,
+seeds, methods): the flat ``runs``, ``worst_over_seeds`` and ``confidence_pooled`` lists in
+place of version 2's ``scenarios`` -> ``cases`` nesting and its single ``config`` and
+``seed``.
 
 Force columns are the replay CSV's (``fx_fl`` .. ``fy_fr``); ``nrmse`` and ``valid_share``
 are fractions (the report shows them in %); the metrics are defined in
-:mod:`tireforce.validation.metrics`. The case ``nominal`` is the configuration's own vehicle;
+:mod:`tireforce.validation.metrics`. The case ``nominal`` is each car's own vehicle;
 ``rolling_radius_m`` changes are [fl, fr, rl, rr] lists.
 """
 
@@ -57,10 +70,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from tireforce.estimator.outputs import ADAPT_BRAKE_TORQUE, ADAPT_MASS, ADAPT_RADIUS_REAR
-from tireforce.params import DriveLayout, VehicleParams, WheelValues
+from tireforce.params import DriveLayout, WheelValues
+from tireforce.sim import NOISE_PRESETS, SCENARIOS
 from tireforce.validation.metrics import (
     FORCE_SYMBOLS,
     ConfidenceMetrics,
@@ -68,10 +79,17 @@ from tireforce.validation.metrics import (
     pool_confidence,
 )
 from tireforce.validation.perturb import NOMINAL
-from tireforce.validation.plots import plot_forces
-from tireforce.validation.results import CaseRun, ScenarioRun, ValidationResult
+from tireforce.validation.plots import Estimate, plot_methods
+from tireforce.validation.results import (
+    Condition,
+    RunKey,
+    Trace,
+    Truth,
+    ValidationResult,
+    true_parameters,
+)
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 SENSITIVITY_FORCES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("FyF", ("fy_front",)),
@@ -83,10 +101,19 @@ SENSITIVITY_FORCES: tuple[tuple[str, tuple[str, ...]], ...] = (
 """The sensitivity table's columns: (heading, force columns); a column of several forces
 shows the mean of their NRMSEs."""
 
+SUMMARY_FORCES: tuple[str, ...] = ("fy_front", "fy_rear", "fx_fl", "fz_fl")
+"""The forces of report.md's summary table (FyF, FyR, Fx1, Fz1)."""
 
-def plot_name(scenario: str, case: str) -> str:
-    """``<scenario>.png`` for the nominal case, ``<scenario>.<case>.png`` for the others."""
-    return f"{scenario}.png" if case == NOMINAL else f"{scenario}.{case}.png"
+
+def condition_label(c: Condition) -> str:
+    return f"{c.car} / {c.tire} / {c.noise}"
+
+
+def plot_name(scenario: str, condition: Condition, case: str) -> str:
+    """``<scenario>.<car>.<tyre>.<noise>.png`` for the nominal case, with ``.<case>`` before
+    the suffix for the others."""
+    stem = f"{scenario}.{condition.car}.{condition.tire}.{condition.noise}"
+    return f"{stem}.png" if case == NOMINAL else f"{stem}.{case}.png"
 
 
 def _json_number(value: float) -> float | None:
@@ -105,103 +132,9 @@ def _json_value(value: object) -> Any:
     return value
 
 
-def metrics_document(result: ValidationResult) -> dict[str, Any]:
-    """The content of ``metrics.json`` (the module docstring's schema)."""
-    cases: dict[str, Any] = {}
-    for scenario in result.scenarios.values():
-        for name, run in scenario.cases.items():
-            cases.setdefault(name, {
-                "description": run.case.description,
-                "changes": {k: [_json_value(a), _json_value(b)]
-                            for k, (a, b) in run.changes.items()}})
-    return {
-        "schema_version": SCHEMA_VERSION,
-        "config": str(result.config_path),
-        "seed": result.seed,
-        "cases": cases,
-        "scenarios": {
-            name: {
-                "description": scenario.description,
-                "cases": {
-                    case: {column: {k: _json_number(v)
-                                    for k, v in dataclasses.asdict(m).items() if k != "column"}
-                           for column, m in run.metrics.items()}
-                    for case, run in scenario.cases.items()},
-                "confidence": {case: {column: _confidence_json(m)
-                                      for column, m in run.confidence.items()}
-                               for case, run in scenario.cases.items()},
-                "parameters": {case: {k: _json_number(v)
-                                      for k, v in parameter_summary(run).items()}
-                               for case, run in scenario.cases.items()},
-            }
-            for name, scenario in result.scenarios.items()
-        },
-        "confidence_pooled": {case: {column: _confidence_json(m) for column, m in
-                                     pooled_confidence(result, case).items()}
-                              for case in result.case_names},
-        "true_parameters": ({k: _json_number(v) for k, v in true_parameters(
-            result.true_vehicle).items()} if result.true_vehicle is not None else None),
-    }
-
-
-PARAMETER_AT_S = 60.0
-"""The mass is also reported this long after the scenario's start (issue 8's target)."""
-
-
-def true_parameters(v: VehicleParams) -> dict[str, float]:
-    """The simulated car's values of the adapted parameters (axle means of the radii)."""
-    re = v.rolling_radius_m
-    return {"mass_kg": v.mass_kg, "cog_to_front_axle_m": v.cog_to_front_axle_m,
-            "rolling_radius_front_m": 0.5 * (re.fl + re.fr),
-            "rolling_radius_rear_m": 0.5 * (re.rl + re.rr)}
-
-
-def parameter_summary(run: CaseRun) -> dict[str, float]:
-    """The parameters the estimator used: at the end (with the mass's std), the mass at
-    PARAMETER_AT_S (NaN for a shorter scenario), and the share of steps each adaptation
-    was in use (``adapt`` bits)."""
-    p = run.parameters
-    if not p or not run.t_s.size:
-        return {}
-    adapt = p["adapt"].astype(np.int64)
-    t = run.t_s - run.t_s[0]
-    at = int(np.searchsorted(t, PARAMETER_AT_S))
-    return {
-        "mass_kg_end": float(p["mass_kg"][-1]), "std_mass_kg_end": float(p["std_mass_kg"][-1]),
-        f"mass_kg_at_{PARAMETER_AT_S:g}s": float(p["mass_kg"][at]) if at < t.size else math.nan,
-        "cog_to_front_axle_m_end": float(p["cog_to_front_axle_m"][-1]),
-        "rolling_radius_front_m_end": float(p["rolling_radius_front_m"][-1]),
-        "rolling_radius_rear_m_end": float(p["rolling_radius_rear_m"][-1]),
-        "mass_share": float(np.mean(adapt & ADAPT_MASS != 0)),
-        "radius_rear_share": float(np.mean(adapt & ADAPT_RADIUS_REAR != 0)),
-        "brake_torque_share": float(np.mean(adapt & ADAPT_BRAKE_TORQUE != 0)),
-    }
-
-
-def parameter_table(result: ValidationResult, scenario: ScenarioRun) -> list[str]:
-    """report.md's table of the adapted vehicle parameters of one scenario, every case."""
-    if result.true_vehicle is None:
-        return []
-    true = true_parameters(result.true_vehicle)
-
-    def rel(x: float, ref: float) -> str:
-        return f"{x:.4g} ({100.0 * (x / ref - 1.0):+.2f} %)" if math.isfinite(x) else "-"
-
-    lines = ["| case | m at 60 s [kg] | m at the end [kg] (std) | lf [m] | Re front [m] | "
-             "Re rear [m] | m / Re rear / brake torque in use |", "|---|---|---|---|---|---|---|"]
-    for case, run in scenario.cases.items():
-        s = parameter_summary(run)
-        if not s:
-            continue
-        lines.append(
-            f"| {case} | {rel(s['mass_kg_at_60s'], true['mass_kg'])} | "
-            f"{rel(s['mass_kg_end'], true['mass_kg'])} ({s['std_mass_kg_end']:.0f}) | "
-            f"{rel(s['cog_to_front_axle_m_end'], true['cog_to_front_axle_m'])} | "
-            f"{rel(s['rolling_radius_front_m_end'], true['rolling_radius_front_m'])} | "
-            f"{rel(s['rolling_radius_rear_m_end'], true['rolling_radius_rear_m'])} | "
-            f"{100 * s['mass_share']:.0f} / {100 * s['radius_rear_share']:.0f} / "
-            f"{100 * s['brake_torque_share']:.0f} % |")
-    return lines
+def _metrics_json(metrics: dict[str, ForceMetrics]) -> dict[str, Any]:
+    return {column: {k: _json_number(v) for k, v in dataclasses.asdict(m).items()
+                     if k != "column"} for column, m in metrics.items()}
 
 
 def _confidence_json(m: ConfidenceMetrics) -> dict[str, Any]:
@@ -209,30 +142,144 @@ def _confidence_json(m: ConfidenceMetrics) -> dict[str, Any]:
             for k, v in dataclasses.asdict(m).items() if k != "column"}
 
 
-def pooled_confidence(result: ValidationResult, case: str) -> dict[str, ConfidenceMetrics]:
-    """Per force column with a std, the confidence metrics of ``case`` pooled over the
-    scenarios (the union of their used steps)."""
-    runs = [s.cases[case] for s in result.scenarios.values() if case in s.cases]
+def _axes(c: Condition) -> dict[str, Any]:
+    return {"car": c.car, "tire": c.tire, "noise": c.noise}
+
+
+Changes = dict[str, tuple[object, object]]
+"""Vehicle field -> (true, estimator's) value."""
+
+
+def case_changes(result: ValidationResult, case: str) -> dict[str, Changes]:
+    """Per car, the vehicle fields ``case`` changed (true, estimator's)."""
+    out: dict[str, Changes] = {}
+    scenario = next(iter(result.scenarios))
+    for car in result.cars:
+        key = RunKey(scenario, Condition(car, result.tires[0], result.noises[0]),
+                     result.seeds[0], result.reference_method, case)
+        out[car] = result.runs[key].changes
+    return out
+
+
+def nrmse_ratio(value: ForceMetrics | None, reference: ForceMetrics | None) -> float:
+    """value's NRMSE over reference's (NaN when either is missing, NaN or 0)."""
+    if value is None or reference is None:
+        return math.nan
+    if not (math.isfinite(value.nrmse) and math.isfinite(reference.nrmse)) or (
+            reference.nrmse == 0.0):
+        return math.nan
+    return value.nrmse / reference.nrmse
+
+
+def metrics_document(result: ValidationResult) -> dict[str, Any]:
+    """The content of ``metrics.json`` (the module docstring's schema)."""
+    runs: list[dict[str, Any]] = []
+    worst: list[dict[str, Any]] = []
+    for scenario in result.scenarios:
+        for condition in result.conditions:
+            for seed in result.seeds:
+                for method in result.methods:
+                    for case in result.cases:
+                        run = result.runs[RunKey(scenario, condition, seed, method, case)]
+                        runs.append({
+                            "scenario": scenario, **_axes(condition), "seed": seed,
+                            "method": method, "case": case,
+                            "forces": _metrics_json(run.metrics),
+                            "confidence": {c: _confidence_json(m)
+                                           for c, m in run.confidence.items()},
+                            "parameters": {k: _json_number(v)
+                                           for k, v in run.parameters.items()}})
+            for case in result.cases:
+                reference = result.worst(scenario, condition, result.reference_method, case)
+                for method in result.methods:
+                    w = result.worst(scenario, condition, method, case)
+                    worst.append({
+                        "scenario": scenario, **_axes(condition), "method": method,
+                        "case": case, "forces": _metrics_json(w),
+                        "nrmse_ratio": {c: _json_number(nrmse_ratio(m, reference.get(c)))
+                                        for c, m in w.items()}})
+    pooled: list[dict[str, Any]] = []
+    for condition in result.conditions:
+        for seed in result.seeds:
+            for method in result.methods:
+                for case in result.cases:
+                    pooled.append({**_axes(condition), "seed": seed, "method": method,
+                                   "case": case, "forces": {
+                                       c: _confidence_json(m) for c, m in pooled_confidence(
+                                           result, condition, seed, method, case).items()}})
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "scenarios": dict(result.scenarios),
+        "cars": {name: {"config": str(car.config_path), "vehicle": car.vehicle.name,
+                        "true_parameters": {k: _json_number(v) for k, v in
+                                            true_parameters(car.vehicle).items()}}
+                 for name, car in result.cars.items()},
+        "tires": list(result.tires), "noise": list(result.noises), "seeds": list(result.seeds),
+        "methods": list(result.methods), "reference_method": result.reference_method,
+        "cases": {name: {"description": case.description,
+                         "changes": {car: {k: [_json_value(a), _json_value(b)]
+                                           for k, (a, b) in changes.items()}
+                                     for car, changes in case_changes(result, name).items()}}
+                  for name, case in result.cases.items()},
+        "runs": runs,
+        "worst_over_seeds": worst,
+        "confidence_pooled": pooled,
+    }
+
+
+def pooled_confidence(result: ValidationResult, condition: Condition, seed: int, method: str,
+                      case: str = NOMINAL) -> dict[str, ConfidenceMetrics]:
+    """Per force column with a std, the confidence metrics of one car, tyre, noise, seed,
+    method and case pooled over the scenarios (the union of their used steps)."""
+    runs = [result.runs[RunKey(s, condition, seed, method, case)] for s in result.scenarios]
     columns = list(runs[0].confidence) if runs else []
     return {c: pool_confidence([r.confidence[c] for r in runs if c in r.confidence])
             for c in columns}
 
 
-def confidence_table(result: ValidationResult, case: str) -> list[str]:
-    """The markdown "Confidence" table of one case: per scenario and force, and pooled."""
-    lines = ["| scenario | force | var(z) | mean(z^2) | mean(z) | within 1 std [%] "
-             "| within 2 std [%] | n |", "|---|---|--:|--:|--:|--:|--:|--:|"]
+def confidence_table(result: ValidationResult) -> list[str]:
+    """The markdown "Confidence" table: per car, tyre, noise, method and seed, the nominal
+    case's normalised errors pooled over the scenarios."""
+    lines = ["| car | tyre | noise | method | seed | force | var(z) | mean(z^2) | mean(z) "
+             "| within 1 std [%] | within 2 std [%] | n |",
+             "|---|---|---|---|--:|---|--:|--:|--:|--:|--:|--:|"]
+    for condition in result.conditions:
+        for method in result.methods:
+            for seed in result.seeds:
+                for m in pooled_confidence(result, condition, seed, method).values():
+                    lines.append(
+                        f"| {condition.car} | {condition.tire} | {condition.noise} | {method} "
+                        f"| {seed} | {FORCE_SYMBOLS[m.column]} | {_fmt(m.z_var, 1, 2)} "
+                        f"| {_fmt(m.z_mean_square, 1, 2)} | {_fmt(m.z_mean, 1, 2)} "
+                        f"| {_fmt(m.coverage_1std, 100)} | {_fmt(m.coverage_2std, 100)} "
+                        f"| {m.n} |")
+    return lines
 
-    def row(label: str, m: ConfidenceMetrics) -> str:
-        return (f"| {label} | {FORCE_SYMBOLS[m.column]} | {_fmt(m.z_var, 1, 2)} "
-                f"| {_fmt(m.z_mean_square, 1, 2)} | {_fmt(m.z_mean, 1, 2)} "
-                f"| {_fmt(m.coverage_1std, 100)} | {_fmt(m.coverage_2std, 100)} | {m.n} |")
 
-    for name, scenario in result.scenarios.items():
-        run = scenario.cases.get(case)
-        if run is not None:
-            lines += [row(name, m) for m in run.confidence.values()]
-    lines += [row("**all (pooled)**", m) for m in pooled_confidence(result, case).values()]
+def parameter_table(result: ValidationResult, scenario: str, condition: Condition) -> list[str]:
+    """report.md's table of the adapted vehicle parameters of one scenario and condition,
+    per method and case, on the first seed."""
+    true = true_parameters(result.cars[condition.car].vehicle)
+
+    def rel(x: float, ref: float) -> str:
+        return f"{x:.4g} ({100.0 * (x / ref - 1.0):+.2f} %)" if math.isfinite(x) else "-"
+
+    lines = ["| method | case | m at 60 s [kg] | m at the end [kg] (std) | lf [m] | "
+             "Re front [m] | Re rear [m] | m / Re rear / brake torque in use |",
+             "|---|---|---|---|---|---|---|---|"]
+    for method in result.methods:
+        for case in result.cases:
+            s = result.runs[RunKey(scenario, condition, result.seeds[0], method, case)].parameters
+            if not s:
+                continue
+            lines.append(
+                f"| {method} | {case} | {rel(s['mass_kg_at_60s'], true['mass_kg'])} | "
+                f"{rel(s['mass_kg_end'], true['mass_kg'])} ({s['std_mass_kg_end']:.0f}) | "
+                f"{rel(s['cog_to_front_axle_m_end'], true['cog_to_front_axle_m'])} | "
+                f"{rel(s['rolling_radius_front_m_end'], true['rolling_radius_front_m'])} | "
+                f"{rel(s['rolling_radius_rear_m_end'], true['rolling_radius_rear_m'])} | "
+                f"{100 * s['mass_share']:.0f} / {100 * s['radius_rear_share']:.0f} / "
+                f"{100 * s['brake_torque_share']:.0f} % |")
     return lines
 
 
@@ -252,33 +299,100 @@ def _fmt_delta(value: float, nominal: float) -> str:
     return f"{value * 100:.2f} ({(value - nominal) * 100:+.2f})"
 
 
-def force_table(run: CaseRun) -> list[str]:
-    """The markdown table of one case's metrics, a row per force."""
-    lines = ["| force | RMSE [N] | NRMSE [%] | max error [N] | lag [ms] | valid share [%] |",
-             "|---|--:|--:|--:|--:|--:|"]
-    for column, m in run.metrics.items():
-        lines.append(f"| {FORCE_SYMBOLS[column]} | {_fmt(m.rmse_n)} | {_fmt(m.nrmse, 100, 2)} "
-                     f"| {_fmt(m.max_error_n)} | {_fmt(m.lag_s, 1000, 0)} "
-                     f"| {_fmt(m.valid_share, 100)} |")
+def _nrmse_lag(m: ForceMetrics | None) -> str:
+    if m is None or not math.isfinite(m.nrmse):
+        return "-"
+    lag = f" ({m.lag_s * 1000:.0f} ms)" if math.isfinite(m.lag_s) else ""
+    return f"{m.nrmse * 100:.1f} %{lag}"
+
+
+def methods_table(result: ValidationResult, scenario: str, condition: Condition,
+                  case: str = NOMINAL) -> list[str]:
+    """The markdown table of one scenario, condition and case with the methods side by side:
+    per force and method the worst over the seeds of NRMSE, lag, max error and valid share,
+    and each further method's NRMSE over the reference method's."""
+    worst = {m: result.worst(scenario, condition, m, case) for m in result.methods}
+    others = result.methods[1:]
+    head = "| force |"
+    rule = "|---|"
+    for m in result.methods:
+        head += (f" {m} NRMSE [%] | {m} lag [ms] | {m} max error [N] | {m} valid [%] |")
+        rule += "--:|--:|--:|--:|"
+    for m in others:
+        head += f" {m} / {result.reference_method} NRMSE |"
+        rule += "--:|"
+    lines = [head, rule]
+    reference = worst[result.reference_method]
+    for column in reference:
+        row = f"| {FORCE_SYMBOLS[column]} |"
+        for m in result.methods:
+            x = worst[m].get(column)
+            if x is None:
+                row += " - | - | - | - |"
+                continue
+            row += (f" {_fmt(x.nrmse, 100, 2)} | {_fmt(x.lag_s, 1000, 0)} "
+                    f"| {_fmt(x.max_error_n)} | {_fmt(x.valid_share, 100)} |")
+        for m in others:
+            row += f" {_fmt(nrmse_ratio(worst[m].get(column), reference.get(column)), 1, 2)} |"
+        lines.append(row)
     return lines
 
 
-def sensitivity_rows(cases: dict[str, CaseRun]) -> list[tuple[str, list[str]]]:
-    """(case, cells) of the sensitivity table: NRMSE [%] of each SENSITIVITY_FORCES column
-    with, for the perturbed cases, the difference to the nominal case in percentage
-    points."""
-    nominal = cases[NOMINAL].metrics
+def seed_table(result: ValidationResult, scenario: str, condition: Condition,
+               case: str = NOMINAL) -> list[str]:
+    """NRMSE [%] of each seed (in :attr:`ValidationResult.seeds` order) per force and
+    method."""
+    per_method = {m: result.seed_metrics(scenario, condition, m, case) for m in result.methods}
+    seeds = " / ".join(str(s) for s in result.seeds)
+    lines = ["| force | " + " | ".join(f"{m} NRMSE [%], seeds {seeds}" for m in result.methods)
+             + " |", "|---|" + "---|" * len(result.methods)]
+    for column in per_method[result.reference_method][0]:
+        cells = [" / ".join(_fmt(r[column].nrmse, 100, 2) if column in r else "-" for r in runs)
+                 for runs in per_method.values()]
+        lines.append(f"| {FORCE_SYMBOLS[column]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def sensitivity_rows(cases: dict[str, dict[str, ForceMetrics]]) -> list[tuple[str, list[str]]]:
+    """(case, cells) of the sensitivity table from each case's metrics (the nominal case's
+    among them): NRMSE [%] of each SENSITIVITY_FORCES column with, for the perturbed cases,
+    the difference to the nominal case in percentage points."""
+    nominal = cases[NOMINAL]
     rows: list[tuple[str, list[str]]] = []
-    for name, run in cases.items():
+    for name, metrics in cases.items():
         cells = []
         for _, columns in SENSITIVITY_FORCES:
-            value = group_nrmse(run.metrics, columns)
+            value = group_nrmse(metrics, columns)
             if name == NOMINAL:
                 cells.append(_fmt(value, 100, 2))
             else:
                 cells.append(_fmt_delta(value, group_nrmse(nominal, columns)))
         rows.append((name, cells))
     return rows
+
+
+def summary_table(result: ValidationResult) -> list[str]:
+    """report.md's summary: per scenario and condition, NRMSE (lag) of SUMMARY_FORCES per
+    method, the nominal case, worst over the seeds; and each further method's NRMSE ratio."""
+    symbols = [FORCE_SYMBOLS[c] for c in SUMMARY_FORCES]
+    others = result.methods[1:]
+    head = "| scenario | car | tyre | noise |" + "".join(
+        f" {s} {m} |" for m in result.methods for s in symbols) + "".join(
+        f" {s} {m} / {result.reference_method} |" for m in others for s in symbols)
+    width = len(symbols) * (len(result.methods) + len(others))
+    lines = [head, "|---|---|---|---|" + "--:|" * width]
+    for scenario in result.scenarios:
+        for condition in result.conditions:
+            worst = {m: result.worst(scenario, condition, m) for m in result.methods}
+            row = f"| {scenario} | {condition.car} | {condition.tire} | {condition.noise} |"
+            for m in result.methods:
+                row += "".join(f" {_nrmse_lag(worst[m].get(c))} |" for c in SUMMARY_FORCES)
+            reference = worst[result.reference_method]
+            for m in others:
+                row += "".join(f" {_fmt(nrmse_ratio(worst[m].get(c), reference.get(c)), 1, 2)} |"
+                               for c in SUMMARY_FORCES)
+            lines.append(row)
+    return lines
 
 
 def _change_text(changes: dict[str, tuple[object, object]]) -> str:
@@ -293,94 +407,144 @@ def _change_text(changes: dict[str, tuple[object, object]]) -> str:
     return "; ".join(f"`{k}` {show(a)} -> {show(b)}" for k, (a, b) in changes.items())
 
 
+def _matrix_lines(result: ValidationResult) -> list[str]:
+    cars = ", ".join(f"`{name}` ({car.config_path}, vehicle {car.vehicle.name})"
+                     for name, car in result.cars.items())
+    noises = ", ".join(f"{n} ({NOISE_PRESETS[n].description})" for n in result.noises)
+    seeds = ", ".join(str(s) for s in result.seeds)
+    wall = f"{result.wall_time_s:.0f} s" if math.isfinite(result.wall_time_s) else "-"
+    return ["## Matrix", "", "| axis | values |", "|---|---|",
+            f"| scenarios | {len(result.scenarios)}: " + ", ".join(result.scenarios) + " |",
+            f"| cars | {cars} |",
+            f"| tyres | {', '.join(result.tires)} |",
+            f"| noise presets | {noises} |",
+            f"| seeds | {seeds} (every table: the worst over them; the plots: seed "
+            f"{result.seeds[0]}) |",
+            f"| methods | {', '.join(result.methods)} (the tuning's `method:`; ratios are to "
+            f"{result.reference_method}) |",
+            f"| cases | {', '.join(result.cases)} |",
+            f"| run | {len(result.runs)} replays of {len(result.truths)} drives x "
+            f"{len(result.noises) * len(result.seeds)} noise draws, {result.jobs} job(s), "
+            f"wall time {wall} |", ""]
+
+
 def report_markdown(result: ValidationResult) -> str:
     """The text of ``report.md``."""
     out = ["# tireforce validation", "",
-           f"Configuration `{result.config_path}`, simulator seed {result.seed}. Each scenario "
-           "is simulated once with the configuration's (true) vehicle and replayed through the "
-           "pipeline with the estimator's vehicle of each case. Metrics over the steps where "
-           "the output is flagged valid, truth interpolated at the step times: RMSE; NRMSE = "
-           "RMSE / RMS of the truth over the same steps; max |error|; lag = the shift "
-           "(+-0.5 s, positive = estimate late) of highest normalised cross-correlation of "
-           "the mean-removed estimate and truth (- when under 1 s of valid data or a constant "
-           "truth); valid share = steps flagged valid / all steps.", ""]
-    first = next(iter(result.scenarios.values()), None)
-    if first is not None:
+           "Each scenario is simulated once per car (its configuration's, true, vehicle), tyre, "
+           "noise preset and seed, and replayed through the pipeline per method with the "
+           "estimator's vehicle of each case. Metrics over the steps where the output is "
+           "flagged valid, truth interpolated at the step times: NRMSE = RMSE / RMS of the "
+           "truth over the same steps; max |error|; lag = the shift (+-0.5 s, positive = "
+           "estimate late) of highest normalised cross-correlation of the mean-removed "
+           "estimate and truth (- when under 1 s of valid data, a constant truth or the best "
+           "shift at the window's edge); valid share = steps flagged valid / all steps. With "
+           "several seeds each figure is the worst over them (the largest NRMSE and max "
+           "error, the lag of largest magnitude, the smallest valid share).", "",
+           *_matrix_lines(result),
+           "## Summary", "",
+           "NRMSE (lag) of FyF, FyR, Fx1, Fz1, the nominal case, worst over the seeds.", "",
+           *summary_table(result), ""]
+    if len(result.cases) > 1:
         out += ["## Cases", "", "| case | what the estimator believes | vehicle fields |",
                 "|---|---|---|"]
-        for name, run in first.cases.items():
-            out.append(f"| {name} | {run.case.description} | "
-                       f"{_change_text(run.changes) or '(as configured)'} |")
+        for name, spec in result.cases.items():
+            fields = "; ".join(f"{car}: {_change_text(ch) or '(as configured)'}"
+                               for car, ch in case_changes(result, name).items())
+            out.append(f"| {name} | {spec.description} | {fields} |")
         out.append("")
-    for name, scenario in result.scenarios.items():
-        out += [f"## {name}", "", scenario.description, ""]
-        out += [f"![{name}, nominal]({plot_name(name, NOMINAL)})", ""]
-        if len(scenario.cases) > 1:
-            out += ["### Sensitivity", "",
-                    "NRMSE [%] of each case (in brackets: its difference to the nominal "
-                    "case in percentage points; Fz: the mean of Fz1..Fz4).", "",
-                    "| case | " + " | ".join(h for h, _ in SENSITIVITY_FORCES) + " | plot |",
-                    "|---|" + "--:|" * len(SENSITIVITY_FORCES) + "---|"]
-            for case, cells in sensitivity_rows(scenario.cases):
-                out.append(f"| {case} | " + " | ".join(cells)
-                           + f" | [png]({plot_name(name, case)}) |")
-            out.append("")
-        params = parameter_table(result, scenario)
-        if params:
-            out += ["### Adapted vehicle parameters", "",
-                    "What the estimator used (issue 8's online mass, load position and rolling "
-                    "radii), against the simulated car's values (in brackets: the error); a "
-                    "std of 0 = the configured value in use.", "", *params, ""]
-        for case, run in scenario.cases.items():
-            out += [f"### {name}: {case}", ""]
-            if case != NOMINAL:
-                out += [f"{run.case.description}. [Plot]({plot_name(name, case)}).", ""]
-            out += [*force_table(run), ""]
-    if result.scenarios:
-        out += ["## Confidence", "",
-                "Whether each published standard deviation means what it says: the "
-                "normalised errors z = (estimate - truth) / std over the valid steps; "
-                "calibrated: var(z) and mean(z^2) near 1, 68 % within 1 std, 95 % within 2 "
-                "(Gaussian). The nominal case; the last rows pool every scenario's steps.", "",
-                *confidence_table(result, NOMINAL), ""]
+    for scenario, description in result.scenarios.items():
+        out += [f"## {scenario}", "", description, ""]
+        for condition in result.conditions:
+            label = condition_label(condition)
+            out += [f"### {scenario}: {label}", "",
+                    f"![{scenario}, {label}]({plot_name(scenario, condition, NOMINAL)})", ""]
+            if len(result.cases) > 1:
+                for method in result.methods:
+                    out += [f"Sensitivity, {method}: NRMSE [%] of each case (in brackets: its "
+                            "difference to the nominal case in percentage points; Fz: the "
+                            "mean of Fz1..Fz4).", "",
+                            "| case | " + " | ".join(h for h, _ in SENSITIVITY_FORCES)
+                            + " | plot |", "|---|" + "--:|" * len(SENSITIVITY_FORCES) + "---|"]
+                    rows = sensitivity_rows({c: result.worst(scenario, condition, method, c)
+                                             for c in result.cases})
+                    for name, cells in rows:
+                        out.append(f"| {name} | " + " | ".join(cells)
+                                   + f" | [png]({plot_name(scenario, condition, name)}) |")
+                    out.append("")
+            params = parameter_table(result, scenario, condition)
+            if len(params) > 2:
+                out += ["Adapted vehicle parameters (seed "
+                        f"{result.seeds[0]}): what the estimator used (issue 8's online mass, "
+                        "load position and rolling radii), against the simulated car's values "
+                        "(in brackets: the error); a std of 0 = the configured value in use.",
+                        "", *params, ""]
+            for name, spec in result.cases.items():
+                out += [f"#### {scenario}: {label}: {name}", ""]
+                if name != NOMINAL:
+                    out += [f"{spec.description}. "
+                            f"[Plot]({plot_name(scenario, condition, name)}).", ""]
+                out += [*methods_table(result, scenario, condition, name), ""]
+                if len(result.seeds) > 1:
+                    out += [*seed_table(result, scenario, condition, name), ""]
+    out += ["## Confidence", "",
+            "Whether each published standard deviation means what it says: the normalised "
+            "errors z = (estimate - truth) / std over the valid steps, pooled over the "
+            "scenarios; calibrated: var(z) and mean(z^2) near 1, 68 % within 1 std, 95 % "
+            "within 2 (Gaussian). The nominal case; per scenario in metrics.json.", "",
+            *confidence_table(result), ""]
     return "\n".join(out)
 
 
 def summary_lines(result: ValidationResult) -> list[str]:
-    """A short plain-text summary: per scenario, the NRMSE [%] of the sensitivity columns
-    of every case ("-": undefined, e.g. a truth that is 0 throughout)."""
+    """A short plain-text summary: per scenario, condition and method, the NRMSE [%] of the
+    sensitivity columns of every case, worst over the seeds ("-": undefined, e.g. a truth
+    that is 0 throughout)."""
     lines: list[str] = []
     headings = [h for h, _ in SENSITIVITY_FORCES]
-    for name, scenario in result.scenarios.items():
-        lines.append(f"{name}: {scenario.description}")
-        width = max(len("case"), *(len(c) for c in scenario.cases))
-        lines.append(f"  {'case':<{width}}" + "".join(f"{h + ' NRMSE':>16}" for h in headings))
-        for case, run in scenario.cases.items():
-            values = [group_nrmse(run.metrics, cols) for _, cols in SENSITIVITY_FORCES]
-            cells = [f"{v * 100:.2f} %" if math.isfinite(v) else "-" for v in values]
-            lines.append(f"  {case:<{width}}" + "".join(f"{c:>16}" for c in cells))
+    width = max(len("case"), *(len(c) for c in result.cases))
+    for scenario, description in result.scenarios.items():
+        lines.append(f"{scenario}: {description}")
+        for condition in result.conditions:
+            for method in result.methods:
+                lines.append(f" {condition_label(condition)}, {method}:")
+                lines.append(f"  {'case':<{width}}"
+                             + "".join(f"{h + ' NRMSE':>16}" for h in headings))
+                for case in result.cases:
+                    worst = result.worst(scenario, condition, method, case)
+                    values = [group_nrmse(worst, cols) for _, cols in SENSITIVITY_FORCES]
+                    cells = [f"{v * 100:.2f} %" if math.isfinite(v) else "-" for v in values]
+                    lines.append(f"  {case:<{width}}" + "".join(f"{c:>16}" for c in cells))
+    wall = f"{result.wall_time_s:.1f} s" if math.isfinite(result.wall_time_s) else "-"
+    lines.append(f"{len(result.runs)} replays of {len(result.truths)} drives, "
+                 f"{result.jobs} job(s), wall time {wall}")
     return lines
 
 
-def write_plots(result: ValidationResult) -> list[Path]:
-    """A PNG of estimates and truth per (scenario, case) into ``result.out_dir``."""
+def plot_condition(out_dir: Path, scenario: str, condition: Condition, seed: int,
+                   truth: Truth, traces: dict[tuple[str, str], Trace]) -> list[Path]:
+    """The PNGs of one scenario and condition (:func:`plot_name`), one per case, each with
+    every method's estimate (``traces`` by (method, case), in method order) on ``seed``,
+    into ``out_dir``."""
     written = []
-    for name, scenario in result.scenarios.items():
-        for case, run in scenario.cases.items():
-            written.append(plot_forces(
-                result.out_dir / plot_name(name, case), run.t_s, run.estimates, run.valid,
-                scenario.truth_t_s, scenario.truth,
-                f"{name}: {scenario.description} - case {case}"))
+    cases = list(dict.fromkeys(case for _, case in traces))
+    for case in cases:
+        methods = {method: Estimate(t.t_s, t.estimates, t.valid)
+                   for (method, c), t in traces.items() if c == case}
+        written.append(plot_methods(
+            out_dir / plot_name(scenario, condition, case), methods, truth.t_s, truth.forces,
+            f"{scenario}: {SCENARIOS[scenario]}\n{condition_label(condition)}, seed {seed}, "
+            f"case {case}"))
     return written
 
 
 def write_report(result: ValidationResult) -> list[Path]:
-    """Write the PNGs, ``report.md`` and ``metrics.json`` into ``result.out_dir`` (which
-    must exist); returns the paths written, in that order."""
-    written = write_plots(result)
+    """Write ``report.md`` and ``metrics.json`` into ``result.out_dir`` (which must exist;
+    the PNGs are the matrix's tasks', :func:`plot_condition`); returns the paths written,
+    in that order."""
     report = result.out_dir / "report.md"
     report.write_text(report_markdown(result), encoding="utf-8")
     metrics = result.out_dir / "metrics.json"
     metrics.write_text(json.dumps(metrics_document(result), indent=2, allow_nan=False) + "\n",
                        encoding="utf-8")
-    return [*written, report, metrics]
+    return [report, metrics]
