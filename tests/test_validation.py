@@ -17,10 +17,10 @@ import pytest
 
 from conftest import CONFIG, HAND_VEHICLE, REPO, hand_vehicle
 from tireforce.cli import main
-from tireforce.config import ConfigError, TireforceConfig, parse_vehicle
+from tireforce.config import ConfigError, TireforceConfig, load_config, parse_vehicle
 from tireforce.estimator.outputs import VALID_FX_FRONT, VALID_FY_AXLE, VALID_FZ
-from tireforce.params import WheelValues
-from tireforce.sim import SCENARIOS
+from tireforce.params import METHODS, WheelValues
+from tireforce.sim import DEFAULT_TIRE, SCENARIOS
 from tireforce.synthetic import TRUTH_COLUMNS
 from tireforce.validation.metrics import FORCE_BITS, compare, estimate_lag_s
 from tireforce.validation.perturb import (
@@ -36,6 +36,7 @@ from tireforce.validation.perturb import (
 )
 from tireforce.validation.plots import PlotsUnavailableError, plot_forces
 from tireforce.validation.report import SCHEMA_VERSION
+from tireforce.validation.results import Condition, RunKey
 from tireforce.validation.run import ValidationError, validate
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -346,28 +347,48 @@ def test_without_matplotlib_the_plot_is_a_one_line_error(tmp_path: Path,
 
 
 # --------------------------------------------------------------------------------------
-# The run, the report and the CLI, end to end
+# The matrix: the run, the report and the CLI, end to end
 # --------------------------------------------------------------------------------------
+
+SOFT = REPO / "config" / "compact_soft.yaml"
+MATRIX_SCENARIO = "lane_change_20"  # the shortest lateral scenario (8 s)
+CARS = ("tireforce", "compact_soft")
+NOISES = ("nominal", "realistic")
+SEEDS = (3, 4)
+MATRIX_CASES = ("nominal", "mass_+15pct", "mass_kg_x0_9")
 
 
 @pytest.fixture(scope="module")
 def validated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """Two cars, two noise presets, two seeds, three cases of one short scenario, in two
+    processes."""
     out = tmp_path_factory.mktemp("validate") / "report"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        code = main(["validate", "--config", str(CONFIG), "--out", str(out), "--scenario",
-                     SCENARIO, "--sensitivity", "mass_+15pct", "--perturb", "mass_kg=x0.9",
-                     "--seed", "3"])
+        code = main(["validate", "--config", str(CONFIG), "--config", str(SOFT), "--out",
+                     str(out), "--scenario", MATRIX_SCENARIO, "--sensitivity", "mass_+15pct",
+                     "--perturb", "mass_kg=x0.9", "--noise", "nominal", "--noise", "realistic",
+                     "--seed", "3-4", "--jobs", "2"])
     assert code == 0
     return out, buf.getvalue()
 
 
-CASES = ("nominal", "mass_+15pct", "mass_kg_x0_9")
+def _doc(out: Path) -> Any:
+    def no_nan(text: str) -> float:
+        raise AssertionError(f"{text} in metrics.json")
+
+    return json.loads((out / "metrics.json").read_text(), parse_constant=no_nan)
 
 
-def test_validate_writes_the_pngs(validated: tuple[Path, str]) -> None:
+def _stem(car: str, noise: str) -> str:
+    return f"{MATRIX_SCENARIO}.{car}.{DEFAULT_TIRE}.{noise}"
+
+
+def test_validate_writes_a_png_per_scenario_car_tyre_noise_and_case(
+        validated: tuple[Path, str]) -> None:
     out, stdout = validated
-    names = {f"{SCENARIO}.png", f"{SCENARIO}.mass_+15pct.png", f"{SCENARIO}.mass_kg_x0_9.png"}
+    names = {f"{_stem(car, noise)}{'' if case == 'nominal' else '.' + case}.png"
+             for car in CARS for noise in NOISES for case in MATRIX_CASES}
     assert {p.name for p in out.glob("*.png")} == names
     for name in names:
         assert (out / name).read_bytes().startswith(PNG_SIGNATURE)
@@ -376,83 +397,174 @@ def test_validate_writes_the_pngs(validated: tuple[Path, str]) -> None:
 
 def test_validate_writes_metrics_json_in_its_schema(validated: tuple[Path, str]) -> None:
     out, stdout = validated
-
-    def no_nan(text: str) -> float:
-        raise AssertionError(f"{text} in metrics.json")
-
-    doc = json.loads((out / "metrics.json").read_text(), parse_constant=no_nan)
+    doc = _doc(out)
     assert f"wrote {out / 'metrics.json'}" in stdout
-    assert doc["schema_version"] == SCHEMA_VERSION
-    assert doc["seed"] == 3
-    assert doc["config"] == str(CONFIG)
-    assert set(doc["scenarios"]) == {SCENARIO}
-    scenario = doc["scenarios"][SCENARIO]
-    assert scenario["description"] == SCENARIOS[SCENARIO]
-    assert tuple(scenario["cases"]) == CASES
-    for forces in scenario["cases"].values():
-        assert tuple(forces) == TRUTH_COLUMNS
-        for metrics in forces.values():
+    assert doc["schema_version"] == SCHEMA_VERSION == 3
+    assert doc["scenarios"] == {MATRIX_SCENARIO: SCENARIOS[MATRIX_SCENARIO]}
+    assert list(doc["cars"]) == list(CARS)
+    assert doc["cars"]["tireforce"]["config"] == str(CONFIG)
+    assert doc["cars"]["compact_soft"]["vehicle"] == "compact-fwd-soft"
+    assert doc["cars"]["tireforce"]["true_parameters"] == pytest.approx({
+        "mass_kg": 1600.0, "cog_to_front_axle_m": 1.08, "rolling_radius_front_m": 0.327,
+        "rolling_radius_rear_m": 0.327})
+    assert doc["cars"]["compact_soft"]["true_parameters"]["mass_kg"] == 1230.0
+    assert (doc["tires"], doc["noise"], doc["seeds"]) == ([DEFAULT_TIRE], list(NOISES), [3, 4])
+    assert doc["methods"] == list(METHODS) and doc["reference_method"] == METHODS[0]
+    assert list(doc["cases"]) == list(MATRIX_CASES)
+    assert doc["cases"]["nominal"]["changes"] == {"tireforce": {}, "compact_soft": {}}
+    changes = doc["cases"]["mass_kg_x0_9"]["changes"]
+    assert changes["tireforce"]["mass_kg"] == [pytest.approx(1600.0), pytest.approx(1440.0)]
+    assert changes["compact_soft"]["mass_kg"] == [pytest.approx(1230.0), pytest.approx(1107.0)]
+    # one entry per replay, in the axes' order
+    runs = doc["runs"]
+    assert [(r["car"], r["tire"], r["noise"], r["seed"], r["method"], r["case"]) for r in runs] \
+        == [(c, DEFAULT_TIRE, n, s, m, k) for c in CARS for n in NOISES for s in SEEDS
+            for m in METHODS for k in MATRIX_CASES]
+    by = {(r["car"], r["noise"], r["seed"], r["method"], r["case"]): r for r in runs}
+    for r in runs:
+        assert r["scenario"] == MATRIX_SCENARIO
+        assert tuple(r["forces"]) == TRUTH_COLUMNS
+        for metrics in r["forces"].values():
             assert set(metrics) == METRIC_KEYS
             assert all(v is None or isinstance(v, float) for v in metrics.values())
             assert 0.0 <= metrics["valid_share"] <= 1.0
-    nominal = scenario["cases"]["nominal"]
-    assert nominal["fz_fl"]["nrmse"] < 0.05  # the load transfer of the true vehicle
-    assert scenario["cases"]["mass_+15pct"]["fz_fl"]["nrmse"] > 0.10  # 15 % off
-    assert doc["cases"]["mass_kg_x0_9"]["changes"]["mass_kg"] == [
-        pytest.approx(1600.0), pytest.approx(1440.0)]
-    assert doc["cases"]["nominal"]["changes"] == {}
-    # schema 2: the normalised errors per scenario and case, and pooled per case
-    keys = {"z_mean", "z_var", "z_mean_square", "coverage_1std", "coverage_2std", "n"}
-    with_std = ["fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear"]
-    for pooled_or_one in (scenario["confidence"], doc["confidence_pooled"]):
-        assert tuple(pooled_or_one) == CASES
-        for forces in pooled_or_one.values():
-            assert list(forces) == with_std
-            for m in forces.values():
-                assert set(m) == keys and m["n"] > 100
-                assert 0.0 <= m["coverage_1std"] <= m["coverage_2std"] <= 1.0
-                assert m["z_mean_square"] == pytest.approx(m["z_var"] + m["z_mean"] ** 2)
-    # one scenario: the pooled figures are the scenario's
-    for column, m in doc["confidence_pooled"]["nominal"].items():
-        assert m == pytest.approx(scenario["confidence"]["nominal"][column])
-    # the adapted vehicle parameters: the lane change at constant speed has no longitudinal
-    # excitation (the configured mass, 1440 kg in the mass case), its GNSS speed the radii
-    assert doc["true_parameters"] == pytest.approx({
-        "mass_kg": 1600.0, "cog_to_front_axle_m": 1.08, "rolling_radius_front_m": 0.327,
-        "rolling_radius_rear_m": 0.327})
-    params = scenario["parameters"]
-    assert tuple(params) == CASES
-    assert params["nominal"]["mass_kg_end"] == 1600.0 and params["nominal"]["mass_share"] == 0.0
-    assert params["mass_kg_x0_9"]["mass_kg_end"] == pytest.approx(1440.0)
-    assert params["nominal"]["mass_kg_at_60s"] is None  # a 10 s scenario
-    assert params["nominal"]["rolling_radius_rear_m_end"] == pytest.approx(0.327, rel=0.005)
-    assert 0.5 < params["nominal"]["radius_rear_share"] <= 1.0
+        assert list(r["confidence"]) == ["fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear"]
+        nominal = by[r["car"], r["noise"], r["seed"], r["method"], "nominal"]
+        assert nominal["forces"]["fz_fl"]["nrmse"] < 0.05  # the true car's load transfer
+        if r["case"] == "mass_+15pct":
+            assert r["forces"]["fz_fl"]["nrmse"] > 0.10  # 15 % off
+    rls = METHODS[0]
+    for car in CARS:
+        for seed in SEEDS:
+            # the realistic wheel-speed (0.05 km/h) and torque (2 % + 2 Nm) noise costs Fx
+            # (issue 12: 2.4 % and 2.2 % of Fx1 from each), the lateral forces barely change
+            fx = [by[car, n, seed, rls, "nominal"]["forces"]["fx_fl"]["nrmse"] for n in NOISES]
+            assert fx[1] > 1.5 * fx[0]
+            fy = [by[car, n, seed, rls, "nominal"]["forces"]["fy_front"]["nrmse"] for n in NOISES]
+            assert fy[1] == pytest.approx(fy[0], rel=0.1)
+        params = by[car, "nominal", 3, rls, "mass_kg_x0_9"]["parameters"]
+        true_mass = doc["cars"][car]["true_parameters"]["mass_kg"]
+        assert params["mass_kg_end"] == pytest.approx(0.9 * true_mass)  # no straight excitation
+        assert params["mass_kg_at_60s"] is None  # an 8 s scenario
 
 
-def test_validate_writes_the_report(validated: tuple[Path, str]) -> None:
+def test_worst_over_seeds_is_the_worst_of_each_seed(validated: tuple[Path, str]) -> None:
+    doc = _doc(validated[0])
+    by = {(r["car"], r["noise"], r["seed"], r["method"], r["case"]): r["forces"]
+          for r in doc["runs"]}
+    worst = doc["worst_over_seeds"]
+    assert len(worst) == len(CARS) * len(NOISES) * len(METHODS) * len(MATRIX_CASES)
+    for w in worst:
+        seeds = [by[w["car"], w["noise"], s, w["method"], w["case"]] for s in SEEDS]
+        for column, m in w["forces"].items():
+            each = [s[column] for s in seeds]
+            if each[0]["nrmse"] is not None:
+                assert m["nrmse"] == max(e["nrmse"] for e in each)
+                assert m["max_error_n"] == max(e["max_error_n"] for e in each)
+            assert m["valid_share"] == min(e["valid_share"] for e in each)
+            lags = [e["lag_s"] for e in each if e["lag_s"] is not None]
+            assert m["lag_s"] == (max(lags, key=abs) if lags else None)
+            if w["method"] == doc["reference_method"] and m["nrmse"]:
+                assert w["nrmse_ratio"][column] == 1.0
+    pooled = doc["confidence_pooled"]
+    assert len(pooled) == len(CARS) * len(NOISES) * len(SEEDS) * len(METHODS) * len(
+        MATRIX_CASES)
+    runs = {(r["car"], r["noise"], r["seed"], r["method"], r["case"]): r for r in doc["runs"]}
+    for entry in pooled:  # one scenario: the pooled figures are the scenario's
+        run = runs[entry["car"], entry["noise"], entry["seed"], entry["method"], entry["case"]]
+        for column, m in entry["forces"].items():
+            assert m["n"] > 100 and m == pytest.approx(run["confidence"][column])
+            assert m["z_mean_square"] == pytest.approx(m["z_var"] + m["z_mean"] ** 2)
+
+
+def test_validate_writes_the_report_with_the_methods_side_by_side(
+        validated: tuple[Path, str]) -> None:
     out, stdout = validated
     text = (out / "report.md").read_text()
+    doc = _doc(out)
     assert f"wrote {out / 'report.md'}" in stdout
-    assert f"## {SCENARIO}" in text and SCENARIOS[SCENARIO] in text
-    for case in CASES:
-        assert f"### {SCENARIO}: {case}" in text
-    assert "### Adapted vehicle parameters" in text
-    assert "| mass_kg_x0_9 | - | 1440 (-10.00 %)" in text
-    assert text.count("| force | RMSE [N] | NRMSE [%] | max error [N] | lag [ms] |") == 3
+    assert "## Matrix" in text and "| seeds | 3, 4 (every table: the worst over them" in text
+    rls = METHODS[0]
+    summary = text.split("## Summary")[1].split("\n## ")[0]
+    head = f"| scenario | car | tyre | noise | FyF {rls} | FyR {rls} | Fx1 {rls} | Fz1 {rls} |"
+    assert head in summary
+    rows = [line for line in summary.splitlines() if line.startswith(f"| {MATRIX_SCENARIO} ")]
+    assert [r.split(" | ")[1:4] for r in rows] == [
+        [car, DEFAULT_TIRE, noise] for car in CARS for noise in NOISES]
+    worst = next(w for w in doc["worst_over_seeds"] if w["car"] == "compact_soft"
+                 and w["noise"] == "realistic" and w["method"] == rls and w["case"] == "nominal")
+    fyf = worst["forces"]["fy_front"]
+    assert f"| {100 * fyf['nrmse']:.1f} % ({1000 * fyf['lag_s']:.0f} ms) |" in rows[3]
+    for car in CARS:
+        for noise in NOISES:
+            assert f"### {MATRIX_SCENARIO}: {car} / {DEFAULT_TIRE} / {noise}" in text
+            assert f"![{MATRIX_SCENARIO}, {car} / {DEFAULT_TIRE} / {noise}]" \
+                   f"({_stem(car, noise)}.png)" in text
+            for case in MATRIX_CASES:
+                assert f"#### {MATRIX_SCENARIO}: {car} / {DEFAULT_TIRE} / {noise}: {case}" in text
+    table = f"| force | {rls} NRMSE [%] | {rls} lag [ms] | {rls} max error [N] | {rls} valid [%] |"
+    assert text.count(table) == len(CARS) * len(NOISES) * len(MATRIX_CASES)
+    assert text.count(f"| force | {rls} NRMSE [%], seeds 3 / 4 |") == text.count(table)
+    assert f"Sensitivity, {rls}: NRMSE [%] of each case" in text
     assert "| case | FyF | FyR | Fx1 | Fx2 | Fz | plot |" in text
-    confidence = text.split("## Confidence")[1]
-    assert "| scenario | force | var(z) | mean(z^2) |" in confidence
-    rows = [line for line in confidence.splitlines() if line.startswith("| ")][1:]
-    assert [r.split(" | ")[:2] for r in rows] == [
-        [f"| {s}", f] for s in (SCENARIO, "**all (pooled)**")
-        for f in ("Fx1", "Fx2", "FyF", "FyR", "FxR")]
-    assert f"![{SCENARIO}, nominal]({SCENARIO}.png)" in text
-    assert f"({SCENARIO}.mass_+15pct.png)" in text
-    sensitivity = text.split("### Sensitivity")[1].split("###")[0]
+    sensitivity = text.split(f"Sensitivity, {rls}")[1].split("####")[0]
     row = next(line for line in sensitivity.splitlines() if line.startswith("| mass_+15pct"))
     assert "(+" in row  # the difference to the nominal case
+    assert f"| {rls} | mass_kg_x0_9 | - | 1440 (-10.00 %)" in text
+    assert f"| {rls} | mass_kg_x0_9 | - | 1107 (-10.00 %)" in text
+    confidence = text.split("## Confidence")[1]
+    rows = [line for line in confidence.splitlines() if line.startswith("| ")][1:]
+    assert len(rows) == len(CARS) * len(NOISES) * len(METHODS) * len(SEEDS) * 5
+    assert rows[0].startswith(f"| tireforce | {DEFAULT_TIRE} | nominal | {rls} | 3 | Fx1 |")
     # the short summary on stdout
     assert "FyF NRMSE" in stdout and "mass_+15pct" in stdout
+    assert f"compact_soft / {DEFAULT_TIRE} / realistic, {rls}:" in stdout
+    assert "2 job(s), wall time" in stdout
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_method_added_to_methods_runs_beside_the_others_and_jobs_change_nothing(
+        validated: tuple[Path, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A second name in METHODS is all it takes for a side-by-side report (here "twin", which
+    the estimator does not tell from rls: its ratios are 1); and this run, in one process
+    with one car, preset, seed and case of the matrix above, gives that matrix's figures."""
+    monkeypatch.setattr("tireforce.validation.run.METHODS", (*METHODS, "twin"))
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    result = validate([load_config(CONFIG)], [MATRIX_SCENARIO],
+                      [SENSITIVITY_CASES["mass_+15pct"]], tmp_path / "api", seeds=[4],
+                      noises=["realistic"], methods=[*METHODS, "twin"], jobs=1, progress=True)
+    assert "validate" in terminal.getvalue()  # tqdm drew its bar
+    assert result.case_names == ("nominal", "mass_+15pct")
+    assert result.methods == (*METHODS, "twin")
+    stem = _stem("tireforce", "realistic")
+    assert [p.name for p in result.files] == [f"{stem}.png", f"{stem}.mass_+15pct.png",
+                                              "report.md", "metrics.json"]
+    condition = Condition("tireforce", DEFAULT_TIRE, "realistic")
+    matrix = {(r["method"], r["case"]): r["forces"] for r in _doc(validated[0])["runs"]
+              if r["car"] == "tireforce" and r["noise"] == "realistic" and r["seed"] == 4}
+    for case in ("nominal", "mass_+15pct"):
+        for method in (*METHODS, "twin"):
+            run = result.runs[RunKey(MATRIX_SCENARIO, condition, 4, method, case)]
+            got = {c: {k: v for k, v in dataclasses.asdict(m).items() if k != "column"}
+                   for c, m in run.metrics.items()}
+            want = matrix[METHODS[0], case]
+            for column, metrics in got.items():
+                for key, value in metrics.items():
+                    assert (value if math.isfinite(value) else None) == want[column][key]
+    trace = result.traces[RunKey(MATRIX_SCENARIO, condition, 4, "twin", "nominal")]
+    assert trace.t_s.shape == trace.valid.shape
+    assert set(trace.estimates) == set(TRUTH_COLUMNS)
+    text = (tmp_path / "api" / "report.md").read_text()
+    assert f"| twin / {METHODS[0]} NRMSE |" in text
+    assert f"| FyF twin / {METHODS[0]} |" in text.split("## Summary")[1]
+    doc = _doc(tmp_path / "api")
+    twin = next(w for w in doc["worst_over_seeds"] if w["method"] == "twin")
+    assert twin["nrmse_ratio"]["fy_front"] == 1.0
 
 
 def _run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -473,6 +585,8 @@ def _run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, 
     (["--case-config", str(REPO / "config" / "tireforce_engine.yaml"),
       "--case-config", str(REPO / "config" / "tireforce_engine.yaml")],
      "case: tireforce_engine: given twice"),
+    (["--config", str(SOFT), "--case-config", str(REPO / "config" / "tireforce_engine.yaml")],
+     "--case-config: tireforce_engine: needs one car"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], where: str,
                                             capsys: pytest.CaptureFixture[str]) -> None:
@@ -481,6 +595,33 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], whe
     assert where in err
     assert len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "r").exists()  # nothing ran
+
+
+def test_two_cars_of_one_name_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    other = tmp_path / "tireforce.yaml"
+    other.write_text("\n".join(f"{k}: {REPO / 'config' / v}" for k, v in (
+        ("vehicle", "vehicles/midsize_fwd.yaml"), ("tuning", "tuning/default.yaml"),
+        ("profile", "profiles/reference.yaml"),
+        ("estimates_dbc", "../dbc/tireforce_estimates.dbc"))) + "\n")
+    code, _, err = _run_cli(["--config", str(other), "--out", str(tmp_path / "r")], capsys)
+    assert code == 2 and "two cars named 'tireforce'" in err
+    assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--seed", "9-5"], "--seed: '9-5': must be a whole number >= 0 or a range A-B"),
+    (["--seed", "x"], "--seed: 'x': must be a whole number"),
+    (["--jobs", "0"], "--jobs: '0': must be a whole number >= 1"),
+    (["--noise", "loud"], "--noise: invalid choice: 'loud'"),
+    (["--tire", "slick"], "--tire: invalid choice: 'slick'"),
+    (["--method", "lms"], "--method: invalid choice: 'lms'"),
+])
+def test_bad_matrix_arguments_are_usage_errors(tmp_path: Path, args: list[str], message: str,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["validate", "--config", str(CONFIG), "--out", str(tmp_path / "r"), *args])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
 
 
 def test_a_bad_configuration_exits_2(tmp_path: Path,
@@ -499,53 +640,47 @@ def test_an_unwritable_output_exits_1(tmp_path: Path, capsys: pytest.CaptureFixt
     assert err.startswith("tireforce validate: ") and len(err.strip().splitlines()) == 1
 
 
-def test_by_default_every_scenario_and_only_the_nominal_case(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
+def test_the_defaults_of_the_matrix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """Every scenario, the nominal case, seed 0, nominal noise, the default tyre, every
+    method, one process; seeds and ranges in the order given, each once."""
     seen: dict[str, Any] = {}
 
-    def fake_validate(config: TireforceConfig, scenarios: list[str], cases: list[Any],
-                      out_dir: Path, seed: int, progress: bool) -> Any:
-        seen.update(scenarios=scenarios, cases=cases, seed=seed, progress=progress)
+    def fake_validate(cars: list[TireforceConfig], scenarios: list[str], cases: list[Any],
+                      out_dir: Path, **axes: Any) -> Any:
+        seen.update(cars=[c.path for c in cars], scenarios=scenarios, cases=cases, **axes)
         raise ValidationError("stopped by the test")
 
     monkeypatch.setattr("tireforce.cli.validate", fake_validate)
     code, _, err = _run_cli(["--out", str(tmp_path / "r")], capsys)
     assert code == 1 and "stopped by the test" in err
-    assert seen == {"scenarios": list(SCENARIOS), "cases": [], "seed": 0, "progress": True}
-    _run_cli(["--out", str(tmp_path / "r"), "--sensitivity", "all"], capsys)
+    assert seen == {"cars": [CONFIG], "scenarios": list(SCENARIOS), "cases": [], "seeds": [0],
+                    "noises": ["nominal"], "tires": [DEFAULT_TIRE], "methods": list(METHODS),
+                    "jobs": 1, "progress": True}
+    _run_cli(["--out", str(tmp_path / "r"), "--sensitivity", "all", "--seed", "5-7",
+              "--seed", "2", "--config", str(SOFT)], capsys)
     assert [c.name for c in seen["cases"]] == list(SENSITIVITY_CASES)
+    assert seen["seeds"] == [5, 6, 7, 2] and seen["cars"] == [CONFIG, SOFT]
 
 
-class _Terminal(io.StringIO):
-    def isatty(self) -> bool:
-        return True
+@pytest.mark.parametrize(("axis", "value", "message"), [
+    ("noises", ["loud"], "unknown noise preset 'loud'"),
+    ("tires", ["slick"], "unknown tyre 'slick'"),
+    ("methods", ["kalman_x"], "unknown method 'kalman_x'"),
+    ("seeds", [], "nothing to validate"),
+])
+def test_the_api_refuses_an_unknown_axis_value_before_anything_runs(
+        config: TireforceConfig, tmp_path: Path, axis: str, value: list[Any],
+        message: str) -> None:
+    with pytest.raises(ValidationError, match=message):
+        validate([config], [SCENARIO], [], tmp_path / "x", **{axis: value})
+    assert not (tmp_path / "x").exists()
 
 
-def test_validate_returns_the_runs_with_a_bar_on_a_terminal(
-        config: TireforceConfig, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    terminal = _Terminal()
-    monkeypatch.setattr(sys, "stderr", terminal)
-    result = validate(config, [SCENARIO], [SENSITIVITY_CASES["roll_stiffness_x2"]],
-                      tmp_path / "api", seed=0, progress=True)
-    assert "validate" in terminal.getvalue()  # tqdm drew its bar
-    assert result.case_names == ("nominal", "roll_stiffness_x2")
-    assert [p.name for p in result.files] == [
-        f"{SCENARIO}.png", f"{SCENARIO}.roll_stiffness_x2.png", "report.md", "metrics.json"]
-    assert all(p.is_file() for p in result.files)
-    run = result.scenarios[SCENARIO].cases["nominal"]
-    assert run.t_s.shape == run.valid.shape == run.mode.shape
-    assert set(run.estimates) == set(TRUTH_COLUMNS) == set(run.metrics)
-    assert {0, 1} <= set(run.mode.tolist())  # a lane change goes through combined mode
-    assert result.scenarios[SCENARIO].cases["roll_stiffness_x2"].changes == {
-        "roll_stiffness_front_nmprad": (50500.0, 101000.0),
-        "roll_stiffness_rear_nmprad": (30900.0, 61800.0)}
-
-
-def test_an_unknown_scenario_fails_before_anything_runs(config: TireforceConfig, tmp_path: Path,
-                                          monkeypatch: pytest.MonkeyPatch) -> None:
+def test_an_unknown_scenario_fails_before_anything_runs(config: TireforceConfig,
+                                                        tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match="unknown scenario 'nowhere'"):
-        validate(config, ["nowhere"], [], tmp_path / "x")
+        validate([config], ["nowhere"], [], tmp_path / "x")
     assert not (tmp_path / "x").exists()
 
 

@@ -90,8 +90,13 @@ def plot_methods(path: Path, methods: Mapping[str, Estimate], truth_t_s: np.ndar
     except ImportError:
         raise PlotsUnavailableError(MATPLOTLIB_MISSING) from None
 
-    fig = Figure(figsize=(11.0, 2.3 * len(FORCE_GROUPS) + 0.6), layout="constrained")
+    height = 2.3 * len(FORCE_GROUPS) + 0.6
+    fig = Figure(figsize=(11.0, height))
     FigureCanvasAgg(fig)
+    # fixed margins (a constrained layout took half of a plot's time, and the matrix draws
+    # one per scenario, car, tyre, noise and case)
+    fig.subplots_adjust(left=0.08, right=0.985, top=1.0 - 0.75 / height, bottom=0.5 / height,
+                        hspace=0.32)
     axes = fig.subplots(len(FORCE_GROUPS), 1, sharex=True, squeeze=False)[:, 0]
     colours = ("tab:blue", "tab:orange", "tab:green", "tab:red")
     first = next(iter(methods.values()), None)
