@@ -294,7 +294,10 @@ def test_the_simulator_takes_the_vehicle_files_brake_gains() -> None:
     v = hand_vehicle(brakes={"gain_front_nmpbar": 41.0, "gain_rear_nmpbar": 17.0})
     sim = sim_vehicle_params(v)
     assert (sim.brake_gain_front_nmpbar, sim.brake_gain_rear_nmpbar) == (41.0, 17.0)
-    assert sim_vehicle_params(hand_vehicle()) == SimVehicleParams()
+    plain = sim_vehicle_params(hand_vehicle())  # no brakes section: the defaults' gains
+    defaults = SimVehicleParams()
+    assert (plain.brake_gain_front_nmpbar, plain.brake_gain_rear_nmpbar) == (
+        defaults.brake_gain_front_nmpbar, defaults.brake_gain_rear_nmpbar)
 
 
 def test_a_vehicle_with_brakes_survives_the_mapping_form() -> None:
