@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import CONFIG, REPO
+from conftest import CONFIG, REPO, hand_vehicle
 from tireforce.config import check_file, load_config
 from tireforce.params import GRAVITY_MPS2, TireforceConfig
 from tireforce.sim import DEFAULT_TIRE, LIBRARY, TIRES
@@ -225,3 +225,14 @@ def test_the_quick_lane_change_at_20_mps() -> None:
     assert sc.steering_wheel_deg(4.6) == 0.0  # one sine only
     # faster than lane_change (60 deg over 3 s at 22.2 m/s)
     assert LIBRARY["lane_change"].initial_speed_mps == 22.2
+
+
+def test_a_roll_damping_without_a_roll_inertia_is_of_the_estimators_inertia() -> None:
+    """The hand vehicle (1000 kg, h' 0.4 m, s 1.5 m): Ixx = m ((s / 4)^2 + h'^2) = 1000 *
+    (0.140625 + 0.16) = 300.6 kg m^2, config.py's estimate; d = 2 zeta sqrt(c_net Ixx)."""
+    v = hand_vehicle(roll_damping_nmsprad=2000.0)
+    s = sim_vehicle_params(v)
+    assert s.roll_inertia_kgm2 == pytest.approx(300.625)
+    assert s.roll_damping_ratio == pytest.approx(
+        2000.0 / (2.0 * math.sqrt(v.roll_stiffness_net_nmprad * 300.625)))
+    assert sim_vehicle_params(hand_vehicle()).roll_inertia_kgm2 == 550.0  # neither key

@@ -136,8 +136,10 @@ REFERENCE_WHEELBASE_M = 2.78
 def sim_vehicle_params(vehicle: VehicleParams, tire: TireParams | None = None) -> SimVehicleParams:
     """The simulator's parameters for ``vehicle`` on ``tire`` (None: :class:`TireParams`'s
     defaults): the defaults, with the brake gains, the roll inertia, the roll damping and the
-    pitch stiffness of the vehicle file where it has them (so the true car and the
-    configuration agree by construction), and the pitch inertia scaled from the sedan's by
+    pitch stiffness of the vehicle file where it has them, so the true car and the
+    configuration agree by construction (a roll damping without a roll inertia is of the
+    inertia the estimator assumes, ``roll_inertia_used_kgm2``), and the pitch inertia scaled
+    from the sedan's by
     m L^2 (a body's Iyy = m k^2 with its radius of gyration k in proportion to the wheelbase;
     the reference car: exactly the default)."""
     scale = (vehicle.mass_kg / REFERENCE_MASS_KG) * (
@@ -147,8 +149,10 @@ def sim_vehicle_params(vehicle: VehicleParams, tire: TireParams | None = None) -
                               tire=TireParams() if tire is None else tire)
     if vehicle.pitch_stiffness_nmprad is not None:
         sim = dataclasses.replace(sim, pitch_stiffness_nmprad=vehicle.pitch_stiffness_nmprad)
-    if vehicle.roll_inertia_kgm2 is not None:
-        sim = dataclasses.replace(sim, roll_inertia_kgm2=vehicle.roll_inertia_kgm2)
+    if vehicle.roll_inertia_kgm2 is not None or vehicle.roll_damping_nmsprad is not None:
+        # the Ixx the vehicle file means (its key, else config's estimate, as the estimator's
+        # dynamic roll model takes it): a damping given without it is of that Ixx
+        sim = dataclasses.replace(sim, roll_inertia_kgm2=vehicle.roll_inertia_used_kgm2)
     if vehicle.roll_damping_nmsprad is not None:  # d = 2 zeta sqrt(c_net Ixx)
         zeta = vehicle.roll_damping_nmsprad / (
             2.0 * math.sqrt(vehicle.roll_stiffness_net_nmprad * sim.roll_inertia_kgm2))

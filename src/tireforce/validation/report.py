@@ -66,6 +66,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -521,6 +522,10 @@ def summary_lines(result: ValidationResult) -> list[str]:
     return lines
 
 
+PLOT_TITLE_CHARS = 110
+"""A plot's title shows this much of the scenario's description at most."""
+
+
 def plot_condition(out_dir: Path, scenario: str, condition: Condition, seed: int,
                    truth: Truth, traces: dict[tuple[str, str], Trace]) -> list[Path]:
     """The PNGs of one scenario and condition (:func:`plot_name`), one per case, each with
@@ -533,8 +538,8 @@ def plot_condition(out_dir: Path, scenario: str, condition: Condition, seed: int
                    for (method, c), t in traces.items() if c == case}
         written.append(plot_methods(
             out_dir / plot_name(scenario, condition, case), methods, truth.t_s, truth.forces,
-            f"{scenario}: {SCENARIOS[scenario]}\n{condition_label(condition)}, seed {seed}, "
-            f"case {case}"))
+            f"{scenario}: {textwrap.shorten(SCENARIOS[scenario], PLOT_TITLE_CHARS)}\n"
+            f"{condition_label(condition)}, seed {seed}, case {case}"))
     return written
 
 
