@@ -174,7 +174,7 @@ CASES: list[tuple[str, Callable[[Path], None], str]] = [
     ("forgetting factor 0", set_key(TUNING, "wheel_force_rls.forgetting_factor", 0.0),
      "{T}: wheel_force_rls.forgetting_factor: 0.0: must be in (0, 1]"),
     ("unknown method", set_key(TUNING, "method", "lms"),
-     "{T}: method: 'lms': must be one of rls"),
+     "{T}: method: 'lms': must be one of rls, kalman"),
     ("sample rate out of range", set_key(TUNING, "sample_rate_hz", 0.5),
      "{T}: sample_rate_hz: 0.5: must be in [1, 10000] Hz"),
     ("step not dividing the torque delay", set_key(TUNING, "sample_rate_hz", 30.0),
