@@ -188,21 +188,28 @@ def test_the_soft_cars_roll_lags_and_overshoots_ay(soft) -> None:  # type: ignor
 
 # --- the scenarios of issue 12 --------------------------------------------------------------
 
-def test_the_cruise_with_small_steering() -> None:
-    """25 m/s, three steering-wheel sines of 3, 2 and 1.5 deg faded in over 1-3 s: at most
-    6.5 deg; on the reference car ay of a few tenths, up to about 1 m/s^2 (the first 15 s)."""
-    sc = LIBRARY["cruise_small_steering"]
+@pytest.mark.parametrize(("name", "peak_deg", "ay_peak", "ay_rms"), [
+    ("cruise_gentle_steering", (4.0, 6.5), (0.4, 1.2), (0.15, 0.6)),
+    ("cruise_small_steering", (8.0, 13.0), (0.9, 2.2), (0.5, 1.1)),
+])
+def test_the_cruises_with_small_steering(name: str, peak_deg: tuple[float, float],
+                                         ay_peak: tuple[float, float],
+                                         ay_rms: tuple[float, float]) -> None:
+    """25 m/s, three steering-wheel sines of 3, 2 and 1.5 deg (twice that for the small
+    steering) faded in over 1-3 s; on the reference car ay of a few tenths (gentle) or about
+    0.8 m/s^2 RMS (small), the first 15 s."""
+    sc = LIBRARY[name]
     assert sc.initial_speed_mps == 25.0 and sc.duration_s == 30.0
     assert sc.steering_wheel_deg is not None
     steer = np.array([sc.steering_wheel_deg(t) for t in np.arange(0.0, 30.0, 0.01)])
     assert np.all(steer[:100] == 0.0)
-    assert 4.0 < float(np.max(np.abs(steer))) <= 6.5
+    assert peak_deg[0] < float(np.max(np.abs(steer))) <= peak_deg[1]
     short = dataclasses.replace(sc, duration_s=15.0)
     rec = run_dynamics(short, load_config(CONFIG).vehicle, SimVehicleParams(),
                        PowertrainParams(), 2e-3)
     ay = rec.data["f_y"]
-    assert 0.4 < float(np.max(np.abs(ay))) < 1.2
-    assert 0.15 < float(np.sqrt(np.mean(ay[1500:] ** 2))) < 0.6
+    assert ay_peak[0] < float(np.max(np.abs(ay))) < ay_peak[1]
+    assert ay_rms[0] < float(np.sqrt(np.mean(ay[1500:] ** 2))) < ay_rms[1]
     assert rec.data["vx"][-1] == pytest.approx(25.0, abs=0.1)
 
 

@@ -151,11 +151,16 @@ LANE_KEEPING_DEG = ((3.0, 0.13, 0.0), (2.0, 0.31, 1.0), (1.5, 0.57, 2.0))
 
 
 def _lane_keeping(t: float) -> float:
-    """Small steering-wheel corrections [deg]: three sines (LANE_KEEPING_DEG) faded in over
+    """Gentle steering-wheel corrections [deg]: three sines (LANE_KEEPING_DEG) faded in over
     1-3 s, at most 6.5 deg together."""
     x = t - 1.0
     return smooth(t, 1.0, 3.0) * sum(a * math.sin(2.0 * math.pi * f * x + p)
                                      for a, f, p in LANE_KEEPING_DEG)
+
+
+def _lane_keeping_x2(t: float) -> float:
+    """The corrections of :func:`_lane_keeping` twice as large: at most 13 deg."""
+    return 2.0 * _lane_keeping(t)
 
 
 def _mixed_curvature(t: float) -> float:
@@ -226,8 +231,16 @@ LIBRARY: dict[str, Scenario] = {s.name: s for s in (
     Scenario(
         name="cruise_small_steering",
         description="cruise at 25 m/s with small lane-keeping corrections: three "
+                    "steering-wheel sines (6, 4, 3 deg at 0.13, 0.31, 0.57 Hz), ay 0.8 m/s^2 "
+                    "RMS, up to about 1.6; high mu",
+        paper="", duration_s=30.0, initial_speed_mps=25.0,
+        speed_mps=Knots(((0.0, 25.0),)), steering_wheel_deg=_lane_keeping_x2,
+    ),
+    Scenario(
+        name="cruise_gentle_steering",
+        description="cruise at 25 m/s with gentle lane-keeping corrections: three "
                     "steering-wheel sines (3, 2, 1.5 deg at 0.13, 0.31, 0.57 Hz), ay a few "
-                    "tenths of a m/s^2 up to about 1; high mu",
+                    "tenths of a m/s^2 up to about 0.8; high mu",
         paper="", duration_s=30.0, initial_speed_mps=25.0,
         speed_mps=Knots(((0.0, 25.0),)), steering_wheel_deg=_lane_keeping,
     ),
