@@ -4,13 +4,15 @@ Run on demand (``make bench``); prints medians over repeated runs and ratios aga
 baselines measured in the same run. Not a test: the machines are shared and noisy.
 
 * full step: ``Estimator.step`` over the built-in demo drive (all modes, blends), median
-  us per step, with the default tuning and with issue 8's adaptations off (the baseline,
-  interleaved in the same run: the ratio is what they cost);
+  us per step, with each method (the paper's ``rls``, issue 12's ``kalman``) and the
+  tuning's adaptations, and the RLS with issue 8's adaptations off (the baseline,
+  interleaved in the same run: the ratios are what the adaptations and the method cost);
 * RLS update: the same 3-parameter regression problem (one row per update, forgetting
   0.99) through ``Rls3.update_row``, a plain numpy RLS, and padasip's ``FilterRLS``;
   the three must give the same estimates (checked before timing).
 
-Targets (issue 2): full step <= 10 us on this machine; RLS update >= 10x padasip.
+Targets: the kalman step <= 20 us on this machine (issue 12; the RLS's <= 10 us, issue 2);
+RLS update >= 10x padasip.
 """
 
 from __future__ import annotations
@@ -112,14 +114,17 @@ def main() -> int:
         steps(3 * m)  # warm-up
         return steps
 
-    steps_all, steps_paper = stepper(config.tuning), stepper(paper_only)
-    runs_all: list[float] = []
-    runs_paper: list[float] = []
-    for _ in range(args.repeats):  # interleaved, so that the machine's load hits both
-        runs_all += per_call_us(steps_all, m, 1)
-        runs_paper += per_call_us(steps_paper, m, 1)
-    full = statistics.median(runs_all)
-    full_paper = statistics.median(runs_paper)
+    rls = dataclasses.replace(config.tuning, method="rls")
+    kalman = dataclasses.replace(config.tuning, method="kalman")
+    steppers = {"rls": stepper(rls), "kalman": stepper(kalman),
+                "paper": stepper(dataclasses.replace(paper_only, method="rls"))}
+    step_runs: dict[str, list[float]] = {k: [] for k in steppers}
+    for _ in range(args.repeats):  # interleaved, so that the machine's load hits all
+        for name, fn in steppers.items():
+            step_runs[name] += per_call_us(fn, m, 1)
+    full = statistics.median(step_runs["rls"])
+    full_kalman = statistics.median(step_runs["kalman"])
+    full_paper = statistics.median(step_runs["paper"])
 
     # --- RLS on one regression problem ----------------------------------------------
     n = 5000
@@ -170,9 +175,12 @@ def main() -> int:
 
     print()
     print(f"{'what':<44}{'median us':>11}{'ratio':>10}")
-    print(f"{'full estimator step (demo drive)':<44}{full:>11.2f}"
+    print(f"{'estimator step, kalman (demo drive)':<44}{full_kalman:>11.2f}"
+          f"{full_kalman / full_paper:>9.2f}x   target <= 20 us: "
+          f"{'met' if full_kalman <= 20.0 else 'NOT met'}; {full_kalman / full:.2f}x the rls")
+    print(f"{'estimator step, rls (demo drive)':<44}{full:>11.2f}"
           f"{full / full_paper:>9.2f}x   target <= 10 us: {'met' if full <= 10.0 else 'NOT met'}")
-    print(f"{'  the same, adaptations off (baseline)':<44}{full_paper:>11.2f}{1.0:>9.2f}x"
+    print(f"{'  rls, adaptations off (baseline)':<44}{full_paper:>11.2f}{1.0:>9.2f}x"
           "   (issue 8's online mass, rolling radius, calibrated stds)")
     print(f"{'RLS update, 3 parameters: tireforce Rls3':<44}{t_ours:>11.2f}{1.0:>9.1f}x")
     print(f"{'RLS update, plain numpy (baseline)':<44}{t_np:>11.2f}{t_np / t_ours:>9.1f}x")

@@ -1,34 +1,40 @@
-"""Fit the calibration of the published standard deviations and check it (issue 8).
+"""Fit the calibration of the published standard deviations and check it (issues 8, 12).
 
     .venv/bin/python benchmarks/fit_confidence.py --config config/tireforce.yaml \\
-        --seed 0 --check-seed 1
+        --config config/compact_soft.yaml --method kalman --noise realistic \\
+        --seeds 0-4 --check-seeds 5-9 --jobs 2
 
-1. replays the scenario library (simulated with ``--seed``) with the raw RLS stds
-   (``confidence.enabled`` false, whatever the tuning file says);
-2. fits the model of ``tireforce.validation.confidence`` (maximum likelihood; FxR's floor
-   with m x the accelerometer's bias std) and prints the ``confidence:``
-   section to paste into the tuning file;
-3. replays the library with the fitted calibration on ``--seed`` and ``--check-seed`` (a
-   different noise draw) and prints, per force pooled over the library, var(z), mean(z^2)
-   and the 1 / 2-std coverage, raw against calibrated; and the same of the tuning file's
-   own calibration when it has one (what ``tests/test_confidence.py`` checks).
+1. replays the scenario library of every car (``--config``, repeatable), simulated with
+   each of ``--seeds`` and the ``--noise`` preset, with the raw stds of ``--method``
+   (its calibration disabled, whatever the tuning file says);
+2. fits the model of ``tireforce.validation.confidence`` on all of them pooled (maximum
+   likelihood; FxR's floor with m x the preset's accelerometer bias std) and prints the
+   section to paste into the tuning file (``confidence:``, or ``kalman:``'s);
+3. replays the library with the fitted calibration on each of ``--check-seeds`` (other
+   noise draws, never fitted on) and prints per seed and force, pooled over the cars and
+   scenarios, var(z), mean(z^2), mean(z) and the 1 / 2-std coverage, against the raw stds
+   and the tuning file's own calibration when it has another one.
 
-About 2 minutes (four or six replays of the library on one core).
+About 15 minutes for the whole library, two cars, 5 + 5 seeds and two jobs.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import multiprocessing
 import sys
 from pathlib import Path
 
 from tireforce.config import load_config
-from tireforce.params import ConfidenceTuning, TireforceConfig
-from tireforce.sim import SCENARIOS
+from tireforce.params import METHODS, ConfidenceTuning, TireforceConfig
+from tireforce.sim import NOISE_PRESETS, SCENARIOS
 from tireforce.validation.confidence import (
+    LibraryRun,
     bias_floor_n,
     confidence_yaml,
     fit_confidence,
+    method_confidence,
     pooled_confidence,
     replay_library,
     with_confidence,
@@ -36,6 +42,32 @@ from tireforce.validation.confidence import (
 from tireforce.validation.metrics import FORCE_SYMBOLS, ConfidenceMetrics
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def seeds(text: str) -> list[int]:
+    """``N`` or ``A-B``."""
+    first, _, last = text.partition("-")
+    return list(range(int(first), int(last or first) + 1))
+
+
+def _replay(job: tuple[TireforceConfig, str, int, str]) -> list[LibraryRun]:
+    config, scenario, seed, noise = job
+    return replay_library(config, [scenario], seed, noise)
+
+
+def library(configs: list[TireforceConfig], scenarios: list[str], seed_list: list[int],
+            noise: str, jobs: int) -> dict[int, list[LibraryRun]]:
+    """Every (car, scenario, seed) replayed, by seed."""
+    work = [(c, s, k, noise) for k in seed_list for c in configs for s in scenarios]
+    if jobs > 1:
+        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+            results = pool.map(_replay, work, chunksize=1)
+    else:
+        results = [_replay(w) for w in work]
+    out: dict[int, list[LibraryRun]] = {k: [] for k in seed_list}
+    for (_, _, k, _), runs in zip(work, results, strict=True):
+        out[k].extend(runs)
+    return out
 
 
 def table(title: str, rows: dict[str, dict[str, ConfidenceMetrics]]) -> list[str]:
@@ -54,37 +86,52 @@ def table(title: str, rows: dict[str, dict[str, ConfidenceMetrics]]) -> list[str
     return lines
 
 
-def pooled(config: TireforceConfig, scenarios: list[str],
-           seed: int) -> dict[str, ConfidenceMetrics]:
-    return pooled_confidence(replay_library(config, scenarios, seed))
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", type=Path, default=REPO / "config" / "tireforce.yaml")
-    parser.add_argument("--seed", type=int, default=0, help="the fit's simulator seed")
-    parser.add_argument("--check-seed", type=int, default=1, help="the check's seed")
+    parser.add_argument("--config", type=Path, action="append",
+                        help="a car's top-level file (repeatable; default "
+                             "config/tireforce.yaml); the first one's tuning is fitted")
+    parser.add_argument("--method", choices=METHODS, help="default: the tuning's")
+    parser.add_argument("--noise", choices=list(NOISE_PRESETS), default="nominal")
+    parser.add_argument("--seeds", type=seeds, default=[0], help="fit seeds: N or A-B")
+    parser.add_argument("--check-seeds", type=seeds, default=[1], help="N or A-B")
     parser.add_argument("--scenario", action="append", choices=list(SCENARIOS),
                         help="a scenario of the library (repeatable; default: all)")
+    parser.add_argument("--jobs", type=int, default=1)
     args = parser.parse_args(argv)
     scenarios = args.scenario or list(SCENARIOS)
-    config = load_config(args.config)
-    shipped = config.tuning.confidence
-    raw = with_confidence(config, ConfidenceTuning())
-    print(f"fitting on {', '.join(scenarios)} (seed {args.seed}) ...", file=sys.stderr)
-    fit_runs = replay_library(raw, scenarios, args.seed)
-    fitted = fit_confidence([r.arrays for r in fit_runs], bias_floor_n(config))
-    print(f"# paste into {config.tuning_path}:")
-    print(confidence_yaml(fitted))
-    calibrated = with_confidence(config, fitted)
-    for seed in (args.seed, args.check_seed):
-        rows = {"raw": pooled_confidence(fit_runs) if seed == args.seed
-                else pooled(raw, scenarios, seed),
-                "fitted": pooled(calibrated, scenarios, seed)}
-        if shipped.enabled and shipped != fitted:
-            rows["tuning file"] = pooled(config, scenarios, seed)
-        role = "fit" if seed == args.seed else "check"
-        print("\n".join(table(f"Seed {seed} ({role}), pooled over the library:", rows)))
+    configs = [load_config(p) for p in (args.config or [REPO / "config" / "tireforce.yaml"])]
+    if args.method:
+        configs = [dataclasses.replace(c, tuning=dataclasses.replace(c.tuning,
+                                                                     method=args.method))
+                   for c in configs]
+    method = configs[0].tuning.method
+    shipped = method_confidence(configs[0])
+    raw = [with_confidence(c, ConfidenceTuning()) for c in configs]
+    print(f"fitting {method} on {len(scenarios)} scenarios x {len(configs)} cars, seeds "
+          f"{args.seeds}, noise {args.noise} ...", file=sys.stderr)
+    fit_runs = library(raw, scenarios, args.seeds, args.noise, args.jobs)
+    pooled_runs = [r for runs in fit_runs.values() for r in runs]
+    fitted = fit_confidence([r.arrays for r in pooled_runs],
+                            max(bias_floor_n(c, args.noise) for c in configs),
+                            straight_mode=method == "rls")
+    target = f"{configs[0].tuning_path}" + (", section kalman:" if method == "kalman" else "")
+    print(f"# paste into {target}:")
+    print(confidence_yaml(fitted, "  " if method == "kalman" else ""))
+    calibrated = [with_confidence(c, fitted) for c in configs]
+    check_raw = library(raw, scenarios, args.check_seeds, args.noise, args.jobs)
+    check_fit = library(calibrated, scenarios, args.check_seeds, args.noise, args.jobs)
+    check_shipped = (library(configs, scenarios, args.check_seeds, args.noise, args.jobs)
+                     if shipped.enabled and shipped != fitted else None)
+    print("\n".join(table(f"Fit seeds {args.seeds}, pooled:",
+                          {"raw": pooled_confidence(pooled_runs)})))
+    print()
+    for seed in args.check_seeds:
+        rows = {"raw": pooled_confidence(check_raw[seed]),
+                "fitted": pooled_confidence(check_fit[seed])}
+        if check_shipped is not None:
+            rows["tuning file"] = pooled_confidence(check_shipped[seed])
+        print("\n".join(table(f"Check seed {seed}, pooled over cars and scenarios:", rows)))
         print()
     return 0
 

@@ -13,6 +13,42 @@ sample_rate_hz: 100.0
 # change's steps valid (the turn-in is no longer hidden); 0.05 s: 99 %, FyF 5.7 % vs 5.6 %.
 warmup_s: 0.1
 
+# The estimation method of the planar and front wheel forces: kalman (the state-space
+# filters below, issue 12; README "The estimator") or rls (the paper's recursive least
+# squares, the sections wheel_force_rls, straight_rls, combined_rls and modes). kalman is
+# the default: on the simulator's realistic sensor noise it has 2-4x lower NRMSE than the
+# rls on every transient scenario, both cars and both tyres, and a lag of a few ms instead
+# of ~22 (README "Validation").
+method: kalman
+
+# The kalman method (estimator/kalman.py). Tuned on the simulator's realistic preset, seeds
+# 0-4, both cars (reported on seeds 5-9). Noise levels: 1 sigma of one sample. psd: the
+# power spectral density of the white noise that drives a filter's last state (its model
+# of how the signal changes): the larger, the faster it follows and the less it smooths.
+kalman:
+  lateral_accel_noise_mps2: 0.05    # the accelerometer's white noise (data sheets 0.03-0.05)
+  lateral_accel_psd_fast: 40.0      # (m/s^4)^2 s: ay follows a lane change without lag...
+  lateral_accel_psd_slow: 0.4       # ...and is smoothed 100x more while the steering is still
+  yaw_rate_noise_radps: 0.00175     # 0.1 deg/s
+  yaw_psd_fast: 40.0                # (rad/s^4)^2 s, the yaw rate alone, while steering moves
+  yaw_psd_slow: 0.13                # the yaw rate alone, steering still, the model not ready
+  yaw_psd_model: 1.3                # with the tyre model's yaw moment, steering still
+  yaw_model_noise_nm: 70.0          # the model's moment: its noise (~35 Nm white) and error
+  yaw_model_forgetting_factor: 0.999  # the model's fit: ~10 s of memory at 100 Hz
+  yaw_model_min_speed_mps: 5.0      # below, d - L r / v is no slip-angle difference
+  yaw_model_min_updates: 200        # 2 s of fit before the model is used
+  wheel_speed_noise_radps: 0.0425   # 0.05 km/h at 0.327 m
+  wheel_psd: 1000.0                 # (rad/s^4)^2 s
+  torque_noise_nm: 2.0              # a torque sample's noise, for the published std...
+  torque_noise_fraction: 0.02       # ...plus 2 % of the torque (hub data sheets)
+  torque_window_half_width: 2       # the torque averaged over 5 samples centred on its time
+  steer_rate_full_radps: 1.0        # steering-wheel rate of full excitation (57 deg/s)
+  steer_angle_lowpass_s: 0.03       # the angle low-passed before its rate is taken...
+  steer_rate_lowpass_s: 0.05        # ...and |the rate|
+  excitation_hold_s: 0.5            # the fast gains fade out over this after the steering stops
+  fx_rear_time_constant_s: 0.2      # FxR from eq. 5, smoothed as the rls's straight mode
+  predict_to_step: true             # each estimate at the step's time, not its sample's
+
 # Eq. 4, one per front wheel: y = T - Iw dw/dt - Fz e [Nm], phi = Re.
 wheel_force_rls:
   # 0.2: lag 0.25 samples. The rows' noise is small (hub torque 2 Nm, Iw x the

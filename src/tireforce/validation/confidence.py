@@ -102,13 +102,14 @@ class LibraryRun:
 
 
 def replay_library(config: TireforceConfig, scenarios: Sequence[str],
-                   seed: int) -> list[LibraryRun]:
-    """Simulate each scenario with ``seed`` and replay it with ``config`` (nominal case:
-    the estimator's vehicle is the true one); no report is written."""
+                   seed: int, noise: str = "nominal") -> list[LibraryRun]:
+    """Simulate each scenario with ``seed`` and the ``noise`` preset and replay it with
+    ``config`` (nominal case: the estimator's vehicle is the true one, its method the
+    tuning's); no report is written."""
     db = load_estimates_db(config)
     out: list[LibraryRun] = []
     for scenario in scenarios:
-        sim = simulate(scenario, config, seed)
+        sim = simulate(scenario, config, seed, noise=noise)
         run = run_case(config, sim, NOMINAL_CASE, db, config)
         arrays = RunArrays(run.t_s, run.estimates, run.stds, run.valid, run.mode,
                            sim.truth_t_s, sim.truth)
@@ -194,17 +195,22 @@ def straight_std_n(truth_n: FloatArray) -> float:
     return math.sqrt(float(np.mean(u * u))) if u.size else 0.0
 
 
-def bias_floor_n(config: TireforceConfig) -> float:
-    """m x the simulator's ax bias std [N] (module docstring, step 2; the ``nominal``
-    preset's, a normal bias)."""
-    return config.vehicle.mass_kg * NOISE_PRESETS["nominal"].signals["ax_mps2"].bias
+def bias_floor_n(config: TireforceConfig, noise: str = "nominal") -> float:
+    """m x the ``noise`` preset's ax bias std [N] (module docstring, step 2; ``nominal``: a
+    normal bias of that std, ``realistic``: uniform in +-b, std b / sqrt(3))."""
+    signal = NOISE_PRESETS[noise].signals.get("ax_mps2")
+    if signal is None:
+        return 0.0
+    bias = signal.bias / math.sqrt(3.0) if signal.bias_uniform else signal.bias
+    return config.vehicle.mass_kg * bias
 
 
 def fit_confidence(runs: Sequence[RunArrays], fx_rear_bias_n: float = 0.0,
-                   digits: int = 3) -> ConfidenceTuning:
+                   digits: int = 3, straight_mode: bool = True) -> ConfidenceTuning:
     """The enabled calibration fitted on ``runs`` (replays with raw stds), with
     ``fx_rear_bias_n`` (:func:`bias_floor_n`) added to FxR's floor in quadrature; each
-    value rounded to ``digits`` significant digits (as the tuning file holds them)."""
+    value rounded to ``digits`` significant digits (as the tuning file holds them).
+    ``straight_mode`` False (the ``kalman`` method, which has none): no ``straight_std_n``."""
     groups: dict[str, StdCalibration] = {}
     for group in CONFIDENCE_GROUPS:
         samples = group_samples(runs, group)
@@ -214,7 +220,7 @@ def fit_confidence(runs: Sequence[RunArrays], fx_rear_bias_n: float = 0.0,
             b = math.hypot(b, fx_rear_bias_n)
         a, b = _round(a, digits), _round(b, digits)
         straight = None
-        if group in STRAIGHT_GROUPS:
+        if group in STRAIGHT_GROUPS and straight_mode:
             straight = _round(straight_std_n(samples.truth_n[samples.straight]), digits)
         groups[group] = StdCalibration(std_scale=a, std_floor_n=b, straight_std_n=straight)
     return ConfidenceTuning(enabled=True, **groups)
@@ -227,18 +233,33 @@ def _round(value: float, digits: int) -> float:
 
 
 def with_confidence(config: TireforceConfig, confidence: ConfidenceTuning) -> TireforceConfig:
-    """``config`` with its tuning's calibration replaced (``ConfidenceTuning()``: raw)."""
-    tuning = dataclasses.replace(config.tuning, confidence=confidence)
+    """``config`` with the calibration of its tuning's method replaced (the top-level
+    ``confidence:`` of the ``rls`` method, ``kalman.confidence`` of the ``kalman`` one;
+    ``ConfidenceTuning()``: raw)."""
+    if config.tuning.method == "kalman":
+        kalman = dataclasses.replace(config.tuning.kalman, confidence=confidence)
+        tuning = dataclasses.replace(config.tuning, kalman=kalman)
+    else:
+        tuning = dataclasses.replace(config.tuning, confidence=confidence)
     return dataclasses.replace(config, tuning=tuning)
 
 
-def confidence_yaml(confidence: ConfidenceTuning) -> str:
-    """The ``confidence:`` section of a tuning file holding ``confidence``."""
-    lines = ["confidence:", f"  enabled: {'true' if confidence.enabled else 'false'}"]
+def method_confidence(config: TireforceConfig) -> ConfidenceTuning:
+    """The calibration the configuration's method uses (see :func:`with_confidence`)."""
+    if config.tuning.method == "kalman":
+        return config.tuning.kalman.confidence
+    return config.tuning.confidence
+
+
+def confidence_yaml(confidence: ConfidenceTuning, indent: str = "") -> str:
+    """The ``confidence:`` section of a tuning file holding ``confidence`` (``indent``: in
+    the ``kalman:`` section, two spaces)."""
+    lines = [f"{indent}confidence:",
+             f"{indent}  enabled: {'true' if confidence.enabled else 'false'}"]
     for group in CONFIDENCE_GROUPS:
         g: StdCalibration = getattr(confidence, group)
         cells = [f"std_scale: {g.std_scale:g}", f"std_floor_n: {g.std_floor_n:g}"]
         if g.straight_std_n is not None:
             cells.append(f"straight_std_n: {g.straight_std_n:g}")
-        lines.append(f"  {group}: {{{', '.join(cells)}}}")
+        lines.append(f"{indent}  {group}: {{{', '.join(cells)}}}")
     return "\n".join(lines) + "\n"
