@@ -65,9 +65,12 @@ def shipped_tuning_data() -> dict[str, Any]:
     return read_yaml_mapping(REPO / "config" / "tuning" / "default.yaml")
 
 
-def tuning(**changes: Any) -> TuningParams:
-    """The shipped tuning with top-level keys or ``section__key`` entries replaced."""
+def tuning(method: str = "rls", **changes: Any) -> TuningParams:
+    """The shipped tuning with top-level keys or ``section__key`` entries replaced, and the
+    paper's ``rls`` method unless ``method`` says otherwise (the hand-worked cases of the
+    RLS, its modes and rows use it; the shipped file's default is ``kalman``)."""
     data = shipped_tuning_data()
+    data["method"] = method
     for key, value in changes.items():
         if "__" in key:
             section, sub = key.split("__", 1)
@@ -79,7 +82,20 @@ def tuning(**changes: Any) -> TuningParams:
 
 @pytest.fixture(scope="session")
 def config() -> TireforceConfig:
+    """The shipped configuration (its tuning's method: ``kalman``)."""
     return load_config(CONFIG)
+
+
+def with_method(config: TireforceConfig, method: str) -> TireforceConfig:
+    """``config`` with its tuning's method replaced."""
+    return dataclasses.replace(config, tuning=dataclasses.replace(config.tuning, method=method))
+
+
+@pytest.fixture(scope="session")
+def rls_config(config: TireforceConfig) -> TireforceConfig:
+    """The shipped configuration with the paper's ``rls`` method (its pinned figures, modes
+    and stds)."""
+    return with_method(config, "rls")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

@@ -13,7 +13,7 @@ import math
 
 import pytest
 
-from conftest import CONFIG, REPO
+from conftest import CONFIG, REPO, with_method
 from tireforce.config import BrakeTuning, load_config
 from tireforce.replay import load_estimates_db
 from tireforce.sim import simulate
@@ -35,9 +35,10 @@ Metrics = dict[str, ForceMetrics]
 
 @pytest.fixture(scope="module")
 def runs() -> dict[tuple[str, str], Metrics]:
-    config = load_config(CONFIG)
+    config = with_method(load_config(CONFIG), "rls")  # the paper's, its pinned figures
     db = load_estimates_db(config)
-    engine = config_case(load_config(REPO / "config" / "tireforce_engine.yaml"))
+    engine = config_case(with_method(load_config(REPO / "config" / "tireforce_engine.yaml"),
+                                     "rls"))
     out: dict[tuple[str, str], Metrics] = {}
     for scenario in SCENARIOS:
         sim = simulate(scenario, config, seed=0)
@@ -139,7 +140,7 @@ BRAKING_SCENARIOS = ("straight_braking", "brake_in_turn")
 def braking_runs() -> dict[tuple[str, str], Metrics]:
     """Each braking scenario with the brake model (the default tuning) and without it
     (``brakes.use_pressure: false``)."""
-    config = load_config(CONFIG)
+    config = with_method(load_config(CONFIG), "rls")
     off = dataclasses.replace(config, tuning=dataclasses.replace(
         config.tuning, brakes=BrakeTuning(use_pressure=False)))
     db = load_estimates_db(config)

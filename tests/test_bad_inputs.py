@@ -202,11 +202,16 @@ NON_FINITE = [(name, value, bit, groups) for name, _, bit, groups in DECODED
                          ids=[f"{d[0]}={d[1]:g}" for d in DECODED + NON_FINITE])
 def test_impossible_decoded_value(name: str, value: float, bit: int, groups: int) -> None:
     window = WINDOW
+    start_s = None
     if name.startswith("torque"):  # the torque is used torque_delay_s later
-        delay = setup()[0].vehicle.drive.torque_delay_s
+        config = setup()[0]
+        delay = config.vehicle.drive.torque_delay_s
         window = (WINDOW[0] + delay, WINDOW[1] + delay)
+        if config.tuning.method == "kalman":  # averaged over +-h samples around the time
+            # it acts, which the samples' age (9 ms) puts up to a step nearer than the delay
+            start_s = window[0] - (config.tuning.kalman.torque_window_half_width + 1) * 0.01
     run = drive(setup()[3], set_input(name, value))
-    check(run, bit, groups, window)
+    check(run, bit, groups, window, start_s)
 
 
 # --- in the frames: re-encoded with the DBC, counter and checksum kept ----------------------

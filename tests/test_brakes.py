@@ -165,11 +165,15 @@ def car(config: TireforceConfig) -> Braking:
     return braking(config.vehicle)
 
 
+@pytest.mark.parametrize("method", ["rls", "kalman"])
 def test_braking_with_pressure_keeps_the_forces_valid_and_true(
-        car: Braking, config: TireforceConfig) -> None:
+        car: Braking, config: TireforceConfig, method: str) -> None:
+    """(The kalman method's wheel acceleration is a filter state, which takes 0.3 s to
+    settle after this test's step of the deceleration: its Fx1 is checked from then on.)"""
     assert 20.0 < car.pressure_bar[-1] < 30.0  # 5 m/s^2 takes about 25 bar on this car
-    seen = run(car, config.tuning)
-    warm = round(config.tuning.warmup_s * 100)
+    tu = dataclasses.replace(config.tuning, method=method)
+    seen = run(car, tu)
+    warm = round(config.tuning.warmup_s * 100) if method == "rls" else 30
     braked = [k for k, t in enumerate(car.t_s) if t >= BRAKE_FROM_S]
     assert len(braked) > 250
     for k in braked[warm:]:
@@ -179,7 +183,7 @@ def test_braking_with_pressure_keeps_the_forces_valid_and_true(
         assert valid & BRAKED == BRAKED
         # eq. 4 holds exactly here: only the RLS's quarter-sample lag behind the pressure,
         # which follows the drag, is left
-        assert fx1 == pytest.approx(car.fx1_n[k], rel=1e-4)
+        assert fx1 == pytest.approx(car.fx1_n[k], rel=1e-4 if method == "rls" else 2e-3)
     for k in braked[50:]:
         # FxR: the rear brake force known, the rest (rolling resistance, the rear wheels'
         # inertia, which steps in with the brake) by the straight RLS, 0.2 s memory

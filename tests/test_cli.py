@@ -26,13 +26,15 @@ def test_demo_prints_estimates_beside_truth(manoeuvre: str,
 
 
 def test_demo_summary_numbers(capsys: pytest.CaptureFixture[str]) -> None:
-    """On the steady circle every force converges: the RMS errors are small."""
+    """On the steady circle every force converges: the RMS errors are small (the vertical
+    forces to 0.5 %: the kalman method's dynamic roll settles on eq. 1-3's steady state to
+    first order in the roll angle, tests/test_kalman.py)."""
     assert main(["demo", "--config", str(CONFIG), "--synthetic", "steady_circle"]) == 0
     summary = capsys.readouterr().out.split("NRMSE")[1].strip().splitlines()
     for line in summary:
-        symbol, valid, rms, _max, _truth, _nrmse = line.split()
+        symbol, valid, _rms, _max, _truth, nrmse = line.split()
         if symbol.startswith("Fz"):
-            assert float(rms) < 1e-6
+            assert float(nrmse.rstrip("%")) < 0.5
         assert valid.endswith("%")
 
 

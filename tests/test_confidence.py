@@ -127,7 +127,8 @@ def _stds(config: TireforceConfig, conf: ConfidenceTuning, steps: int = 1700,
     return np.array(rows), np.array(modes)
 
 
-def test_switched_off_the_raw_rls_stds_are_published(config: TireforceConfig) -> None:
+def test_switched_off_the_raw_rls_stds_are_published(rls_config: TireforceConfig) -> None:
+    config = rls_config
     raw, modes = _stds(config, ConfidenceTuning())
     assert {MODE_STRAIGHT, 1} <= set(modes.tolist())
     group = StdCalibration(std_scale=3.0, std_floor_n=50.0, straight_std_n=7.0)
@@ -138,7 +139,8 @@ def test_switched_off_the_raw_rls_stds_are_published(config: TireforceConfig) ->
     assert np.array_equal(_stds(config, on)[0], raw)  # a = 1, b = 0: the raw std
 
 
-def test_switched_on_each_std_is_scaled_and_floored(config: TireforceConfig) -> None:
+def test_switched_on_each_std_is_scaled_and_floored(rls_config: TireforceConfig) -> None:
+    config = rls_config
     raw, modes = _stds(config, ConfidenceTuning())
     conf = ConfidenceTuning(True, StdCalibration(2.0, 3.0), StdCalibration(0.5, 40.0, 12.0),
                             StdCalibration(0.7, 30.0, 9.0), StdCalibration(1.5, 60.0))

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from conftest import hand_vehicle, tuning
+from conftest import hand_vehicle, tuning, with_method
 from tireforce.config import GRAVITY_MPS2, TireforceConfig, TuningParams, VehicleParams
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
 from tireforce.estimator.outputs import (
@@ -54,9 +54,11 @@ def assert_within(out: EstimatorOutputs, syn: SyntheticRun, k: int, rel: float,
         assert abs(got - truth) <= rel * max(abs(truth), floor_n), (column, got, truth)
 
 
-def test_steady_state_cornering_converges(config: TireforceConfig) -> None:
+def test_steady_state_cornering_converges(rls_config: TireforceConfig) -> None:
     """Steady circle R = 100 m at 0.6 g, 30/70 drive split: every force to 0.5 %
-    (in fact to 1e-6 relative: the synthetic car follows the estimator's model)."""
+    (in fact to 1e-6 relative: the synthetic car follows the estimator's model). The RLS;
+    the kalman method's: tests/test_kalman.py."""
+    config = rls_config
     syn = synthesize(config.vehicle, config.tuning.sample_rate_hz, steady_circle())
     _, out = replay(config.vehicle, config.tuning, syn)
     assert out.mode == MODE_COMBINED
@@ -67,10 +69,11 @@ def test_steady_state_cornering_converges(config: TireforceConfig) -> None:
         config.vehicle.mass_kg * 0.6 * GRAVITY_MPS2, rel=0.01)
 
 
-def test_straight_acceleration_converges(config: TireforceConfig) -> None:
+def test_straight_acceleration_converges(rls_config: TireforceConfig) -> None:
     """1.5 m/s^2 from 15 m/s: the drag grows with v^2, so the forces ramp and the RLS with
     forgetting lags by ~ lambda / (1 - lambda) samples. Within 0.5 % of each force, or of
     0.1 m g for the small ones (FxR, the rear rolling resistance of ~ -100 N)."""
+    config = rls_config
     syn = synthesize(config.vehicle, config.tuning.sample_rate_hz, straight_acceleration())
     _, out = replay(config.vehicle, config.tuning, syn)
     assert out.mode == MODE_STRAIGHT
@@ -149,25 +152,43 @@ class Drive:
         return seen
 
 
-def test_missing_torque_invalidates_what_depends_on_it(config: TireforceConfig) -> None:
+METHODS = ("rls", "kalman")
+
+
+def settled(method: str) -> float:
+    """How close a disturbed run comes back to the clean one: the RLS to rounding; the
+    kalman method's tyre model is fitted on what it saw, disturbance included (10 s of
+    memory), and its filters restart after the gap."""
+    return 1e-6 if method == "rls" else 5e-3
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_missing_torque_invalidates_what_depends_on_it(config: TireforceConfig,
+                                                       method: str) -> None:
+    config = with_method(config, method)
     d = Drive(config)
     d.steps(300)
-    # The torque in use is torque_delay_s old: the dropout shows that much later.
+    # The torque in use is torque_delay_s old: the dropout shows that much later (the
+    # kalman method averages over +-h samples around that time: h earlier, h later).
+    h = config.tuning.kalman.torque_window_half_width if method == "kalman" else 0
     delay = round(config.vehicle.drive.torque_delay_s * 100)
     seen = d.steps(50, torque_valid=False)
-    assert all(v == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE and h == 0 for v, h in seen[:delay])
-    for valid, health in seen[delay:]:
+    assert all(v == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE and h == 0
+               for v, h in seen[:delay - h])
+    for valid, health in seen[delay - h:]:
         assert health & HEALTH_TORQUE
         assert not valid & (VALID_FX_FRONT | VALID_FX_REAR)
         assert valid & VALID_FZ
         # the axle lateral forces go on in the degraded mode, flagged as such
         assert valid & VALID_FY_AXLE and valid & FLAG_DEGRADED_NO_TORQUE
-    # Recovers by itself after the delay and warmup_s of consecutive updates, not before.
-    warm = round(config.tuning.warmup_s * 100)
-    seen = d.steps(delay + warm + 1)
-    assert all(h & HEALTH_TORQUE and v & FLAG_DEGRADED_NO_TORQUE for v, h in seen[:delay])
-    assert all(h == 0 for _, h in seen[delay:])
-    assert all(not v & VALID_FX_FRONT for v, _ in seen[:delay + warm - 1])
+    # Recovers by itself after the delay and warmup_s of consecutive updates, not before
+    # (the kalman method's wheel filters restart at the first update: one step more).
+    warm = round(config.tuning.warmup_s * 100) + (1 if method == "kalman" else 0)
+    seen = d.steps(delay + h + warm + 1)
+    assert all(hh & HEALTH_TORQUE and v & FLAG_DEGRADED_NO_TORQUE
+               for v, hh in seen[:delay + h])
+    assert all(hh == 0 for _, hh in seen[delay + h:])
+    assert all(not v & VALID_FX_FRONT for v, _ in seen[:delay + h + warm - 1])
     assert seen[-1][0] == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
 
 
@@ -193,7 +214,9 @@ def test_degraded_mode_without_torque_estimates_the_axle_lateral_forces(
         float(syn.truth["fx_fl"][k] + syn.truth["fx_fr"][k]), rel=0.05)
 
 
-def test_nan_yaw_rate_does_not_poison_the_state(config: TireforceConfig) -> None:
+@pytest.mark.parametrize("method", METHODS)
+def test_nan_yaw_rate_does_not_poison_the_state(config: TireforceConfig, method: str) -> None:
+    config = with_method(config, method)
     clean = Drive(config)
     clean.steps(900)
     d = Drive(config)
@@ -202,8 +225,8 @@ def test_nan_yaw_rate_does_not_poison_the_state(config: TireforceConfig) -> None
     assert all(h & HEALTH_YAW_RATE and not v & VALID_FY_AXLE for v, h in seen)
     assert d.est.rls_resets == 0
     d.steps(500)
-    assert d.out.fy_front_n == pytest.approx(clean.out.fy_front_n, rel=1e-6)
-    assert d.out.fy_rear_n == pytest.approx(clean.out.fy_rear_n, rel=1e-6)
+    assert d.out.fy_front_n == pytest.approx(clean.out.fy_front_n, rel=settled(method))
+    assert d.out.fy_rear_n == pytest.approx(clean.out.fy_rear_n, rel=settled(method))
     assert d.out.valid == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
 
 
@@ -245,8 +268,9 @@ def test_time_jumps_are_counted_and_skip_derivatives(config: TireforceConfig) ->
     assert all(math.isfinite(getattr(d.out, c + "_n")) for c in TRUTH_COLUMNS)
 
 
-def test_a_missed_step_is_not_a_fault(config: TireforceConfig) -> None:
-    d = Drive(config)
+@pytest.mark.parametrize("method", METHODS)
+def test_a_missed_step_is_not_a_fault(config: TireforceConfig, method: str) -> None:
+    d = Drive(with_method(config, method))
     d.steps(300)
     d.k += 1  # one step skipped: h = 2 dt, still differentiable
     seen = d.steps(1)
@@ -271,16 +295,20 @@ def test_outputs_of_invalid_groups_hold_finite_values() -> None:
     ("yaw_rate_radps", 20.0, "HEALTH_YAW_RATE"),
     ("torque_fr_nm", 1e6, "HEALTH_TORQUE"),
 ])
+@pytest.mark.parametrize("method", METHODS)
 def test_implausible_values_are_unhealthy_and_do_not_poison(
-        config: TireforceConfig, name: str, value: float, bit: str) -> None:
+        config: TireforceConfig, name: str, value: float, bit: str, method: str) -> None:
     from tireforce.estimator import outputs as o
+
+    config = with_method(config, method)
+    h = config.tuning.kalman.torque_window_half_width if method == "kalman" else 0
 
     clean = Drive(config)
     clean.steps(700)
     d = Drive(config)
     d.steps(300)
     # A bad torque shows torque_delay_s late (the torque in use is that old).
-    late = round(config.vehicle.drive.torque_delay_s * 100) if bit == "HEALTH_TORQUE" else 0
+    late = round(config.vehicle.drive.torque_delay_s * 100) - h if bit == "HEALTH_TORQUE" else 0
     for valid, health in d.steps(50, **{name: value})[late:]:
         assert health & getattr(o, bit)
         if bit in ("HEALTH_AX", "HEALTH_AY"):
@@ -291,8 +319,8 @@ def test_implausible_values_are_unhealthy_and_do_not_poison(
             assert not valid & VALID_FY_AXLE
     assert all(math.isfinite(getattr(d.out, c + "_n")) for c in TRUTH_COLUMNS)
     d.steps(350)
-    assert d.out.fy_front_n == pytest.approx(clean.out.fy_front_n, rel=1e-6)
-    assert d.out.fx_fl_n == pytest.approx(clean.out.fx_fl_n, rel=1e-6)
+    assert d.out.fy_front_n == pytest.approx(clean.out.fy_front_n, rel=settled(method))
+    assert d.out.fx_fl_n == pytest.approx(clean.out.fx_fl_n, rel=settled(method))
     assert d.out.valid == VALID_ALL | FLAG_FY_WHEEL_APPROXIMATE
 
 

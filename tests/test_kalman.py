@@ -120,7 +120,7 @@ def test_the_roll_model_follows_the_simulators_body(config: TireforceConfig) -> 
     from tireforce.sim import simulate
     from tireforce.sim.sensors import CHASSIS_LATENCY_S
 
-    sim = simulate("damped_sine", config, seed=0, noise=False)
+    sim = simulate("damped_sine", config, seed=0, noise="none")
     rec = sim.record
     steady = VerticalLoads(config.vehicle)
     dyn = DynamicVerticalLoads(config.vehicle, rec.step_s)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import subprocess
@@ -38,6 +39,7 @@ from tireforce.replay import (
     replay_log,
 )
 from tireforce.synthetic import demo_drive, steady_circle, synthesize
+from tireforce.validation.metrics import estimate_lag_s
 
 RAV4_DIR = REPO / "tests" / "data" / "toyota_rav4"
 RAV4_LOG = RAV4_DIR / "toyota_rav4_2017_comma2k19_seg40.log"
@@ -49,9 +51,12 @@ STEP_FIELDS = ("t_s", "mode", "valid", "input_health", "fy_front_n", "fy_rear_n"
 
 def run(config_path: Path, log: Path, frames: list[LogFrame] | None = None,
         out_log: Path | None = None, channel: str | None = "profile",
-        noise_free: bool = False) -> tuple[Any, str, np.ndarray]:
-    """``noise_free``: synthetic frames, without the profile's stuck-signal checks."""
+        noise_free: bool = False, method: str | None = None) -> tuple[Any, str, np.ndarray]:
+    """``noise_free``: synthetic frames, without the profile's stuck-signal checks;
+    ``method``: the tuning's, replaced."""
     cfg = load_config(config_path)
+    if method is not None:
+        cfg = dataclasses.replace(cfg, tuning=dataclasses.replace(cfg.tuning, method=method))
     steps: list[tuple[float, ...]] = []
 
     def on_step(o: EstimatorOutputs) -> None:
@@ -108,31 +113,44 @@ def test_rav4_runs_in_the_degraded_mode_and_says_so(
         "Fy1 Fy2": int(lateral.sum()), "degraded": int(lateral.sum())}
 
 
-def test_rav4_estimates_are_physically_plausible(
-        rav4: tuple[Any, str, np.ndarray, Path]) -> None:
-    _, _, steps, _ = rav4
+@pytest.mark.parametrize("method", ["rls", "kalman"])
+def test_rav4_estimates_are_physically_plausible(method: str) -> None:
+    """The real drive (a highway, its ay 0.16 m/s^2 RMS of which about 0.11 is the
+    accelerometer's sample noise): FyF + FyR balances m ay as each method sees it, FyF / FyR
+    near lr / lf in steady cornering, the forces well under what the tyres can give."""
     cfg = load_config(RAV4_CONFIG)
+    _, _, steps = run(RAV4_CONFIG, RAV4_LOG, method=method)
     m = cfg.vehicle.mass_kg
     mode, valid = steps[:, 1], steps[:, 2].astype(int)
     fyf, fyr, ay = steps[:, 4], steps[:, 5], steps[:, 6]
     combined = (mode == MODE_COMBINED) & ((valid & VALID_FY_AXLE) > 0)
     assert combined.sum() > 1000  # the highway has curves
-    # FyF + FyR balances m ay, as the RLS sees it (its memory: an EWMA with lambda).
-    lam = cfg.tuning.combined_rls.forgetting_factor
-    smoothed = np.zeros_like(ay)
-    acc = 0.0
-    for i, x in enumerate(m * ay):
-        acc = lam * acc + (1.0 - lam) * x
-        smoothed[i] = acc
-    resid = (fyf + fyr - smoothed)[combined]
-    # measured 0.6 % and 0.99998
-    assert np.sqrt(np.mean(resid**2)) < 0.03 * np.sqrt(np.mean(smoothed[combined] ** 2))
-    assert np.corrcoef((fyf + fyr)[combined], smoothed[combined])[0, 1] > 0.999
-    # In (near) steady cornering the yaw balance gives FyF / FyR = lr / lf.
+    if method == "rls":
+        # FyF + FyR balances m ay as the RLS sees it (its memory: an EWMA with lambda).
+        lam = cfg.tuning.combined_rls.forgetting_factor
+        smoothed = np.zeros_like(ay)
+        acc = 0.0
+        for i, x in enumerate(m * ay):
+            acc = lam * acc + (1.0 - lam) * x
+            smoothed[i] = acc
+        resid = (fyf + fyr - smoothed)[combined]
+        # measured 0.6 % and 0.99998
+        assert np.sqrt(np.mean(resid**2)) < 0.03 * np.sqrt(np.mean(smoothed[combined] ** 2))
+        assert np.corrcoef((fyf + fyr)[combined], smoothed[combined])[0, 1] > 0.999
+    else:
+        # The filter's slow gains (the steering barely moves) smooth ay's noise: against m ay
+        # averaged over a centred 0.25 s, correlation 0.88 and a lag of 35 ms (measured).
+        smoothed = np.convolve(m * ay, np.ones(25) / 25, mode="same")
+        inner = combined.copy()
+        inner[:25] = inner[-25:] = False
+        assert np.corrcoef((fyf + fyr)[inner], smoothed[inner])[0, 1] > 0.85
+        assert abs(estimate_lag_s(fyf + fyr, smoothed, inner, 0.01)) < 0.06
+    # In (near) steady cornering the yaw balance gives FyF / FyR = lr / lf (rls 1.31, kalman
+    # 1.16 against 1.44).
     loaded = combined & (np.abs(fyr) > 100.0)
     ratio = float(np.median(fyf[loaded] / fyr[loaded]))
     v = cfg.vehicle
-    assert ratio == pytest.approx(v.cog_to_rear_axle_m / v.cog_to_front_axle_m, rel=0.2)
+    assert ratio == pytest.approx(v.cog_to_rear_axle_m / v.cog_to_front_axle_m, rel=0.25)
     # a highway drive: lateral forces well under what the tyres could give
     assert np.max(np.abs(fyf + fyr)) < 0.3 * m * 9.81
 

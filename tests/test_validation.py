@@ -530,7 +530,7 @@ class _Terminal(io.StringIO):
 def test_a_method_added_to_methods_runs_beside_the_others_and_jobs_change_nothing(
         validated: tuple[Path, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A second name in METHODS is all it takes for a side-by-side report (here "twin", which
-    the estimator does not tell from rls: its ratios are 1); and this run, in one process
+    the estimator does not tell from rls: its ratios to rls are 1); and this run, in one process
     with one car, preset, seed and case of the matrix above, gives that matrix's figures."""
     monkeypatch.setattr("tireforce.validation.run.METHODS", (*METHODS, "twin"))
     terminal = _Terminal()
@@ -552,7 +552,7 @@ def test_a_method_added_to_methods_runs_beside_the_others_and_jobs_change_nothin
             run = result.runs[RunKey(MATRIX_SCENARIO, condition, 4, method, case)]
             got = {c: {k: v for k, v in dataclasses.asdict(m).items() if k != "column"}
                    for c, m in run.metrics.items()}
-            want = matrix[METHODS[0], case]
+            want = matrix["rls" if method == "twin" else method, case]
             for column, metrics in got.items():
                 for key, value in metrics.items():
                     assert (value if math.isfinite(value) else None) == want[column][key]
@@ -564,7 +564,7 @@ def test_a_method_added_to_methods_runs_beside_the_others_and_jobs_change_nothin
     assert f"| FyF twin / {METHODS[0]} |" in text.split("## Summary")[1]
     doc = _doc(tmp_path / "api")
     twin = next(w for w in doc["worst_over_seeds"] if w["method"] == "twin")
-    assert twin["nrmse_ratio"]["fy_front"] == 1.0
+    assert twin["nrmse_ratio"]["fy_front"] == 1.0  # to METHODS[0], rls
 
 
 def _run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:

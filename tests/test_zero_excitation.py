@@ -28,9 +28,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import pytest
 
+from conftest import with_method
 from tireforce.config import TireforceConfig
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
+from tireforce.estimator.kalman import KalmanPlanar
 from tireforce.estimator.outputs import VALID_FY_AXLE
 from tireforce.sim.scenarios import smooth
 from tireforce.synthetic import Manoeuvre, SyntheticRun, straight_acceleration, synthesize
@@ -61,7 +64,11 @@ class Traces:
 
 
 def rls_of(est: Estimator) -> dict[str, tuple[float, float, float]]:
-    """trace(P), lower and upper bound of every RLS."""
+    """trace(P), lower and upper bound of every RLS (the kalman method's filters have
+    fixed gains: its one RLS is the tyre model's fit)."""
+    if isinstance(est.planar, KalmanPlanar):
+        m = est.planar.model
+        return {"yaw_model": (m.p00 + m.p11 + m.p22, m.trace_min, m.trace_max)}
     c = est.planar.combined
     out = {"combined": (c.p00 + c.p11 + c.p22, c.trace_min, c.trace_max)}
     for name, r in (("straight", est.planar.straight), ("wheel_fl", est.wheels.rls_fl),
@@ -150,8 +157,10 @@ def zero_excitation(config: TireforceConfig, steps: int, traces: Traces) -> tupl
     return est, base * dt
 
 
+@pytest.mark.parametrize("method", ["rls", "kalman"])
 def test_zero_excitation_then_a_manoeuvre(config: TireforceConfig,
-                                          zero_excitation_steps: int) -> None:
+                                          zero_excitation_steps: int, method: str) -> None:
+    config = with_method(config, method)
     run = synthesize(config.vehicle, config.tuning.sample_rate_hz, manoeuvre())
     fresh_traces = Traces()
     fresh = run_manoeuvre(Estimator(config.vehicle, config.tuning), run, 0.0, fresh_traces)
@@ -168,8 +177,9 @@ def test_zero_excitation_then_a_manoeuvre(config: TireforceConfig,
         t_fresh = tracking_time_s(run, fresh, force)
         t_after = tracking_time_s(run, after, force)
         times[force] = (t_fresh, t_after)
-        assert 0.0 < t_fresh < 1.0, (force, t_fresh)
-        assert abs(t_after - t_fresh) <= 0.1 * t_fresh, (force, t_fresh, t_after)
+        # (kalman: 0, within 2 % of the peak from the turn-in on)
+        assert 0.0 <= t_fresh < 1.0, (force, t_fresh)
+        assert abs(t_after - t_fresh) <= max(0.1 * t_fresh, 0.02), (force, t_fresh, t_after)
     if zero_excitation_steps > 1_000_000:  # the documented long run's own output
         print(f"\nzero excitation: {zero_excitation_steps} steps ({t_end / 3600:.2f} h "
               f"simulated; {zero_seconds:.1f} s, {1e6 * zero_seconds / zero_excitation_steps:.2f}"
@@ -185,10 +195,13 @@ def test_zero_excitation_then_a_manoeuvre(config: TireforceConfig,
     assert traces.samples >= zero_excitation_steps // 1000
 
 
-def test_mode_holds_do_not_depend_on_the_absolute_time(config: TireforceConfig) -> None:
+@pytest.mark.parametrize("method", ["rls", "kalman"])
+def test_mode_holds_do_not_depend_on_the_absolute_time(config: TireforceConfig,
+                                                       method: str) -> None:
     """The same manoeuvre at t = 0 and after 34 hours and 11.6 days of running: the same
     valid bits and forces at every step (the hold timers once took a step longer when
     the rounding of t - t_since fell just short of the hold)."""
+    config = with_method(config, method)
     run = synthesize(config.vehicle, config.tuning.sample_rate_hz, manoeuvre())
     a = run_manoeuvre(Estimator(config.vehicle, config.tuning), run, 0.0, Traces())
     for t0 in (123456.789, 1.0e6 + 0.005, 20010.0):  # the last two failed before

@@ -101,6 +101,7 @@ class KalmanPlanar:
         "std_fyr",
         "steer_lp",
         "steer_prev",
+        "t_prev_s",
         "warmup_steps",
         "weight",
         "yaw",
@@ -146,6 +147,7 @@ class KalmanPlanar:
         self.exc = 1.0
         self.rate_lp = 0.0
         self.steer_prev = _NAN
+        self.t_prev_s = _NAN
         self.yaw_t_prev = _NAN
         self.ay_t_prev = _NAN
         self.fyf = self.fyr = self.fxr = 0.0
@@ -205,6 +207,14 @@ class KalmanPlanar:
         if w > 1.0:
             w = 1.0
         self.exc = w
+        # A missed step (the core takes derivatives over up to 2.5 sample times): the
+        # filters predict over it first.
+        since = t_s - self.t_prev_s
+        self.t_prev_s = t_s
+        if 1.5 * self.accel.dt_s < since <= 2.5 * self.accel.dt_s:
+            self.accel.update(ay_mps2, False, w)
+            self.yaw_fast.update(yaw_rate_radps, False)
+            self.yaw.update(yaw_rate_radps, False, _NAN, w)
         # New samples: a time that moved on (NaN compares unequal: always new).
         new_ay = ay_t_s != self.ay_t_prev
         self.ay_t_prev = ay_t_s

@@ -157,15 +157,19 @@ class KalmanWheelForces(FrontWheelForces):
         if not (math.isfinite(t1) and math.isfinite(t2)):
             self.updated = False
             return False
-        gap = not t_s - self.last_update_s < 1.5 * self.dt_s  # NaN: the first update
+        since = t_s - self.last_update_s  # NaN: the first update
+        gap = not since < 2.5 * self.dt_s  # the core's MAX_STEP_GAP
         self.last_update_s = t_s
-        if gap:
-            self.filter_fl.restart()
-            self.filter_fr.restart()
-        new = wheel_t_s != self.wheel_t_prev  # NaN: always new
-        self.wheel_t_prev = wheel_t_s
         f1 = self.filter_fl
         f2 = self.filter_fr
+        if gap:
+            f1.restart()
+            f2.restart()
+        elif since > 1.5 * self.dt_s:  # a missed step: its prediction
+            f1.update(w_fl_radps, False)
+            f2.update(w_fr_radps, False)
+        new = wheel_t_s != self.wheel_t_prev  # NaN: always new
+        self.wheel_t_prev = wheel_t_s
         f1.update(w_fl_radps, new)
         f2.update(w_fr_radps, new)
         age = sample_age_s(t_s, wheel_t_s) if self.predict else 0.0
