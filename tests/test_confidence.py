@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import CONFIG
+from conftest import CONFIG, with_method
 from tireforce.config import TireforceConfig, load_config
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
 from tireforce.estimator.outputs import (
@@ -162,15 +162,29 @@ def test_switched_on_each_std_is_scaled_and_floored(rls_config: TireforceConfig)
 # --------------------------------------------------------------------------------------
 
 CHECK_SCENARIOS = ("lane_change", "steady_circle", "straight_acceleration")
-CHECK_SEED = 1  # the fit's is 0 (benchmarks/fit_confidence.py)
+CHECK_SEED = 1  # the rls fit's is 0 (benchmarks/fit_confidence.py)
+KALMAN_SCENARIOS = ("lane_change", "steady_circle", "straight_acceleration",
+                    "cruise_small_steering", "damped_sine")
+KALMAN_SEED = 5  # the kalman fit's are 0-4 (realistic noise, both cars)
 
 
 @pytest.fixture(scope="module")
 def shipped() -> dict[str, ConfidenceMetrics]:
-    """The shipped tuning's confidence per force, pooled over CHECK_SCENARIOS (seed 1)."""
-    config = load_config(CONFIG)
+    """The shipped rls calibration per force, pooled over CHECK_SCENARIOS (seed 1,
+    nominal noise: what it was fitted on)."""
+    config = with_method(load_config(CONFIG), "rls")
     assert config.tuning.confidence.enabled  # the shipped tuning is calibrated
     return pooled_confidence(replay_library(config, CHECK_SCENARIOS, CHECK_SEED))
+
+
+@pytest.fixture(scope="module")
+def shipped_kalman() -> dict[str, ConfidenceMetrics]:
+    """The shipped kalman calibration per force, pooled over KALMAN_SCENARIOS (seed 5,
+    realistic noise, the reference car)."""
+    config = load_config(CONFIG)
+    assert config.tuning.method == "kalman" and config.tuning.kalman.confidence.enabled
+    return pooled_confidence(replay_library(config, KALMAN_SCENARIOS, KALMAN_SEED,
+                                            "realistic"))
 
 
 FXR_BIASED = pytest.mark.xfail(strict=True, reason=(
@@ -183,7 +197,7 @@ FXR_BIASED = pytest.mark.xfail(strict=True, reason=(
     "fx_fl", "fx_fr", "fy_front", "fy_rear", pytest.param("fx_rear", marks=FXR_BIASED)])
 def test_the_shipped_stds_mean_what_they_say_on_the_simulator(
         shipped: dict[str, ConfidenceMetrics], column: str) -> None:
-    """The issue's criterion per published force, pooled over a subset of the library
+    """The rls: issue 8's criterion per published force, pooled over a subset of the library
     (seed 1, the fit's is 0): var(z) in [0.5, 2] and 90-99 % of the errors within 2 std."""
     m = shipped[column]
     assert m.n > 3000
@@ -191,10 +205,22 @@ def test_the_shipped_stds_mean_what_they_say_on_the_simulator(
     assert 0.90 <= m.coverage_2std <= 0.99, m
 
 
+@pytest.mark.parametrize("column", ["fx_fl", "fx_fr", "fy_front", "fy_rear"])
+def test_the_kalman_stds_mean_what_they_say_on_the_simulator(
+        shipped_kalman: dict[str, ConfidenceMetrics], column: str) -> None:
+    """The kalman method: issue 12's criterion, var(z) in [0.7, 1.4] and 93-97 % of the
+    errors within 2 std, pooled over a subset of the library on a seed it was not fitted on
+    (FxR: the README's "Confidence" says why it is not met)."""
+    m = shipped_kalman[column]
+    assert m.n > 3000
+    assert 0.7 <= m.z_var <= 1.4, m
+    assert 0.93 <= m.coverage_2std <= 0.97, m
+
+
 def test_the_raw_stds_fail_that_criterion() -> None:
     """So that the test above checks the calibration, not an estimator that happens to be
     calibrated: the raw RLS stds fail it (FxR's bias, the straight mode's FyF bound)."""
-    config = with_confidence(load_config(CONFIG), ConfidenceTuning())
+    config = with_confidence(with_method(load_config(CONFIG), "rls"), ConfidenceTuning())
     raw = pooled_confidence(replay_library(config, ("straight_acceleration",), CHECK_SEED))
     assert raw["fx_rear"].coverage_2std < 0.9 or raw["fx_rear"].z_var > 2.0
     assert raw["fy_front"].z_var < 0.5
