@@ -82,7 +82,8 @@ def test_bad_vehicle_file(tmp_path: Path, path: str, value: object, key: str,
     match = [ln for ln in lines if ln.startswith(f"{file}: {key}: ")]
     assert match, lines
     assert rule in match[0]
-    assert len(match[0].split(": ")) >= 4  # file: key: value: rule
+    # file: key: value: rule; an unknown key's value is never shown: file: key: rule
+    assert len(match[0].split(": ")) >= (3 if rule.startswith("unknown key") else 4)
 
 
 ENGINE = {"layout": "front_wheel_drive", "torque_source": "engine", "torque_delay_s": 0.0,

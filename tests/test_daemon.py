@@ -593,7 +593,7 @@ def test_the_bus_section_is_parsed_and_overridden_by_the_command_line(tmp_path: 
     ({"interface": "socketcan", "channel": "can0", "options": {"x": [1]}},
      "bus.options.x: [1]: must be a string, number or boolean"),
     ({"interface": "socketcan", "channel": "can0", "chanel": "can1"},
-     "bus.chanel: 'can1': unknown key (did you mean 'channel'?)"),
+     "bus.chanel: unknown key (did you mean 'channel'?)"),
     ("can0", "bus: 'can0': must be a mapping"),
 ])
 def test_bad_bus_sections(tmp_path: Path, bus: object, line: str) -> None:

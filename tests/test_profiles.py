@@ -148,7 +148,7 @@ def test_vehicle_file_with_a_misspelled_mass_is_still_checked_as_a_vehicle(
     path.write_text(yaml.safe_dump(data))
     assert main(["check-config", str(path)]) == 2
     err = capsys.readouterr().err
-    assert f"{path}: mass_kgg: 1600.0: unknown key (did you mean 'mass_kg'?)" in err
+    assert f"{path}: mass_kgg: unknown key (did you mean 'mass_kg'?)" in err
     assert f"{path}: cog_to_front_axle_m: 3.0: must be < wheelbase_m (2.78)" in err
     assert f"{path}: mass_kg: missing: required key" in err
 

@@ -16,7 +16,9 @@ through :func:`open_bus`).
 
 from __future__ import annotations
 
+import inspect
 import logging
+import re
 import select
 import socket
 import sys
@@ -52,6 +54,7 @@ __all__ = [
     "receive_filters",
     "recv_frames",
     "set_receive_buffer",
+    "valid_bus_options",
 ]
 
 log = logging.getLogger(__name__)
@@ -71,6 +74,34 @@ class BusError(ConfigError):
 
     def __init__(self, where: str, key: str, value: str, rule: str) -> None:
         super().__init__([ConfigProblem(where, key, value, rule)])
+
+
+_OPEN_KWARGS = re.compile(r"kwargs\s*(?:\.get|\.pop|\[|\.items|\.keys|\.setdefault)|in kwargs")
+_FACTORY_KWARGS = frozenset({"interface", "bustype", "channel", "bitrate", "can_filters",
+                             "receive_own_messages", "ignore_config", "context",
+                             "config_context"})
+
+
+def valid_bus_options(interface: str) -> frozenset[str] | None:
+    """The keyword arguments python-can's ``interface`` takes (the parameters of its bus
+    class's constructor, by :func:`inspect.signature`), without those tireforce sets
+    itself; None where that cannot be known, and then every option is passed on: the
+    interface cannot be imported here (a vendor driver), or its constructor reads options
+    out of ``**kwargs`` (kvaser, pcan, vector, ...)."""
+    try:
+        from can.interface import _get_class_for_interface  # noqa: PLC0415 - python-can's
+
+        cls = _get_class_for_interface(interface)
+        init = cls.__init__
+        params = inspect.signature(init).parameters
+        source = inspect.getsource(init)
+    except Exception:  # a backend that cannot be imported: not checked
+        return None
+    if _OPEN_KWARGS.search(source):
+        return None
+    names = {n for n, p in params.items()
+             if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and n != "self"}
+    return frozenset(names - _FACTORY_KWARGS)
 
 
 def open_bus(interface: str, channel: str, *, bitrate: int | None = None,

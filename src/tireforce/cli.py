@@ -124,8 +124,8 @@ def _parser() -> argparse.ArgumentParser:
                            "'inf': as fast as possible)")
     demo.add_argument("--seed", type=_seed, metavar="N", help="the simulation's seed (default: 0)")
     demo.add_argument("--plot", type=Path, metavar="PATH",
-                      help="the PNG of estimates and truth (default: "
-                           "<temp dir>/tireforce-demo/<scenario>.png)")
+                      help="the PNG of estimates and truth (default: <scenario>.png in a "
+                           "new private directory of the temp dir, tireforce-demo-XXXXXXXX)")
     demo.add_argument("--every", type=float, metavar="S",
                       help=f"print a row every S seconds of the drive (default: "
                            f"{ROW_INTERVAL_S:g}, with --synthetic 1)")
@@ -183,8 +183,6 @@ def _parser() -> argparse.ArgumentParser:
                           "as a candump -L log stamped on the step clock (t of --csv)")
     run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
                      help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
-    run.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
-                     help="as before the command (default: INFO)")
 
     check = sub.add_parser(
         "check-config", help="validate configuration files (top-level, vehicle or tuning)",
@@ -232,6 +230,10 @@ def _parser() -> argparse.ArgumentParser:
                           "of --config")
     val.add_argument("--seed", type=_seed, default=0, metavar="N",
                      help="the simulator's seed (default: 0)")
+    for name, command in sub.choices.items():  # every command takes it after its name too
+        command.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
+                             help="as before the command (default: "
+                                  + ("INFO" if name == "run" else "WARNING") + ")")
     return parser
 
 
@@ -285,7 +287,7 @@ def _demo_over_bus(args: argparse.Namespace) -> int:
         return EXIT_CONFIG
     config = load_config(args.config)
     scenario = DEFAULT_SCENARIO if args.scenario is None else args.scenario
-    plot = args.plot or Path(tempfile.gettempdir()) / "tireforce-demo" / f"{scenario}.png"
+    plot: Path | None = args.plot  # default: a private new directory (made only to plot)
     pace = "as fast as possible" if math.isinf(speedup) else f"at {speedup:g}x real time"
     print(f"tireforce demo: {SCENARIOS[scenario]} ({scenario}), streamed as CAN frames over "
           f"python-can's virtual bus {pace}")
@@ -310,6 +312,8 @@ def _demo_over_bus(args: argparse.Namespace) -> int:
               file=sys.stderr)
         status = EXIT_FAILURE
     try:
+        if plot is None:
+            plot = Path(tempfile.mkdtemp(prefix="tireforce-demo-")) / f"{scenario}.png"
         print(f"plot: {write_plot(result, plot)}")
     except PlotsUnavailableError as exc:
         print(f"tireforce demo: no plot: {exc}", file=sys.stderr)

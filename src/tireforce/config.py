@@ -33,6 +33,16 @@ from typing import Any
 
 import yaml
 
+from tireforce.limits import (
+    CONFIG_MAX_BYTES,
+    TEXT_MAX,
+    YAML_MAX_DEPTH,
+    YAML_MAX_INT_DIGITS,
+    YAML_MAX_NODES,
+    InputTooLargeError,
+    cut,
+    read_limited,
+)
 from tireforce.params import (
     CONFIDENCE_GROUPS,
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
@@ -100,7 +110,13 @@ class ConfigProblem:
     rule: str
 
     def __str__(self) -> str:
-        return f"{self.file}: {self.key}: {self.value}: {self.rule}"
+        """One line, at most a few hundred characters: the key and the value cut to
+        :data:`~tireforce.limits.TEXT_MAX`, the rule to twice that; an empty value (an
+        unknown key, whose value is never shown) is left out."""
+        key, rule = cut(self.key), cut(self.rule, 2 * TEXT_MAX)
+        if not self.value:
+            return f"{self.file}: {key}: {rule}"
+        return f"{self.file}: {key}: {cut(self.value)}: {rule}"
 
 
 class ConfigError(Exception):
@@ -117,45 +133,135 @@ class ConfigError(Exception):
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """A safe loader that rejects duplicate keys (PyYAML silently keeps the last one)."""
+    """A safe loader with YAML 1.2 numbers and the limits of :mod:`tireforce.limits`, that
+    rejects duplicate keys (PyYAML silently keeps the last one) and keys that are not
+    scalars (``? [a, b]``).
+
+    Plain scalars follow YAML 1.2's core schema: ``true``/``false``, ``null``/``~``,
+    decimal, ``0o`` and ``0x`` integers, decimal floats with an optional exponent, ``.inf``,
+    ``.nan``. Unlike PyYAML's YAML 1.1: no base 60 (``26:40`` is a string, not 1600), no
+    ``_`` in numbers (``1_600`` is a string), no ``yes``/``no``/``on``/``off``, no
+    leading-zero octal, no timestamps.
+
+    The composer's limits: the nesting depth (its recursion) and the nodes, an alias
+    counted with every node it stands for (an alias bomb of 9 levels of 9 stands for 9^9
+    nodes: refused at the first node past the limit, before anything is expanded)."""
+
+    yaml_implicit_resolvers: dict[Any, Any] = {}  # noqa: RUF012 - PyYAML's class registry
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._nodes = 0
+        self._sizes: dict[int, int] = {}  # id(node) -> nodes it stands for, itself included
+
+    def _count(self, n: int, mark: Any) -> None:
+        self._nodes += n
+        if self._nodes > YAML_MAX_NODES:
+            raise yaml.composer.ComposerError(
+                None, None, f"more than {YAML_MAX_NODES} nodes (aliases counted with what "
+                "they stand for): refused", mark)
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()  # type: ignore[no-untyped-call]
+        if isinstance(event, yaml.AliasEvent):
+            node = super().compose_node(parent, index)
+            self._count(self._sizes.get(id(node), 1), event.start_mark)
+            return node
+        self._depth += 1
+        if self._depth > YAML_MAX_DEPTH:
+            raise yaml.composer.ComposerError(
+                None, None, f"nested more than {YAML_MAX_DEPTH} deep: refused", event.start_mark)
+        before = self._nodes
+        self._count(1, event.start_mark)
+        node = super().compose_node(parent, index)
+        self._depth -= 1
+        self._sizes[id(node)] = self._nodes - before
+        return node
+
+
+for _tag, _pattern, _first in (
+        ("tag:yaml.org,2002:bool", r"^(?:true|True|TRUE|false|False|FALSE)$", "tTfF"),
+        ("tag:yaml.org,2002:null", r"^(?:~|null|Null|NULL|)$", ["~", "n", "N", ""]),
+        ("tag:yaml.org,2002:int", r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$",
+         "-+0123456789"),
+        ("tag:yaml.org,2002:float",
+         r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+         r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$", "-+0123456789.")):
+    _StrictLoader.add_implicit_resolver(_tag, re.compile(_pattern), list(_first))
 
 
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
     seen: dict[Any, Any] = {}
     for key_node, value_node in node.value:
+        if not isinstance(key_node, yaml.ScalarNode):
+            raise yaml.constructor.ConstructorError(
+                None, None, "a key must be a plain value, not a list or a mapping",
+                key_node.start_mark)
         key = loader.construct_object(key_node, deep=True)
         if key in seen:
             raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark
+                None, None, f"duplicate key {_show(key)}", key_node.start_mark
             )
         seen[key] = loader.construct_object(value_node, deep=True)
     return seen
 
 
-# YAML 1.1 (PyYAML) reads 1.0e8 as a string; accept the YAML 1.2 float forms as numbers.
-_StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."),
-)
+def _construct_int(loader: _StrictLoader, node: yaml.ScalarNode) -> int:
+    text = str(loader.construct_scalar(node))
+    digits = text.lstrip("+-")
+    if len(digits) > YAML_MAX_INT_DIGITS:
+        raise yaml.constructor.ConstructorError(
+            None, None, f"an integer of {len(digits)} digits (at most {YAML_MAX_INT_DIGITS})",
+            node.start_mark)
+    if digits[:2] in ("0o", "0x"):
+        value = int(digits[2:], 8 if digits[1] == "o" else 16)
+        return -value if text[0] == "-" else value
+    return int(text, 10)
 
-_StrictLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-    _construct_mapping,
-)
+
+def _construct_float(loader: _StrictLoader, node: yaml.ScalarNode) -> float:
+    text = str(loader.construct_scalar(node)).lower()
+    if text.lstrip("+-") == ".inf":
+        return -math.inf if text[0] == "-" else math.inf
+    if text == ".nan":
+        return math.nan
+    return float(text)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                              _construct_mapping)
+_StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_StrictLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
+
+
+def load_yaml_text(text: str) -> Any:
+    """YAML text through the strict loader (:class:`yaml.YAMLError` on any problem)."""
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader's parts
+    except RecursionError:  # not reached within the depth limit; never a traceback
+        raise yaml.YAMLError("nested too deep") from None
 
 
 def read_yaml_mapping(path: Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping; any failure is a :class:`ConfigError`."""
+    """Read a YAML file that must hold a mapping; any failure is a :class:`ConfigError`.
+
+    The file is read once, at most :data:`~tireforce.limits.CONFIG_MAX_BYTES` (a FIFO or
+    ``/dev/zero`` as well as a regular file)."""
     name = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_limited(path, CONFIG_MAX_BYTES, "a configuration file").decode("utf-8")
     except FileNotFoundError:
         raise ConfigError([ConfigProblem(name, "(file)", "missing", "file not found")]) from None
+    except InputTooLargeError as exc:
+        raise ConfigError([ConfigProblem(name, "(file)", "too large", str(exc))]) from None
+    except IsADirectoryError:
+        raise ConfigError([ConfigProblem(name, "(file)", "unreadable",
+                                         "is a directory")]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError([ConfigProblem(name, "(file)", "unreadable", str(exc))]) from None
     try:
-        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        data = load_yaml_text(text)
     except yaml.YAMLError as exc:
         where = "(file)"
         mark = getattr(exc, "problem_mark", None)
@@ -290,9 +396,9 @@ class Section:
                 continue
             close = difflib.get_close_matches(str(name), known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
+            # the value is never shown: a file of secrets named by mistake stays secret
             self.problems.append(
-                ConfigProblem(self.file, self.key(str(name)), _show(self.data[name]),
-                              f"unknown key{hint}")
+                ConfigProblem(self.file, self.key(str(name)), "", f"unknown key{hint}")
             )
 
 

@@ -18,9 +18,8 @@ import struct
 from pathlib import Path
 from typing import Any
 
-import cantools
-
 from tireforce.can.checksums import crc8_sae_j1850
+from tireforce.can.dbcfile import DbcError, load_dbc
 from tireforce.can.signals import LayoutError
 from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import EstimatorOutputs
@@ -58,11 +57,10 @@ def load_estimates_database(path: Path) -> Any:
     """Load the estimates DBC and compile the encoder from it once, so that a DBC this
     encoder cannot use is a :class:`ConfigError` (one line) at start-up."""
     try:
-        db = cantools.database.load_file(str(path), strict=True)
-    except Exception as exc:  # cantools raises many kinds; all mean "not loadable"
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        db = load_dbc(path, strict=True)
+    except DbcError as exc:
         raise ConfigError([ConfigProblem(str(path), "(file)", "estimates DBC",
-                                         f"cantools cannot load it: {first}")]) from None
+                                         f"cantools cannot load it: {exc}")]) from None
     try:
         EstimateEncoder(db)
     except LayoutError as exc:

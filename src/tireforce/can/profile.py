@@ -46,9 +46,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cantools
-
 from tireforce.can.checksums import ALGORITHMS
+from tireforce.can.dbcfile import DbcError, load_dbc
 from tireforce.can.signals import LayoutError, SignalLayout, compile_signal
 from tireforce.config import ConfigError, ConfigProblem, Section, read_yaml_mapping
 from tireforce.params import VehicleParams
@@ -169,10 +168,9 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
             s.problem("dbc", dbc_name, f"file not found (looked for {dbc_path})")
         else:
             try:
-                database = cantools.database.load_file(str(dbc_path), strict=strict)
-            except Exception as exc:  # cantools raises many kinds; all mean "not loadable"
-                first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                s.problem("dbc", dbc_name, f"cantools cannot load it (strict={strict}): {first}")
+                database = load_dbc(dbc_path, strict=strict)
+            except DbcError as exc:
+                s.problem("dbc", dbc_name, f"cantools cannot load it (strict={strict}): {exc}")
     inputs: dict[str, InputMapping] = {}
     checks: dict[str, MessageChecks] = {}
     msec = s.section("messages", required=False)
@@ -206,6 +204,8 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
         msec.finish()
     s.finish()
     used_messages = {m.layout.message for m in inputs.values()}
+    if database is not None:
+        _check_lengths(s, database, used_messages, isec)
     for name in checks:
         if name not in used_messages and msec is not None:
             msec.problem(name, msec.data[name], "no mapped input comes from this message")
@@ -363,3 +363,27 @@ def _check_torque_source(sec: Section, inputs: dict[str, InputMapping],
         missing = next(n for n in TORQUE_INPUTS[source] if n not in sec.data)
         sec.problem(missing, "missing", f"torque_source {source!r} needs "
                     f"{' and '.join(TORQUE_INPUTS[source])} (or none of them: degraded mode)")
+
+
+_FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+
+
+def _check_lengths(s: Section, database: Any, used: set[str], isec: Section | None) -> None:
+    """Each message an input comes from must have a length a frame can have (0-8 bytes
+    classic, a CAN FD length for an FD message): the decoder takes only frames of exactly
+    the DBC's length, so any other would reject every frame (``wrong_length``)."""
+    for name in sorted(used):
+        msg = database.get_message_by_name(name)
+        length = int(msg.length)
+        fd = bool(msg.is_fd)
+        if (fd and length in _FD_LENGTHS) or (not fd and 0 <= length <= 8):
+            continue
+        rule = ("a CAN FD frame has 0-8, 12, 16, 20, 24, 32, 48 or 64 bytes" if fd else
+                "a classic CAN frame has at most 8 bytes")
+        where = isec if isec is not None else s
+        first = next((n for n, v in where.data.items() if isinstance(v, dict)
+                      and str(v.get("signal", "")).split(".")[0] == name), "")
+        s.problems.append(ConfigProblem(
+            s.file, f"{where.prefix}{first}.signal" if first else "dbc",
+            f"{name}", f"message {name} is {length} bytes long in {s.data.get('dbc')}: {rule}, "
+            "so every frame would be rejected"))

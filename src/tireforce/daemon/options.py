@@ -11,7 +11,7 @@ from typing import Any
 
 import yaml
 
-from tireforce.bus import CANFD_MTU
+from tireforce.bus import CANFD_MTU, valid_bus_options
 from tireforce.can.input_frames import EXTENDED_KEY
 from tireforce.can.profile import Profile
 from tireforce.config import RESERVED_BUS_OPTIONS, ConfigError, ConfigProblem
@@ -55,6 +55,7 @@ def resolve_bus(config: TireforceConfig, interface: str | None, channel: str | N
         base, other = None, base
     problems: list[ConfigProblem] = []
     extra: dict[str, BusOption] = dict(base.options) if base is not None else {}
+    given: set[str] = set()  # the keys of --bus-option (the others are bus.options')
     for item in options:
         key, sep, text = item.partition("=")
         if not sep or not key.isidentifier():
@@ -74,6 +75,7 @@ def resolve_bus(config: TireforceConfig, interface: str | None, channel: str | N
                                           "must be a string, number or boolean"))
             continue
         extra[key] = value
+        given.add(key)
     final_interface = interface if interface is not None else (base.interface if base else None)
     final_channel = channel if channel is not None else (base.channel if base else None)
     if other is not None and final_channel is None:
@@ -86,6 +88,14 @@ def resolve_bus(config: TireforceConfig, interface: str | None, channel: str | N
         problems.append(ConfigProblem(
             str(config.path), "bus", "missing",
             f"no bus: give {missing} or a bus: section with interface and channel"))
+    if final_interface is not None and extra:
+        valid = valid_bus_options(final_interface)
+        for key in [k for k in extra if valid is not None and k not in valid]:
+            where = (WHERE, f"--bus-option {key}") if key in given else (
+                str(config.path), f"bus.options.{key}")
+            problems.append(ConfigProblem(
+                where[0], where[1], "", f"not an option of python-can's {final_interface} "
+                "interface (its options: " + (", ".join(sorted(valid or ())) or "none") + ")"))
     if bitrate_bps is not None and bitrate_bps <= 0:
         problems.append(ConfigProblem(WHERE, "--bitrate", str(bitrate_bps), "must be > 0"))
     if problems:
