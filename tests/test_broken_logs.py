@@ -256,8 +256,7 @@ def asc_gzip_cut(logs: Logs, tmp: Path) -> tuple[Path, list[str], int | None]:
     # where gzip's reader stops depends on its buffering: the line and the count must agree
     # with the summary (checked in the test through the placeholder -1)
     return path, [_rx(f"tireforce replay: {path}: line ") + r"\d+: the file breaks off after "
-                  r"(\d+) frames \(EOFError: Compressed file ended before the end-of-stream "
-                  r"marker was reached\) " + _rx(LOST)], -1
+                  r"(\d+) frames \(OSError: gzip stream truncated\) " + _rx(LOST)], -1
 
 
 def asc_empty(logs: Logs, tmp: Path) -> tuple[Path, list[str], int | None]:

@@ -11,6 +11,7 @@ replayed whole.
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
 import math
 import os
@@ -19,6 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from tireforce import __version__
 from tireforce.config import (
@@ -36,6 +38,7 @@ from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
 from tireforce.daemon.service import run_daemon
 from tireforce.demo import FORCES, run_demo
 from tireforce.estimator.outputs import VALID_ALL
+from tireforce.limits import file_id
 from tireforce.live_demo import (
     DEFAULT_SCENARIO,
     DEFAULT_SPEEDUP,
@@ -47,6 +50,8 @@ from tireforce.live_demo import (
     write_plot,
 )
 from tireforce.logs.frames import LogError
+from tireforce.logs.source import interrupt_blocked_read
+from tireforce.params import TireforceConfig
 from tireforce.replay import (
     STOP,
     format_summary,
@@ -338,8 +343,13 @@ def _outputs(path: Path | None, logs: list[Path]) -> list[Path | None]:
     return [path.with_name(f"{path.stem}.{n}{path.suffix}") for n in names]
 
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+"""The signals that stop a replay as a requested stop (SIGHUP: the terminal or the ssh
+session went away)."""
+
+
 def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
-    """SIGTERM and SIGINT stop the replay before its next step: the outputs are complete
+    """SIGTERM, SIGINT and SIGHUP stop the replay before its next step: the outputs are complete
     (whole steps, flushed and closed), the summary says where it stopped, a line on stderr
     says that it was stopped, and the exit status is that of the replay up to there (0: a
     requested stop is a normal end, as for ``tireforce run``); a signal after the last step
@@ -352,8 +362,9 @@ def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         STOP.signum = signum
+        interrupt_blocked_read(signum)  # a FIFO's open or read that blocks ends now
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
     try:
         status, cut_short = _replay_logs(args)
     finally:
@@ -383,7 +394,8 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
     status = EXIT_OK
     csvs = _outputs(args.csv, args.logs)
     out_logs = _outputs(args.out_log, args.logs)
-    inputs: dict[str, Path | None] = {"--config": args.config, "--steps-from": args.steps_from}
+    inputs = _config_inputs(config, profile)
+    inputs["--steps-from"] = args.steps_from
     inputs.update({f"LOG {log}": log for log in args.logs})
     for csv_path, out_log in zip(csvs, out_logs, strict=True):
         _check_distinct("tireforce replay", {**inputs, "--csv": csv_path, "--out-log": out_log})
@@ -408,8 +420,12 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
         for line in format_summary(result):
             print(line)
         for kind, written in (("csv", csv_path), ("estimate frames", out_log)):
-            if written is not None:
+            if written is not None and result.opened:
                 print(f"  {kind}: {written}")
+        if result.write_errors:  # each logged with its option and file
+            print(f"tireforce replay: {log_path}: {result.write_errors} output(s) could not be "
+                  "written to the end (cut back to their last whole step)", file=sys.stderr)
+            status = EXIT_FAILURE
         if result.stopped_by:  # the outputs hold the steps up to the signal
             return status, True
         after_last = result.clock.after_last_step
@@ -437,18 +453,33 @@ def _empty_file(path: Path) -> bool:
         return False  # the reader reports it
 
 
+def _config_inputs(config: TireforceConfig, profile: Any) -> dict[str, Path | None]:
+    """Every file of a configuration, by what names it: an output may be none of them."""
+    return {"--config": config.path, "vehicle": config.vehicle_path,
+            "tuning": config.tuning_path, "profile": config.profile_path,
+            "estimates_dbc": config.estimates_dbc_path,
+            "the profile's dbc": getattr(profile, "dbc_path", None)}
+
+
 def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
     """No output may be an input or another output (the file would be overwritten or
-    interleaved): a ConfigError, one line, naming both."""
-    seen: dict[Path, str] = {}
+    interleaved): a ConfigError, one line, naming both. Files are the same when they have
+    the same device and inode (a hard link, a symbolic link, ``/dev/fd/N``), or, for one
+    that does not exist yet, the same resolved path."""
+    seen: dict[object, str] = {}
     for name, path in files.items():
         if path is None:
             continue
-        key = path.resolve()
-        if key in seen:
-            raise ConfigError([ConfigProblem(where, name, str(path),
-                                             f"the same file as {seen[key]}")])
-        seen[key] = name
+        keys: list[object] = [path.resolve()]
+        ident = file_id(path)
+        if ident is not None:
+            keys.append(ident)
+        for key in keys:
+            if key in seen and seen[key] != name:
+                raise ConfigError([ConfigProblem(where, name, str(path),
+                                                 f"the same file as {seen[key]}")])
+        for key in keys:
+            seen.setdefault(key, name)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -464,6 +495,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
     check_frame_ids(config, profile, estimates_db)
+    _check_distinct("tireforce run", {**_config_inputs(config, profile), "--csv": args.csv,
+                                      "--out-log": args.out_log, "--in-log": args.in_log})
     options = RunOptions(bus=bus, csv_path=args.csv, out_log_path=args.out_log,
                          in_log_path=args.in_log,
                          stats_interval_s=args.stats_interval)
@@ -541,7 +574,35 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+_STDOUT_ERRORS = frozenset({errno.EPIPE, errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO})
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The command; a standard output that cannot be written (``> /dev/full``, a closed
+    pipe: ``| head -2``) is one line on stderr and exit 1, never a traceback."""
+    try:
+        status = _main(argv)
+        sys.stdout.flush()
+    except OSError as exc:
+        if exc.filename is not None or exc.errno not in _STDOUT_ERRORS:
+            raise
+        _quiet_stdout()
+        print(f"tireforce: standard output: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    return status
+
+
+def _quiet_stdout() -> None:
+    """stdout to /dev/null, so that the interpreter's flush at exit fails no more."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
+def _main(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     if args.log_level is None:
         args.log_level = "INFO" if args.command == "run" else "WARNING"

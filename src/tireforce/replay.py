@@ -25,7 +25,7 @@ from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import HEALTH_BUS_FAULT, EstimatorOutputs
 from tireforce.logs.frames import BadLine, LogError, LogFrame
 from tireforce.logs.readers import filter_ids, iter_log
-from tireforce.logs.writer import CandumpWriter
+from tireforce.logs.source import ReadInterruptedError
 from tireforce.params import TireforceConfig
 from tireforce.pipeline import MAX_FRAME_GAP_S, ClockStats, GivenSteps, Pipeline, StepClock
 
@@ -77,6 +77,11 @@ class ReplayResult:
     by_message: dict[str, dict[str, int]] = field(default_factory=dict)
     clock: ClockStats = field(default_factory=ClockStats)
     error: str | None = None
+    opened: bool = False
+    """The outputs were opened (not when a signal came before the log could be read)."""
+    write_errors: int = 0
+    """Outputs that could not be written to the end (each logged with its option and file,
+    and cut back to its last whole step)."""
     stopped_by: int = 0
     """The signal (SIGTERM, SIGINT) that stopped the replay before its end (:data:`STOP`),
     0 if it ran to the end."""
@@ -88,7 +93,7 @@ class ReplayResult:
 
 @dataclass
 class StopRequest:
-    """Set by a signal handler (the CLI's, for SIGTERM and SIGINT): a running replay ends
+    """Set by a signal handler (the CLI's, for SIGTERM, SIGINT and SIGHUP): a running replay ends
     before its next step, its outputs complete up to the step before (whole lines, flushed
     and closed), :attr:`ReplayResult.stopped_by` says why."""
 
@@ -96,6 +101,10 @@ class StopRequest:
 
 
 STOP = StopRequest()
+
+FLUSH_STEPS = 10
+"""Steps between two flushes of ``--csv`` and ``--out-log`` (each a whole number of steps,
+fewer bytes than the files' buffers: nothing reaches the file between two flushes)."""
 
 
 class _StoppedError(Exception):
@@ -148,36 +157,40 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
 
     unread: dict[int, int] = {}  # IDs the profile does not use: dropped unread, counted
     # Given frames pass the same ID filter as a log's (the first kept frame starts the clock).
-    source = (filter_ids(frames, decoder.frame_ids, unread) if frames is not None
-              else iter_log(path, on_bad_line, keep=decoder.frame_ids, dropped=unread))
-    opened: TextIO | None = None
-    if isinstance(csv_out, Path):
-        opened = csv_out.open("w", newline="", encoding="utf-8")
-        csv_file: TextIO | None = opened
-    else:
-        csv_file = csv_out
     try:
-        return _run(pipeline, result, source, unread, csv_file, out_log, realtime, progress,
-                    on_step, config.tuning.sample_time_s, profile, steps)
-    finally:
-        if opened is not None:
-            opened.close()
+        source = (filter_ids(frames, decoder.frame_ids, unread) if frames is not None
+                  else iter_log(path, on_bad_line, keep=decoder.frame_ids, dropped=unread))
+    except ReadInterruptedError as exc:  # a signal while a FIFO was opened or first read
+        result.stopped_by = int(exc.args[0])
+        return result
+    return _run(pipeline, result, source, unread, csv_out, out_log, realtime, progress,
+                on_step, config.tuning.sample_time_s, profile, steps)
 
 
 def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
-         unread: dict[int, int], csv_file: TextIO | None, out_log: Path | None,
+         unread: dict[int, int], csv_out: TextIO | Path | None, out_log: Path | None,
          realtime: bool, progress: bool, on_step: Callable[[EstimatorOutputs], None] | None,
          dt_s: float, profile: Profile,
          steps: tuple[list[float], list[bool]] | None = None) -> ReplayResult:
-    write_csv = csv_file.write if csv_file is not None else None
+    # Files go through the daemon's StepLogs: flushed every FLUSH_STEPS steps and at the
+    # end, so a crash, a signal or a full disk leaves them ending at a whole step (a failed
+    # write is logged with the option and the file, and the file cut back to its last
+    # complete flush). A text stream given by a caller (the tests) is written directly.
+    from tireforce.daemon.steplogs import StepLogs  # noqa: PLC0415 - it imports this module
+
+    csv_path = csv_out if isinstance(csv_out, Path) else None
+    write_csv = None if csv_out is None or isinstance(csv_out, Path) else csv_out.write
+    logs = (StepLogs(csv_path, out_log, profile.log_channel or "can0", flush_every=FLUSH_STEPS)
+            if csv_path is not None or out_log is not None else None)
+    result.opened = True
     if write_csv is not None:
         write_csv(CSV_HEADER)
-    outlog = CandumpWriter(out_log, profile.log_channel or "can0") if out_log is not None else None
     out = pipeline.outputs
-    encode = outlog is not None  # frames only when they go somewhere
+    encode = out_log is not None  # frames only when they go somewhere
     result.encoded = encode
 
     stop = STOP
+    write_step = logs.write if logs is not None else None
 
     def run_step(t_s: float, bus_fault: bool = False) -> None:
         if stop.signum:  # checked once a step: a signal never splits a step's lines
@@ -187,8 +200,8 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
             result.saturated_steps += 1
         if write_csv is not None:
             write_csv(csv_line(out))
-        if outlog is not None:
-            outlog.write(t_s, frames_out)
+        if write_step is not None:
+            write_step(out, frames_out)
         if on_step is not None:
             on_step(out)
 
@@ -219,6 +232,8 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
         result.error = str(exc)
     except _StoppedError:
         result.stopped_by = stop.signum
+    except ReadInterruptedError as exc:  # a signal while the log's read blocked (a FIFO)
+        result.stopped_by = int(exc.args[0])
     finally:
         if not result.stopped_by:
             try:
@@ -229,8 +244,9 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
             decoder.unknown[key] = decoder.unknown.get(key, 0) + count
         result.frames = n + sum(unread.values())
         result.seconds = time.perf_counter() - started
-        if outlog is not None:
-            outlog.close()
+        if logs is not None:
+            logs.close()
+            result.write_errors = logs.write_errors
         if bar is not None:
             bar(n, done=True)
     result.steps = pipeline.steps

@@ -377,13 +377,15 @@ class Daemon:
 
 
 def install_signal_handlers(daemon: Daemon) -> Callable[[], None]:
-    """SIGTERM and SIGINT stop ``daemon`` after its current step (main thread only);
+    """SIGTERM, SIGINT and SIGHUP (an ssh hang-up) stop ``daemon`` after its current step
+    (main thread only);
     returns a function that puts the previous handlers back."""
 
     def handler(signum: int, frame: FrameType | None) -> None:
         daemon.request_stop(signal.Signals(signum).name)
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+    previous = {sig: signal.signal(sig, handler)
+                for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)}
 
     def restore() -> None:
         for sig, old in previous.items():

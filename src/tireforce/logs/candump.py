@@ -16,10 +16,11 @@ One frame per line::
   at most 8 bytes classic, 0-8/12/16/20/24/32/48/64 bytes CAN FD.
 * An optional 4th field ``R``/``T`` (direction, written by python-can) is ignored.
 
-The whole file is read and split at once; a line in the common shape goes through a short
-path of ``str.split``, ``float``, a dict of already-seen IDs and ``bytes.fromhex``.
-Anything else falls through to :func:`_parse_line`, which alone defines what is valid: the
-short path accepts a line only if :func:`_parse_line` would give the same frame.
+The file is read once, in blocks of whole lines (about 1 MiB: memory does not grow with the
+log); a line in the common shape goes through a short path of ``str.split``, ``float``, a
+dict of already-seen IDs and ``bytes.fromhex``. Anything else falls through to
+:func:`_parse_line`, which alone defines what is valid: the short path accepts a line only
+if :func:`_parse_line` would give the same frame.
 
 Errors:
 
@@ -41,10 +42,10 @@ from __future__ import annotations
 import logging
 import math
 import operator
-import zlib
 from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
+from tireforce.limits import LINE_MAX_BYTES
 from tireforce.logs.frames import (
     FLAG_BRS,
     FLAG_ERROR,
@@ -56,16 +57,16 @@ from tireforce.logs.frames import (
     LogError,
     LogFrame,
 )
+from tireforce.logs.source import CHUNK, GZIP_MAGIC, LogSource, open_source
 
-__all__ = ["GZIP_MAGIC", "HEAD_LINES", "gunzip", "is_candump_line", "iter_candump"]
+__all__ = ["DROPPED_IDS_MAX", "GZIP_MAGIC", "HEAD_LINES", "count_dropped", "is_candump_line",
+           "iter_candump"]
 
 _log = logging.getLogger(__name__)
 
 #: Non-blank lines at the start of a file that must hold at least one valid frame.
 HEAD_LINES = 50
 
-GZIP_MAGIC = b"\x1f\x8b"
-_GZIP_CHUNK = 1 << 20  # bytes of compressed input per decompress call
 
 _CAN_ERR_FLAG = 0x20000000
 _CAN_EFF_MASK = 0x1FFFFFFF
@@ -75,6 +76,7 @@ _FD_LENGTHS = frozenset((0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64))
 _HEX = frozenset("0123456789abcdefABCDEF")
 _DIRECTIONS = frozenset(("R", "T", "r", "t"))
 _TEXT_MAX = 120  # characters of a bad line kept in BadLine.text
+_HEAD_BLOCK_LINES = 1 << 16  # lines read at most to find the head's non-blank lines
 _ID_CACHE_MAX = 1 << 16  # distinct ID strings remembered by the short path
 
 # (can_id, flags) of the ID strings already parsed, for the short path; error IDs excluded.
@@ -87,11 +89,13 @@ class _BadLineError(Exception):
 
 def iter_candump(path: Path, on_bad_line: Callable[[BadLine], None],
                  keep: Collection[int] | None = None,
-                 dropped: dict[int, int] | None = None) -> Iterator[LogFrame]:
+                 dropped: dict[int, int] | None = None,
+                 source: LogSource | None = None) -> Iterator[LogFrame]:
     """Read a candump ``-L`` log (plain or gzip, told by the magic bytes) frame by frame.
 
-    The file is read, decoded and checked when this function is called, so a file that is
-    not a candump log raises :class:`LogError` here, before anything is yielded.
+    The file is opened once and streamed in chunks of whole lines (memory does not grow
+    with the log); its head is read and checked when this function is called, so a file
+    that is not a candump log raises :class:`LogError` here, before anything is yielded.
 
     :param path: the log file.
     :param on_bad_line: called with each malformed line, in file order, interleaved with
@@ -99,23 +103,108 @@ def iter_candump(path: Path, on_bad_line: Callable[[BadLine], None],
     :param keep: if given, only frames with these IDs (and error frames) are yielded; the
         others are counted per ID into ``dropped`` as soon as their ID is read, without
         parsing their timestamp and data (a replay drops them unread anyway).
+    :param source: the log already opened (:func:`~tireforce.logs.source.open_source`).
     :returns: an iterator of ``(timestamp_s, arbitration_id, flags, data, channel)``.
-    :raises LogError: file missing or unreadable, not a candump log, or (at the end of the
-        iteration) a gzip stream that breaks off.
+    :raises LogError: file missing or unreadable, not a candump log, or (during the
+        iteration) a gzip stream that breaks off or a line longer than
+        :data:`~tireforce.limits.LINE_MAX_BYTES`.
     """
     name = str(path)
-    text, late_error = _read_text(Path(path))
-    careful = _needs_careful_path(text)
-    lines = text.split("\n")
-    del text
-    # A file ending with a newline splits into a last empty string; anything else in the
-    # last element is a line without its newline.
-    partial = lines.pop()
+    src = source if source is not None else open_source(Path(path))
+    blocks = _blocks(name, src)
+    try:
+        lines, partial, late_error = _head_block(blocks)
+    except BaseException:
+        src.close()
+        raise
     ids: _IdCache = {}
-    head, start = _scan_head(name, lines, partial, ids)
-    frames = _frames(name, lines, start, head, partial, careful, late_error, ids, on_bad_line,
-                     keep, dropped if dropped is not None else {})
-    return frames
+    try:
+        head, start = _scan_head(name, lines, partial, ids)
+    except BaseException:
+        src.close()
+        raise
+    return _frames(name, src, blocks, lines, start, head, partial, late_error, ids,
+                   on_bad_line, keep, dropped if dropped is not None else {})
+
+
+class _Block:
+    """Whole lines of the file (without their newlines), the text they came from checked
+    for the careful path, and the number of the line before the first."""
+
+    __slots__ = ("base", "careful", "error", "lines", "partial")
+
+    def __init__(self, lines: list[str], careful: bool, base: int) -> None:
+        self.lines = lines
+        self.careful = careful
+        self.base = base
+        self.partial = ""  # at the end: a last line without its newline
+        self.error: str | None = None  # at the end: why the file could not be read on
+
+
+def _blocks(path: str, src: LogSource) -> Iterator[_Block]:
+    """The file in blocks of whole lines; the last block has the partial line and the
+    error, if any (a gzip stream that breaks off)."""
+    carry = b""
+    base = 0
+    first = True
+    while True:
+        error: str | None = None
+        try:
+            chunk = src.read(CHUNK)
+        except OSError as exc:
+            chunk = b""
+            error = f"{exc} after {src.decompressed} decompressed bytes" if src.compressed \
+                else f"cannot read: {exc.strerror or exc}"
+        if not chunk:
+            text = _decode(carry, first)
+            block = _Block([], False, base)
+            block.partial = text
+            block.error = error
+            yield block
+            return
+        data = carry + chunk if carry else chunk
+        cut = data.rfind(b"\n")
+        if cut < 0:
+            carry = data
+            if len(carry) > LINE_MAX_BYTES:
+                raise LogError(path, f"line {base + 1}: longer than {LINE_MAX_BYTES} bytes "
+                               "without a newline: not a candump log")
+            continue
+        carry = data[cut + 1:]
+        if len(carry) > LINE_MAX_BYTES:
+            line_no = base + data.count(b"\n", 0, cut) + 2
+            raise LogError(path, f"line {line_no}: longer than "
+                           f"{LINE_MAX_BYTES} bytes without a newline: not a candump log")
+        text = _decode(data[:cut], first)
+        first = False
+        lines = text.split("\n")
+        yield _Block(lines, _needs_careful_path(text), base)
+        base += len(lines)
+
+
+def _decode(raw: bytes, first: bool) -> str:
+    # Undecodable bytes become lone surrogates: non-ASCII, so they fail the line they are
+    # in (a LogError if that line is in the head, see _scan_head).
+    text = raw.decode("utf-8", errors="surrogateescape")
+    if first and text.startswith("\ufeff"):
+        text = text[1:]
+    return text
+
+
+def _head_block(blocks: Iterator[_Block]) -> tuple[list[str], str, str | None]:
+    """The lines of the first blocks, enough for the head (:data:`HEAD_LINES` non-blank
+    lines, or the whole file), the partial last line if the file ends there, and the
+    error at its end, if any."""
+    lines: list[str] = []
+    non_blank = 0
+    for block in blocks:
+        if block.error is not None or block.partial or not block.lines:
+            return lines, block.partial, block.error
+        lines.extend(block.lines)
+        non_blank += sum(1 for line in block.lines if line and not line.isspace())
+        if non_blank >= HEAD_LINES or len(lines) > _HEAD_BLOCK_LINES:
+            return lines, "", None
+    return lines, "", None  # not reached: the last block ends the iteration
 
 
 def is_candump_line(line: str) -> bool:
@@ -133,57 +222,6 @@ def _needs_careful_path(text: str) -> bool:
     look at the channel field: such files take :func:`_parse_line` for every line.
     """
     return not text.isascii() or "\x00" in text or "_" in text
-
-
-def _read_text(path: Path) -> tuple[str, str | None]:
-    """The file's text, and the reason a gzip stream broke off (``None`` if it did not)."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise LogError(path, "file not found") from None
-    except IsADirectoryError:
-        raise LogError(path, "is a directory, not a log file") from None
-    except OSError as exc:
-        raise LogError(path, f"cannot read: {exc.strerror or exc}") from None
-    late_error: str | None = None
-    if raw[:2] == GZIP_MAGIC:
-        raw, late_error = gunzip(raw)
-        if late_error is not None and not raw:
-            raise LogError(path, late_error)
-    # Undecodable bytes become lone surrogates: non-ASCII, so they fail the line they are
-    # in (a LogError if that line is in the head, see _scan_head).
-    text = raw.decode("utf-8", errors="surrogateescape")
-    if text.startswith("\ufeff"):
-        text = text[1:]
-    return text, late_error
-
-
-def gunzip(raw: bytes) -> tuple[bytes, str | None]:
-    """Decompress one or more gzip members, keeping what decompressed before a break.
-
-    :returns: the decompressed bytes, and ``None`` or the reason the stream broke off.
-    """
-    out: list[bytes] = []
-    size = 0
-    rest = raw
-    while rest:
-        dec = zlib.decompressobj(wbits=31)
-        pos = 0
-        try:
-            while not dec.eof and pos < len(rest):
-                piece = dec.decompress(rest[pos : pos + _GZIP_CHUNK])
-                pos += _GZIP_CHUNK
-                out.append(piece)
-                size += len(piece)
-        except zlib.error as exc:
-            return b"".join(out), f"corrupt gzip data after {size} decompressed bytes ({exc})"
-        if not dec.eof:
-            return b"".join(out), f"gzip stream truncated after {size} decompressed bytes"
-        rest = dec.unused_data + rest[pos:]
-        rest = rest.lstrip(b"\x00")  # gzip allows zero padding after a member
-        if rest and rest[:2] != GZIP_MAGIC:
-            return b"".join(out), f"garbage after the gzip stream ({len(rest)} bytes)"
-    return b"".join(out), None
 
 
 def _bad(path: str, line_no: int, line: str, reason: str) -> BadLine:
@@ -247,45 +285,79 @@ def _scan_head(
 
 def _frames(
     path: str,
+    src: LogSource,
+    blocks: Iterator[_Block],
     lines: list[str],
     start: int,
     head: list[LogFrame | BadLine],
     partial: str,
-    careful: bool,
     late_error: str | None,
     ids: _IdCache,
     on_bad_line: Callable[[BadLine], None],
     keep: Collection[int] | None,
     dropped: dict[int, int],
 ) -> Iterator[LogFrame]:
-    """The frames of the head, then of the rest of the lines, then the end-of-file checks."""
-    for item in head:
-        if isinstance(item, BadLine):
-            on_bad_line(item)
-        elif keep is None or item[1] in keep or item[2] & FLAG_ERROR:
-            yield item
-        else:
-            dropped[item[1]] = dropped.get(item[1], 0) + 1
-    total = len(lines)
-    rest = iter(lines)
-    for _ in range(start):  # skip the head (at most a few hundred lines)
-        next(rest)
-    if careful:
-        for frame in _careful_loop(path, rest, total, ids, on_bad_line):
-            if keep is None or frame[1] in keep or frame[2] & FLAG_ERROR:
-                yield frame
+    """The frames of the head, then of the rest of the lines, block by block, then the
+    end-of-file checks."""
+    with src:
+        for item in head:
+            if isinstance(item, BadLine):
+                on_bad_line(item)
+            elif keep is None or item[1] in keep or item[2] & FLAG_ERROR:
+                yield item
             else:
-                dropped[frame[1]] = dropped.get(frame[1], 0) + 1
-    elif keep is None:
-        yield from _fast_loop(path, rest, total, ids, on_bad_line)
-    else:
-        yield from _fast_filtered_loop(path, rest, total, ids, on_bad_line, keep, dropped)
-    if late_error is not None:  # the line it broke in is part of this one report
-        raise LogError(path, f"line {total + 1}: {late_error}")
-    if partial.strip():
-        on_bad_line(
-            _bad(path, total + 1, partial, "incomplete last line (no newline at end of file)")
-        )
+                count_dropped(dropped, item[1])
+        block: _Block | None = _Block(lines, _needs_careful_path("".join(lines)), 0)
+        skip = start
+        total = 0
+        while block is not None:
+            total = block.base + len(block.lines)
+            rest = iter(block.lines)
+            for _ in range(skip):  # skip the head (at most a few hundred lines)
+                next(rest)
+            skip = 0
+            if block.careful:
+                for frame in _careful_loop(path, rest, total, ids, on_bad_line):
+                    if keep is None or frame[1] in keep or frame[2] & FLAG_ERROR:
+                        yield frame
+                    else:
+                        count_dropped(dropped, frame[1])
+            elif keep is None:
+                yield from _fast_loop(path, rest, total, ids, on_bad_line)
+            else:
+                yield from _fast_filtered_loop(path, rest, total, ids, on_bad_line, keep,
+                                               dropped)
+            if late_error is not None or partial:
+                break
+            block = next(blocks, None)
+            if block is not None and (block.error is not None or block.partial
+                                      or not block.lines):
+                partial, late_error = block.partial, block.error
+                if not block.lines:
+                    break
+        if late_error is not None:  # the line it broke in is part of this one report
+            raise LogError(path, f"line {total + 1}: {late_error}")
+        if partial.strip():
+            on_bad_line(
+                _bad(path, total + 1, partial, "incomplete last line (no newline at end of file)")
+            )
+
+
+DROPPED_IDS_MAX = 1 << 16
+"""Distinct IDs counted one by one in ``dropped``; the frames of any further ID are
+counted under the key -1 (a log of random IDs would otherwise grow the counts without
+bound)."""
+
+
+def count_dropped(dropped: dict[int, int], can_id: int) -> None:
+    """Count one dropped frame of ``can_id`` (bounded: :data:`DROPPED_IDS_MAX`)."""
+    try:
+        dropped[can_id] += 1
+    except KeyError:
+        if len(dropped) < DROPPED_IDS_MAX:
+            dropped[can_id] = 1
+        else:
+            dropped[-1] = dropped.get(-1, 0) + 1
 
 
 def _fast_loop(
@@ -348,7 +420,10 @@ def _fast_filtered_loop(
                 raise ValueError
             can_id, flags = ids[frame[:h]]
             if can_id not in keep and not flags & FLAG_ERROR:
-                dropped[can_id] = dropped.get(can_id, 0) + 1
+                try:
+                    dropped[can_id] += 1
+                except KeyError:
+                    count_dropped(dropped, can_id)
                 continue
             t = float(ts[1:-1])
             payload = fromhex(frame[h + 1:])
@@ -365,7 +440,7 @@ def _fast_filtered_loop(
             if parsed[1] in keep or parsed[2] & FLAG_ERROR:
                 yield parsed
             else:
-                dropped[parsed[1]] = dropped.get(parsed[1], 0) + 1
+                count_dropped(dropped, parsed[1])
             continue
         yield (t, can_id, flags, payload, channel)
 

@@ -31,7 +31,6 @@ silently (comments, statistics, other events).
 
 from __future__ import annotations
 
-import gzip
 import io
 import logging
 import re
@@ -44,7 +43,8 @@ from typing import IO, Any, BinaryIO, TextIO, cast
 import can
 from can.io.blf import FILE_HEADER_STRUCT
 
-from tireforce.logs.candump import GZIP_MAGIC, HEAD_LINES, is_candump_line, iter_candump
+from tireforce.limits import LINE_MAX_BYTES
+from tireforce.logs.candump import HEAD_LINES, count_dropped, is_candump_line, iter_candump
 from tireforce.logs.frames import (
     FLAG_BRS,
     FLAG_ERROR,
@@ -56,12 +56,12 @@ from tireforce.logs.frames import (
     LogError,
     LogFrame,
 )
+from tireforce.logs.source import CHUNK, LogSource, open_source
 
 __all__ = ["filter_ids", "iter_log", "message_flags", "message_to_frame"]
 
 _log = logging.getLogger(__name__)
 
-_SNIFF_BYTES = 1 << 16  # bytes of (decompressed) content looked at to decide the format
 _BLF_MAGIC = b"LOGG"
 _BLF_FILE_SIZE_FIELD = 10  # index of "file size" in python-can's FILE_HEADER_STRUCT
 _ASC_HEADER_WORDS = (
@@ -95,13 +95,18 @@ def iter_log(path: Path, on_bad_line: Callable[[BadLine], None],
         frames before the break).
     """
     path = Path(path)
-    kind, compressed, head = _detect(path)
-    if kind == "candump":
-        return iter_candump(path, on_bad_line, keep, dropped)
-    if kind == "asc":
-        frames = _asc_frames(path, compressed, on_bad_line)
-    else:
-        frames = _blf_frames(path, compressed, head, on_bad_line)
+    source = open_source(path)
+    try:
+        kind = _detect(path, source.head)
+        if kind == "candump":
+            return iter_candump(path, on_bad_line, keep, dropped, source=source)
+        if kind == "asc":
+            frames = _asc_frames(path, source, on_bad_line)
+        else:
+            frames = _blf_frames(path, source, on_bad_line)
+    except BaseException:
+        source.close()
+        raise
     if keep is None:
         return frames
     return filter_ids(frames, keep, dropped if dropped is not None else {})
@@ -115,7 +120,7 @@ def filter_ids(frames: Iterator[LogFrame], keep: Collection[int],
         if frame[1] in keep or frame[2] & FLAG_ERROR:
             yield frame
         else:
-            dropped[frame[1]] = dropped.get(frame[1], 0) + 1
+            count_dropped(dropped, frame[1])
 
 
 def message_flags(msg: can.Message) -> int:
@@ -150,49 +155,38 @@ def message_to_frame(msg: can.Message) -> LogFrame:
     return (float(msg.timestamp), int(msg.arbitration_id), flags, data, channel)
 
 
-def _detect(path: Path) -> tuple[str, bool, bytes]:
-    """``(kind, gzip-compressed, first bytes of the content)``; kind: candump, asc, blf."""
-    try:
-        with path.open("rb") as f:
-            raw = f.read(_SNIFF_BYTES)
-    except FileNotFoundError:
-        raise LogError(path, "file not found") from None
-    except IsADirectoryError:
-        raise LogError(path, "is a directory, not a log file") from None
-    except OSError as exc:
-        raise LogError(path, f"cannot read: {exc.strerror or exc}") from None
-    compressed = raw[:2] == GZIP_MAGIC
-    head = raw
-    if compressed:
-        try:
-            head = zlib.decompressobj(wbits=31).decompress(raw, _SNIFF_BYTES)
-        except zlib.error as exc:
-            raise LogError(path, f"corrupt gzip data ({exc})") from None
+def _detect(path: Path, head: bytes) -> str:
+    """The kind of log, from the first bytes of its (decompressed) content and its name:
+    candump, asc or blf."""
     suffixes = [s.lower() for s in path.suffixes]
     if suffixes and suffixes[-1] == ".gz":
         suffixes.pop()
     ext = suffixes[-1] if suffixes else ""
     if head[:4] == _BLF_MAGIC:
-        return "blf", compressed, head
+        return "blf"
     if ext == ".blf":
         raise LogError(path, "not a BLF file (no 'LOGG' signature)")
-    if ext == ".log":
-        return "candump", compressed, head
     lines = _head_lines(head)
+    if ext == ".log":
+        if (b"\x00" not in head and lines and not any(is_candump_line(ln) for ln in lines)
+                and _looks_like_asc(lines)):
+            _log.info("%s: read as a Vector ASC log (its content is ASC, not candump)", path)
+            return "asc"
+        return "candump"
     if ext == ".asc":  # binary garbage in its lines is the ASC reader's to report
         if lines and not _looks_like_asc(lines):
             raise LogError(
                 path, f"not an ASC log: no ASC header or event in the first {len(lines)} lines"
             )
-        return "asc", compressed, head
+        return "asc"
     if b"\x00" in head:
         raise LogError(path, f"binary data of no known log format (extension {ext!r})")
     if not lines:
         raise LogError(path, f"empty file of unknown format (extension {ext!r})")
     if any(is_candump_line(line) for line in lines):
-        return "candump", compressed, head
+        return "candump"
     if _looks_like_asc(lines):
-        return "asc", compressed, head
+        return "asc"
     raise LogError(path, f"unrecognised log format (extension {ext!r})")
 
 
@@ -253,10 +247,15 @@ class _AscLines:
             return self._pushed.pop()
         while True:
             try:
-                line = next(self._file)
+                line = self._file.readline(LINE_MAX_BYTES + 1)
             except (OSError, EOFError, zlib.error) as exc:  # gzip: truncated or corrupt
                 raise _ReadFailedError(f"{type(exc).__name__}: {exc}") from exc
+            if not line:
+                raise StopIteration
             self.line_no += 1
+            if len(line) > LINE_MAX_BYTES:
+                raise LogError(self._path, f"line {self.line_no}: longer than "
+                               f"{LINE_MAX_BYTES} characters: not an ASC log")
             if _CONTROL_CHARS.search(line):
                 self.bad("binary data (control characters) in the line", text=line)
                 continue
@@ -274,68 +273,10 @@ class _AscLines:
         return self._file.closed
 
 
-def _open_text(path: Path, compressed: bool) -> IO[str]:
-    """The file as UTF-8 text (undecodable bytes kept as surrogates: ASC comments)."""
-    if compressed:
-        return gzip.open(path, "rt", encoding="utf-8", errors="surrogateescape")
-    return path.open(encoding="utf-8", errors="surrogateescape")
-
-
-class _Gunzip:
-    """A gzip file's content, read on as far as it decompresses (``gzip.GzipFile.read``
-    drops what a read decompressed before the stream broke off); a break raises
-    :class:`OSError` on the read after the last good bytes."""
-
-    def __init__(self, raw: BinaryIO) -> None:
-        self._raw = raw
-        self._dec = zlib.decompressobj(wbits=31)
-        self._error = ""
-
-    def read(self, n: int) -> bytes:
-        out: list[bytes] = []
-        size = 0
-        while size < n:
-            if self._dec.eof:  # another member, zero padding, or the end
-                rest = self._dec.unused_data.lstrip(b"\x00") or self._raw.read(_BLF_CHUNK)
-                if not rest:
-                    break
-                if rest[:2] != GZIP_MAGIC:
-                    self._error = f"garbage after the gzip stream ({len(rest)} bytes or more)"
-                    break
-                self._dec = zlib.decompressobj(wbits=31)
-                piece = self._decompress(rest, n - size)
-            else:
-                more = self._dec.unconsumed_tail or self._raw.read(_BLF_CHUNK)
-                if not more:
-                    self._error = "gzip stream truncated"
-                    break
-                piece = self._decompress(more, n - size)
-            if piece is None:
-                break
-            out.append(piece)
-            size += len(piece)
-        if not out and self._error:
-            raise OSError(self._error)
-        return b"".join(out)
-
-    def _decompress(self, data: bytes, limit: int) -> bytes | None:
-        try:
-            return self._dec.decompress(data, limit)
-        except zlib.error as exc:
-            self._error = f"corrupt gzip data ({exc})"
-            return None
-
-    def __enter__(self) -> _Gunzip:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._raw.close()
-
-
-def _open_binary(path: Path, compressed: bool) -> BinaryIO:
-    if compressed:
-        return cast(BinaryIO, _Gunzip(path.open("rb")))
-    return path.open("rb")
+def _open_text(source: LogSource) -> IO[str]:
+    """The log as UTF-8 text (undecodable bytes kept as surrogates: ASC comments)."""
+    return io.TextIOWrapper(io.BufferedReader(source, CHUNK), encoding="utf-8",
+                            errors="surrogateescape")
 
 
 # python-can's ASCReader state that a resumed reader takes over (header: base, start time)
@@ -343,7 +284,7 @@ _ASC_STATE = ("base", "_converted_base", "relative_timestamp", "date", "start_ti
               "timestamps_format", "internal_events_logged")
 
 
-def _asc_frames(path: Path, compressed: bool,
+def _asc_frames(path: Path, source: LogSource,
                 on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
     """Frames of an ASC file through python-can's ASCReader.
 
@@ -354,7 +295,7 @@ def _asc_frames(path: Path, compressed: bool,
     after the frames before it.
     """
     name = str(path)
-    with _open_text(path, compressed) as file:
+    with _open_text(source) as file:
         lines = _AscLines(file, name, on_bad_line)
         reader = can.ASCReader(cast(TextIO, lines))
         count = 0
@@ -371,6 +312,8 @@ def _asc_frames(path: Path, compressed: bool,
             except _ReadFailedError as exc:
                 raise LogError(path, f"line {lines.line_no}: the file breaks off after {count} "
                                      f"frames ({exc})") from None
+            except LogError:  # a line beyond the limit, a decompression bomb: the end
+                raise
             # python-can raises assorted types on a broken line (ValueError, IndexError,
             # TypeError, ...): the line is skipped, a fresh reader goes on after it.
             except Exception as exc:
@@ -409,6 +352,9 @@ _BLF_OBJECT_MAX = 1 << 20
 """Bytes: an object inside the containers declared larger than this is corrupt (CAN and CAN
 FD objects have about 50-150 bytes)."""
 _BLF_CHUNK = 1 << 20
+_BLF_CONTAINER_DATA_MAX = 1 << 24
+"""Bytes: a log container whose data decompresses to more than this is broken (python-can
+and Vector's tools write 128 KiB a container)."""
 
 
 class _StuckError(Exception):
@@ -489,12 +435,11 @@ def _plausible_container(size: int) -> bool:
     return _BLF_OBJ.size + _BLF_CONTAINER.size <= size <= _BLF_CONTAINER_MAX
 
 
-def _blf_frames(path: Path, compressed: bool, head: bytes,
+def _blf_frames(path: Path, source: LogSource,
                 on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
-    """Frames of a BLF file through python-can's BLF object parser, with recovery.
-
-    :param head: the first bytes of the (decompressed) file, for the header.
-    """
+    """Frames of a BLF file through python-can's BLF object parser, with recovery."""
+    head = source.head
+    compressed = source.compressed
     if len(head) < FILE_HEADER_STRUCT.size:
         raise LogError(path, f"truncated BLF file header ({len(head)} bytes)")
     fields = FILE_HEADER_STRUCT.unpack_from(head)
@@ -502,14 +447,14 @@ def _blf_frames(path: Path, compressed: bool, head: bytes,
     if not FILE_HEADER_STRUCT.size <= header_size <= len(head):
         raise LogError(path, f"broken BLF file header (header size {header_size})")
     declared_size = int(fields[_BLF_FILE_SIZE_FIELD])
-    actual_size = None if compressed else path.stat().st_size
+    actual_size = None if compressed else source.size
     # python-can's reader, made from the header alone: its object parser and start time
     reader = can.BLFReader(io.BytesIO(head[:header_size]))
-    return _blf_generator(path, compressed, header_size, declared_size, actual_size, reader,
+    return _blf_generator(path, source, header_size, declared_size, actual_size, reader,
                           on_bad_line)
 
 
-def _blf_generator(path: Path, compressed: bool, header_size: int, declared_size: int,
+def _blf_generator(path: Path, source: LogSource, header_size: int, declared_size: int,
                    actual_size: int | None, reader: Any,
                    on_bad_line: Callable[[BadLine], None]) -> Iterator[LogFrame]:
     """The log containers of the file, one by one; what is broken is reported and skipped.
@@ -520,7 +465,7 @@ def _blf_generator(path: Path, compressed: bool, header_size: int, declared_size
     cut off by the end of the file raises :class:`LogError` after the frames before it.
     """
     name = str(path)
-    where = " of the decompressed content" if compressed else ""
+    where = " of the decompressed content" if source.compressed else ""
     objects = _Objects(reader, name, on_bad_line, where)
 
     def skipped(offset: int, problem: str, stream: _ByteStream) -> bool:
@@ -539,8 +484,8 @@ def _blf_generator(path: Path, compressed: bool, header_size: int, declared_size
         return LogError(path, f"byte {offset}{where}: {why}: {what} after {objects.count} "
                               "frames")
 
-    with _open_binary(path, compressed) as file:
-        stream = _ByteStream(file)
+    with source:
+        stream = _ByteStream(cast(BinaryIO, source))
         stream.read(header_size)
         while True:
             offset = stream.tell()
@@ -611,9 +556,11 @@ def _container_data(body: bytes) -> tuple[bytes, str]:
         return b"", f"unknown compression method {method}"
     dec = zlib.decompressobj()
     try:
-        data = dec.decompress(payload)
+        data = dec.decompress(payload, _BLF_CONTAINER_DATA_MAX)
     except zlib.error as exc:
         return b"", f"bad compressed data: {exc}"
+    if dec.unconsumed_tail:  # a decompression bomb in one container
+        return b"", f"decompresses to more than {_BLF_CONTAINER_DATA_MAX} bytes"
     if not dec.eof:
         return data, "compressed data incomplete"
     return data, ""
