@@ -420,7 +420,7 @@ def _replay_frames(setup: Setup, frames: list[tuple[float, int, int, bytes, str]
     assert not any("nan" in line or "inf" in line for line in lines[1:])
     # Every frame is accounted for once (counter jumps are counted frames already used).
     total = sum(v for name, counts in result.by_message.items() for k, v in counts.items()
-                if k != "counter_jumps")
+                if k not in ("counter_jumps", "torque_saturated"))
     ids = InputDecoder(setup.profile, setup.config.vehicle).frame_ids  # the replay's filter
     bad_times = sum(1 for x in timed if not abs(x[0]) <= MAX_TIMESTAMP_S
                     and (x[1] in ids or x[2] & FLAG_ERROR))

@@ -33,6 +33,7 @@ from tireforce.config import (
     load_config,
 )
 from tireforce.daemon.journal import configure_logging
+from tireforce.daemon.lock import RunLocks, lock_dir
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
 from tireforce.daemon.service import run_daemon
@@ -186,6 +187,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--in-log", type=Path, metavar="IN.log",
                      help="every frame fed to the estimator (after the receive filters), "
                           "as a candump -L log stamped on the step clock (t of --csv)")
+    run.add_argument("--force", action="store_true",
+                     help="run even where another tireforce run holds the bus or an output "
+                          "(a warning instead of the refusal)")
     run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
                      help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
 
@@ -501,10 +505,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
                          in_log_path=args.in_log,
                          stats_interval_s=args.stats_interval)
     try:
+        locks = RunLocks(lock_dir(os.environ))
+        locks.take(f"bus {bus.interface}:{bus.channel}", f"bus {bus.interface} {bus.channel}",
+                   args.force)
+        for flag, path in (("--csv", args.csv), ("--out-log", args.out_log),
+                           ("--in-log", args.in_log)):
+            if path is not None:
+                locks.take(f"{flag} {path}", f"file {path.resolve()}", args.force)
+    except OSError as exc:
+        print(f"tireforce run: lock: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    try:
         run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ))
     except OSError as exc:
         print(f"tireforce run: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    finally:
+        locks.release()
     return EXIT_OK
 
 

@@ -44,6 +44,8 @@ COUNTER = "repeated_counter"
 RANGE = "out_of_range"
 FLAGGED = "flagged_invalid"
 """Used, but its validity/fault signal marks the values invalid."""
+SATURATED = "torque_saturated"
+"""Used, but a torque was at its signal's range limit: that input is not valid."""
 
 
 class _Slot:
@@ -83,7 +85,7 @@ class _Slot:
 class _Message:
     __slots__ = ("algorithm", "checksum_byte", "counter", "counter_jumps", "counts",
                  "extended", "fd", "flagged", "last_counter", "length", "name", "needs_big",
-                 "needs_little", "slots", "source", "used")
+                 "needs_little", "saturated", "slots", "source", "used")
 
     def __init__(self, name: str, length: int, extended: bool, fd: bool) -> None:
         self.name = name
@@ -101,6 +103,8 @@ class _Message:
         self.counts: Counter[str] = Counter()
         self.used = 0
         self.flagged = 0
+        self.saturated = 0
+        """Frames whose torque value was at its signal's range limit (used, not valid)."""
         self.source = ""
 
 
@@ -247,6 +251,10 @@ class InputDecoder:
                 oks.append(f"ok{i}")
             else:
                 code.append(f"    ok{i} = True")
+            limits = _saturation_codes(sl)
+            if limits:  # a torque at its range limit is a saturated sensor, not a value
+                code += [f"    if v{i} in {limits!r}:", f"        ok{i} = False",
+                         "        dec.saturated += 1"]
             si = f"(p{i} - {sl.offset!r}) * {sl.factor!r}  # SI, ISO 8855"
             if math.isfinite(sl.stuck):  # a frozen value: when did it last change?
                 code += [f"    x{i} = {si}", f"    if x{i} != s{i}.value:",
@@ -330,6 +338,8 @@ class InputDecoder:
                 counts[USED] = dec.used
             if dec.flagged:
                 counts[FLAGGED] = dec.flagged
+            if dec.saturated:
+                counts[SATURATED] = dec.saturated
             if dec.counter_jumps:
                 counts["counter_jumps"] = dec.counter_jumps
             out[f"{dec.name} ({_show_key(key)})"] = counts
@@ -358,6 +368,24 @@ def _raw_bounds(sl: _Slot) -> tuple[int, int] | None:
     lo_i = math.ceil(lo - 1e-9 * max(1.0, abs(lo))) if math.isfinite(lo) else raw_min
     hi_i = math.floor(hi + 1e-9 * max(1.0, abs(hi))) if math.isfinite(hi) else raw_max
     return max(lo_i, raw_min), min(hi_i, raw_max)
+
+
+_SATURATING = frozenset(name for names in TORQUE_INPUTS.values() for name in names)
+"""Inputs whose value at the signal's range limit means a saturated sensor (a torque at
+8191.75 Nm is no measurement): the frame is used, the input is not valid."""
+
+
+def _saturation_codes(sl: _Slot) -> tuple[int, ...]:
+    """The raw codes at which a torque slot is saturated: the ends of its range (the
+    profile's, the DBC's, or the signal's whole code range), except one that is 0 Nm."""
+    if sl.name not in _SATURATING:
+        return ()
+    bounds = _raw_bounds(sl)
+    if bounds is None:
+        raw_min = -(1 << (sl.length - 1)) if sl.signed else 0
+        raw_max = (1 << (sl.length - 1)) - 1 if sl.signed else (1 << sl.length) - 1
+        bounds = (raw_min, raw_max)
+    return tuple(code for code in bounds if code * sl.scale + sl.phys_offset != 0.0)
 
 
 def _show_key(key: int) -> str:

@@ -60,6 +60,7 @@ from tireforce.estimator.outputs import (
     EstimatorOutputs,
 )
 from tireforce.estimator.planar import PlanarForces
+from tireforce.estimator.plausibility import Plausibility
 from tireforce.estimator.rolling_radius import RollingRadii
 from tireforce.estimator.vertical import VerticalLoads
 from tireforce.estimator.wheel_forces import FrontWheelForces
@@ -128,6 +129,7 @@ class Estimator:
         "max_gap_s",
         "max_steer_rad",
         "planar",
+        "plausibility",
         "radii",
         "rear_radius_l_m",
         "rear_radius_r_m",
@@ -186,6 +188,7 @@ class Estimator:
         self.yaw_prev = _NAN
         self.steer_prev = _NAN
         self.max_steer_rad = vehicle.max_steering_wheel_angle_rad
+        self.plausibility = Plausibility(vehicle, tuning)  # physical cross-checks
         # The brake model (off: braking invalidates eq. 4 as in the paper).
         gains = vehicle.brakes
         self.brake_model = gains is not None and tuning.brakes.use_pressure
@@ -287,6 +290,7 @@ class Estimator:
                 and -lim_w <= w_rl <= lim_w and -lim_w <= w_rr <= lim_w
                 and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t):
             health |= self._input_faults(inp, yaw, ax, ay_meas, steer, t_a, t_b)
+        health |= self.plausibility.check_inputs(inp, health, t_a, t_b, not self.wheels.engine)
         torque_ok = not health & HEALTH_TORQUE
         # Friction brakes: known while applied only with the model on (a finite gain), a
         # valid, plausible pressure and both front wheels turning (at standstill the brake
@@ -519,3 +523,4 @@ class Estimator:
         out.input_health = health
         out.steps = self.steps
         out.timing_faults = self.timing_faults
+        self.plausibility.check_outputs(out)  # outputs beyond physics: not valid

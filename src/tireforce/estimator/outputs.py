@@ -100,6 +100,16 @@ HEALTH_BUS_FAULT = 1 << 10
 """Set by the live daemon: the bus had a fault since the previous step (an error frame,
 bus-off, the bus down or being reopened, or input frames dropped by a full receive queue);
 every output of that step is flagged invalid."""
+HEALTH_OTHER_SENDER = 1 << 11
+"""Set by the live daemon: frames with the estimate frames' IDs that this daemon did not
+send were on the bus since the previous step (another tireforce, or another node, sends
+them: a receiver cannot tell whose estimates it has). The outputs themselves are not
+affected."""
+HEALTH_CROSS_CHECK = 1 << 12
+"""A physical cross-check failed at this step (:mod:`tireforce.estimator.plausibility`): a
+wheel torque no tyre can take, wheel speeds that disagree with each other, the yaw rate, ay
+or the GNSS speed (with their own bits set too), or an output beyond what the tyres can give
+(mu_max Fz with a margin) or a negative vertical load (that output's VALID bit cleared)."""
 
 
 class EstimatorOutputs:
