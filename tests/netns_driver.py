@@ -105,6 +105,11 @@ def feed(args: argparse.Namespace) -> int:
         due = [base_us + round((f[0] - t_first) * 1e6) for f in frames]
     sent_us = [0] * len(frames)
     with open_bus("udp_multicast", args.channel, where="feeder") as bus:
+        if not args.align_csv:  # the schedule from now: the bus is open
+            base_us = mono_us() + 100_000
+            due = [base_us + round((f[0] - t_first) * 1e6) for f in frames]
+        if args.ready:  # the driver times its faults from the first frame's time
+            Path(args.ready).write_text(str(base_us))
         send = bus.send
         spin_s = 0.0003 if args.align_csv else 0.0  # the bursts' time to the microsecond
         for i, msg in enumerate(messages):
@@ -344,8 +349,13 @@ def faults(args: argparse.Namespace) -> int:
             _first_step_s(logs / "daemon.csv", 30.0)
             feeder = subprocess.Popen([*me, "feed", "--log", args.log, "--channel", GROUP,
                                        "--seconds", str(args.seconds), "--report",
-                                       str(out / "feeder.json")])
-            start = mono_us()
+                                       str(out / "feeder.json"), "--ready",
+                                       str(out / "feeder.ready")])
+            # The faults are timed from the feeder's first frame, not from its start: a
+            # loaded machine takes over a second to start it (python, numpy, the log), and
+            # a fault before its bus is open would leave the daemon without inputs.
+            _wait_for(out / "feeder.ready", 60.0)
+            start = int((out / "feeder.ready").read_text())
             report["feed_start_us"] = start
             events = sorted([(args.down_s, "down"), (args.up_s, "up"), (args.kill_s, "kill")]
                             + ([(args.fill_s, "fill")] if args.tmpfs_kb else []))
@@ -409,6 +419,7 @@ def main() -> int:
     f.add_argument("--align-csv")
     f.add_argument("--lead-us", type=int, default=300)
     f.add_argument("--record-sends")
+    f.add_argument("--ready")
     rc = sub.add_parser("receive")
     rc.add_argument("--channel", required=True)
     rc.add_argument("--out", required=True)

@@ -412,7 +412,8 @@ def test_the_run_is_reproduced_exactly_from_its_in_log(
     result = replay_log(config, load_replay_profile(config), load_estimates_db(config),
                         out / "in.log", steps=read_step_times(run_a.csv))
     rejected = sum(n for counts in result.by_message.values() for cause, n in counts.items()
-                   if cause not in ("used", "flagged_invalid", "counter_jumps", "torque_saturated"))
+                   if cause not in ("used", "flagged_invalid", "counter_jumps",
+                                    "torque_saturated"))
     assert run_a.totals()["rejected"] == rejected  # the same frames rejected
 
 

@@ -199,7 +199,8 @@ def test_timestamps_that_are_no_time(bad: float) -> None:
     assert result.clock.non_finite == 3
     assert result.clock.time_jumps == 0 and result.clock.out_of_order == 0
     assert result.steps == ref_result.steps
-    fed = sum(v for c in result.by_message.values() for k, v in c.items() if k not in ("counter_jumps", "torque_saturated"))
+    fed = sum(v for c in result.by_message.values() for k, v in c.items()
+              if k not in ("counter_jumps", "torque_saturated"))
     assert fed == len(frames) - 3
     assert "frames with a bad time 3 (not fed)" in "\n".join(format_summary(result))
     assert differs_after(rows, ref) < 6.0 + RECOVERY_LIMIT_S

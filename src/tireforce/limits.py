@@ -48,9 +48,10 @@ YAML_MAX_INT_DIGITS = 30
 LINE_MAX_BYTES = 1 << 16
 """A line of a text log (candump, ASC): 64 KiB (a candump line of a 64-byte CAN FD frame
 has about 170 characters). A longer line ends the reading: the data is not a text log."""
-GZIP_MAX_RATIO = 1000
+GZIP_MAX_RATIO = 100
 """A gzip log that expands more than this many times its compressed size is a
-decompression bomb, refused (candump text compresses 5-15x, BLF about 1.5x; zeros 1030x)..."""
+decompression bomb, refused (candump text compresses 5-15x, BLF about 1.5x; gzip's
+largest ratio, of repeated bytes, is about 1030x)..."""
 GZIP_RATIO_AFTER_BYTES = 64 << 20
 """... once more than 64 MiB have been decompressed (a small file may have any ratio)."""
 TEXT_MAX = 200

@@ -107,6 +107,13 @@ FLUSH_STEPS = 10
 fewer bytes than the files' buffers: nothing reaches the file between two flushes)."""
 
 
+class OutputError(OSError):
+    """An output that cannot be opened or written; ``str()`` names the option and the file."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
 class _StoppedError(Exception):
     """Raised in the step callback when :data:`STOP` is set (before the step runs)."""
 
@@ -180,8 +187,14 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
 
     csv_path = csv_out if isinstance(csv_out, Path) else None
     write_csv = None if csv_out is None or isinstance(csv_out, Path) else csv_out.write
-    logs = (StepLogs(csv_path, out_log, profile.log_channel or "can0", flush_every=FLUSH_STEPS)
-            if csv_path is not None or out_log is not None else None)
+    try:
+        logs = (StepLogs(csv_path, out_log, profile.log_channel or "can0",
+                         flush_every=FLUSH_STEPS)
+                if csv_path is not None or out_log is not None else None)
+    except OSError as exc:  # the option and the file in the message
+        what, where = (("--out-log", out_log) if out_log is not None
+                       and exc.filename == str(out_log) else ("--csv", csv_path))
+        raise OutputError(f"{what} {where}: [Errno {exc.errno}] {exc.strerror}") from None
     result.opened = True
     if write_csv is not None:
         write_csv(CSV_HEADER)
