@@ -171,11 +171,25 @@ def test_a_fifo_without_a_writer_stops_on_a_signal(tmp_path: Path, sig: int) -> 
     proc = subprocess.Popen([sys.executable, "-m", "tireforce.cli", "replay", str(fifo),
                              "--config", str(CONFIG)], stderr=subprocess.PIPE, text=True,
                             **LIMITED, cwd=REPO)
-    time.sleep(3.0)  # python and numpy imported, the open() blocking
+    _wait_for_handler(proc.pid, signal.SIGHUP)  # the last of the three installed
+    time.sleep(0.5)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=TIMEOUT_S)
     assert proc.returncode == 0, err
     assert f"stopped by {signal.Signals(sig).name}" in err and "Traceback" not in err
+
+
+def _wait_for_handler(pid: int, sig: int) -> None:
+    """Until the process catches ``sig`` (its handler installed: SigCgt in /proc)."""
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline:
+        status = Path(f"/proc/{pid}/status").read_text()
+        caught = int(next(ln for ln in status.splitlines() if ln.startswith("SigCgt:"))
+                     .split()[1], 16)
+        if caught >> (sig - 1) & 1 and "tireforce" in Path(f"/proc/{pid}/cmdline").read_text():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no handler of signal {sig} in {TIMEOUT_S} s")
 
 
 def test_dev_zero_as_a_log_and_long_lines(tmp_path: Path) -> None:

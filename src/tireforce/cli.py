@@ -51,7 +51,7 @@ from tireforce.live_demo import (
     write_plot,
 )
 from tireforce.logs.frames import LogError
-from tireforce.logs.source import interrupt_blocked_read
+from tireforce.logs.source import clear_interrupt, interrupt_blocked_read
 from tireforce.params import TireforceConfig
 from tireforce.replay import (
     STOP,
@@ -164,7 +164,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Read the profile's frames from a CAN bus (python-can, opened with "
                     "exactly these arguments: no can.conf, no environment), step the "
                     "estimator at the tuning's rate on the monotonic clock and send the "
-                    "estimate frames. SIGTERM or SIGINT: finish the step, close the logs "
+                    "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
                     "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
                     "when $NOTIFY_SOCKET is set.")
     run.add_argument("--config", type=Path, required=True, help="top-level configuration")
@@ -363,6 +363,7 @@ def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
     -15 after it had done everything); called by another program (``main(argv)``, the
     tests) the previous handlers are put back."""
     STOP.signum = 0
+    clear_interrupt()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         STOP.signum = signum

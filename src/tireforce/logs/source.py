@@ -30,7 +30,7 @@ from tireforce.limits import GZIP_MAX_RATIO, GZIP_RATIO_AFTER_BYTES
 from tireforce.logs.frames import LogError
 
 __all__ = ["BLOCKING", "CHUNK", "GZIP_MAGIC", "LogSource", "ReadInterruptedError",
-           "interrupt_blocked_read", "open_source"]
+           "clear_interrupt", "interrupt_blocked_read", "open_source"]
 
 GZIP_MAGIC = b"\x1f\x8b"
 CHUNK = 1 << 20
@@ -46,9 +46,12 @@ class ReadInterruptedError(BaseException):
 
 
 class _Blocking:
-    """Set while a read or open of a log may block: a signal handler may then raise."""
+    """``on`` while a read or open of a log may block: a signal handler may then raise;
+    ``requested``: the signal that asked for a stop (checked before each blocking call,
+    for a signal that came before it)."""
 
     on = False
+    requested = 0
 
 
 BLOCKING = _Blocking()
@@ -56,16 +59,24 @@ BLOCKING = _Blocking()
 
 def interrupt_blocked_read(signum: int) -> None:
     """For a signal handler: end a log read or open that is under way (it raises
-    :class:`ReadInterruptedError` out of it); nothing if none is."""
+    :class:`ReadInterruptedError` out of it), or the next one."""
+    BLOCKING.requested = signum
     if BLOCKING.on:
         BLOCKING.on = False
         raise ReadInterruptedError(signum)
+
+
+def clear_interrupt() -> None:
+    """Forget a stop asked for before (a new command)."""
+    BLOCKING.requested = 0
 
 
 @contextmanager
 def _blocking() -> Iterator[None]:
     BLOCKING.on = True
     try:
+        if BLOCKING.requested:  # the signal came before this call: it would never end
+            raise ReadInterruptedError(BLOCKING.requested)
         yield
     finally:
         BLOCKING.on = False
