@@ -28,7 +28,7 @@ def peak_rss_kb(log: Path) -> tuple[int, float, str]:
     """Peak RSS [KiB] of ``tireforce replay LOG``, its wall time and the summary's line."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     started = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "tireforce.cli", "replay", str(log),
+    proc = subprocess.run([sys.executable, "-m", "tireforce.cli", "replay", str(log),  # noqa: S603
                            "--config", str(CONFIG)], capture_output=True, text=True,
                           check=True, cwd=REPO)
     seconds = time.perf_counter() - started

@@ -46,6 +46,7 @@ from tireforce.estimator.outputs import (
     HEALTH_AX,
     HEALTH_AY,
     HEALTH_BUS_FAULT,
+    HEALTH_OTHER_SENDER,
     HEALTH_YAW_RATE,
     VALID_FX_FRONT,
     VALID_FZ,
@@ -699,3 +700,36 @@ def test_run_as_a_process_stops_cleanly_with_complete_logs_and_notifies(
     assert all(80_000 <= g <= 150_000 for g in gaps), gaps  # every 0.1 s: half of 0.2 s
     assert any(m.startswith("STATUS=") and "steps" in m for m in kinds)
     assert "stats " in err and f"stopped ({stop.name})" in err
+
+
+def test_another_sender_of_the_estimate_ids_is_counted_and_flagged(
+        setup: tuple[TireforceConfig, Any, Any, SimResult],
+        caplog: pytest.LogCaptureFixture) -> None:
+    """Frames with TF_STATUS's ID that the daemon did not send: counted, INPUT_HEALTH bit 11
+    on the next step, one warning per statistics interval; the daemon's own frames read
+    back (a bus that echoes, here the virtual bus with receive_own_messages) are not."""
+    channel = _channel()
+    recorder = Recorder()
+    config, profile, db, _ = setup
+
+    def opener() -> can.BusABC:
+        return open_bus("virtual", channel, filters=daemon.filters,
+                        receive_own_messages=True)  # every frame sent comes back
+
+    daemon = Daemon(config, profile, db, RunOptions(bus=BusParams("virtual", channel),
+                                                    stats_interval_s=5.0),
+                    Notifier(None), opener=opener, on_step=recorder.on_step)
+    with caplog.at_level(logging.WARNING), running(daemon):
+        _wait(lambda: daemon.counters.own_echoes > 100)
+        assert daemon.counters.other_sender == 0
+        assert not any(h & HEALTH_OTHER_SENDER for _, _, h in recorder.steps)
+        with open_bus("virtual", channel) as other:
+            for _ in range(3):
+                other.send(can.Message(arbitration_id=0x605, is_extended_id=False,
+                                       data=bytes(8)))
+                time.sleep(0.05)
+        _wait(lambda: daemon.counters.other_sender == 3)
+    flagged = [h for _, _, h in recorder.steps if h & HEALTH_OTHER_SENDER]
+    assert 1 <= len(flagged) <= 3
+    warnings = [r for r in caplog.records if "did not send" in r.getMessage()]
+    assert len(warnings) == 1

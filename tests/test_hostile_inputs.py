@@ -171,10 +171,14 @@ def test_a_fifo_without_a_writer_stops_on_a_signal(tmp_path: Path, sig: int) -> 
     proc = subprocess.Popen([sys.executable, "-m", "tireforce.cli", "replay", str(fifo),
                              "--config", str(CONFIG)], stderr=subprocess.PIPE, text=True,
                             **LIMITED, cwd=REPO)
-    _wait_for_handler(proc.pid, signal.SIGHUP)  # the last of the three installed
-    time.sleep(0.5)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=TIMEOUT_S)
+    try:
+        _wait_for_handler(proc.pid, signal.SIGHUP)  # the last of the three installed
+        time.sleep(0.5)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=TIMEOUT_S)
+    finally:
+        proc.kill()  # nothing left behind when it failed
+        proc.wait()
     assert proc.returncode == 0, err
     assert f"stopped by {signal.Signals(sig).name}" in err and "Traceback" not in err
 

@@ -20,6 +20,7 @@ from tireforce.estimator.outputs import (
     FLAG_DEGRADED_NO_TORQUE,
     HEALTH_BUS_FAULT,
     HEALTH_FRAME_REJECTED,
+    HEALTH_OTHER_SENDER,
     VALID_ALL,
     VALID_FX_FRONT,
     VALID_FX_REAR,
@@ -67,13 +68,15 @@ class Pipeline:
              channel: str = "") -> str:
         return self.decoder.feed(t_s, arbitration_id, flags, data, channel)
 
-    def step(self, t_s: float, encode: bool = True,
-             bus_fault: bool = False) -> list[tuple[int, bytearray]]:
+    def step(self, t_s: float, encode: bool = True, bus_fault: bool = False,
+             other_sender: bool = False) -> list[tuple[int, bytearray]]:
         """One estimator step at ``t_s`` on the latest inputs; with ``encode`` the estimate
         frames (the same buffers every step), else no frames (nobody to send them to).
         ``bus_fault`` (the live daemon: the bus had a fault since the previous step) sets
         HEALTH_BUS_FAULT and flags every output of this step invalid; the estimator runs on
-        as usual (its inputs time out by themselves if frames stop)."""
+        as usual (its inputs time out by themselves if frames stop). ``other_sender`` (the
+        daemon: frames of the estimate IDs it did not send were on the bus) sets
+        HEALTH_OTHER_SENDER."""
         rejected = self.decoder.fill(t_s, self.inputs)
         out = self.outputs
         self.estimator.step(t_s, self.inputs, out)
@@ -82,6 +85,8 @@ class Pipeline:
         if bus_fault:
             out.input_health |= HEALTH_BUS_FAULT
             out.valid = 0
+        if other_sender:
+            out.input_health |= HEALTH_OTHER_SENDER
         self.steps += 1
         valid = out.valid
         if valid & VALID_ALL != VALID_ALL:

@@ -61,7 +61,7 @@ import can
 
 from tireforce.bus import BusError
 from tireforce.daemon.scheduler import monotonic_us
-from tireforce.logs.frames import LogFrame
+from tireforce.logs.frames import FLAG_EXTENDED, LogFrame
 from tireforce.logs.readers import message_flags
 
 log = logging.getLogger(__name__)
@@ -146,6 +146,10 @@ def _fileno(bus: can.BusABC) -> int:
     return fd if isinstance(fd, int) else -1
 
 
+WATCHED_MAX = 1024
+"""Frames of the watched IDs kept between two steps (the oldest dropped beyond)."""
+
+
 class FrameReader:
     """The bus, its reader thread and the queue of received frames (module docstring)."""
 
@@ -179,7 +183,13 @@ class FrameReader:
         self._reads = 0
         """Reads of the last drain (frames and python-can's filtered ones)."""
         self.received = 0
-        """Frames read from the bus (those that passed its receive filters)."""
+        """Frames read from the bus (those that passed its receive filters), but for those
+        of :attr:`watch`."""
+        self.watch: frozenset[int] = frozenset()
+        """Standard IDs whose frames are not inputs but go to :attr:`watched` (the
+        estimate frames' IDs: the daemon's own, echoed by some buses, or another sender's)."""
+        self.watched: deque[LogFrame] = deque(maxlen=WATCHED_MAX)
+        """The latest frames of :attr:`watch` (taken by the step, under :attr:`lock`)."""
         self.dropped = 0
         """Frames dropped because the queue was full (the oldest in it)."""
         self.restamped = 0
@@ -285,6 +295,14 @@ class FrameReader:
         if bus is self.bus and self._fault is None:
             self._fault = (bus, exc)
 
+    def take_watched(self, into: list[LogFrame]) -> None:
+        """Move the frames of :attr:`watch` read so far to ``into``."""
+        watched = self.watched
+        if watched:
+            with self.lock:
+                into.extend(watched)
+                watched.clear()
+
     def take(self, t_s: float, into: list[LogFrame]) -> None:
         """Move the queued frames received at or before ``t_s`` to ``into`` (in order)."""
         queue = self.queue
@@ -367,6 +385,10 @@ class FrameReader:
                 self._last_us = t_us
             flags = message_flags(msg)
             frame = (t_us / 1e6, msg.arbitration_id, flags, bytes(msg.data), "")
+            if frame[1] in self.watch and not flags & FLAG_EXTENDED:
+                with self.lock:  # an estimate frame's ID: not an input
+                    self.watched.append(frame)
+                continue
             with self.lock:
                 if len(queue) == maxlen:
                     self.dropped += 1  # the append drops the oldest
@@ -394,6 +416,10 @@ class FrameReader:
             flags = message_flags(msg)
             arbitration_id = msg.arbitration_id
             data = bytes(msg.data)
+            if arbitration_id in self.watch and not flags & FLAG_EXTENDED:
+                with lock:  # an estimate frame's ID: not an input
+                    self.watched.append((clock() / 1e6, arbitration_id, flags, data, ""))
+                continue
             with lock:
                 t_s = clock() / 1e6  # stamped under the lock: see FrameReader.lock
                 if len(queue) == maxlen:

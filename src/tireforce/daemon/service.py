@@ -39,6 +39,7 @@ import math
 import signal
 import sys
 import time
+from collections import deque
 from collections.abc import Callable
 from types import FrameType
 from typing import Any
@@ -66,6 +67,8 @@ RECEIVE_BUFFER_BYTES = 2 * 1024 * 1024
 LONG_FEED = 512
 """A step feeding more frames than this (a burst after a stall) keeps the watchdog going
 while it feeds (on a slow CPU thousands of frames can take longer than WatchdogSec)."""
+SENT_KEPT = 16
+"""Steps of sent estimate frames remembered to tell an echo of them from another sender's."""
 FLUSH_INTERVAL_S = 0.1
 """--csv and --out-log are flushed to the operating system this often (and at the stop)."""
 SWITCH_INTERVAL_S = 0.0005
@@ -101,10 +104,21 @@ class Daemon:
         self.notifier = notifier
         self.pipeline = Pipeline(config, profile, estimates_db)
         self.pipeline.decoder.channel = None  # a bus is one channel
-        self.filters = receive_filters(self.pipeline.decoder)
+        # The estimate frames' IDs are read too, apart from the inputs: another sender of
+        # them on the bus is counted and flagged (the daemon's own, echoed, are not).
+        own = sorted({int(m.frame_id) for m in estimates_db.messages
+                      if not m.is_extended_frame})
+        self.filters = receive_filters(self.pipeline.decoder) + [
+            {"can_id": i, "can_mask": 0x7FF, "extended": False} for i in own]
         self.reader = FrameReader(opener or self._open_bus, queue_size=options.queue_size,
                                   clock_us=clock_us,
                                   name=f"{options.bus.interface}:{options.bus.channel}")
+        self.reader.watch = frozenset(own)
+        self._sent: dict[int, deque[bytes]] = {i: deque(maxlen=SENT_KEPT) for i in own}
+        """The data of the estimate frames sent in the last SENT_KEPT steps, by ID: a
+        frame read back with one of them is this daemon's own (echoed)."""
+        self._watched: list[LogFrame] = []
+        self._last_other_warning_us = -(1 << 62)
         self.schedule = StepSchedule(self.dt_us, clock_us=clock_us, sleep_s=sleep_s)
         self.counters = Counters()
         self.on_frame = on_frame
@@ -245,9 +259,12 @@ class Daemon:
                 fault = True
             if fault:
                 counters.fault_steps += 1
-            frames = pipeline.step(t_s, True, fault)
+            reader.take_watched(self._watched)
+            other = bool(self._watched) and self._other_sender(deadline_us)
+            frames = pipeline.step(t_s, True, fault, other)
             prev_t_s = t_s
             self._send(frames, deadline_us)
+            self._remember_sent(frames)
             sent_us = clock_us()
             logs.write(out, frames)
             lag_samples.add(schedule.lag_us)
@@ -282,6 +299,34 @@ class Daemon:
                 (deadline_us - stats_from_us) / 1e6, counters, before, lag_samples,
                 latency_samples, out.mode, out.valid, out.input_health,
                 bus_open=self.reader.bus is not None))
+
+    def _remember_sent(self, frames: list[tuple[int, bytearray]]) -> None:
+        sent = self._sent
+        for arbitration_id, buf in frames:
+            kept = sent.get(arbitration_id)
+            if kept is not None:
+                kept.append(bytes(buf))
+
+    def _other_sender(self, now_us: int) -> bool:
+        """Whether any of the estimate-ID frames read since the last step was not this
+        daemon's (counted, logged once per statistics interval); clears them."""
+        counters = self.counters
+        other = 0
+        for frame in self._watched:
+            if frame[3] in self._sent.get(frame[1], ()):
+                counters.own_echoes += 1
+            else:
+                other += 1
+        self._watched.clear()
+        if not other:
+            return False
+        counters.other_sender += other
+        if now_us - self._last_other_warning_us >= self.options.stats_interval_s * 1e6:
+            self._last_other_warning_us = now_us
+            log.warning("frames with the estimate frames' IDs that this daemon did not send "
+                        "are on the bus (%d so far): another sender of them (another tireforce "
+                        "run?); INPUT_HEALTH bit 11 set", counters.other_sender)
+        return True
 
     def _restamp_late(self, pending: list[LogFrame], prev_t_s: float) -> None:
         """Frames stamped at or before the previous step that only reach this one (not read
@@ -373,7 +418,8 @@ class Daemon:
                 f"{c.queue_dropped}, restamped {c.restamped}, reordered {c.reordered}; tx "
                 f"{c.tx_frames}, tx dropped {c.tx_dropped}; error frames "
                 f"{c.error_frames} (bus-off {c.bus_off}), bus lost {c.bus_lost}, reopened "
-                f"{c.bus_reopened}; write errors {c.write_errors}; fed late {c.fed_late}")
+                f"{c.bus_reopened}; write errors {c.write_errors}; fed late {c.fed_late}; "
+                f"other sender {c.other_sender}")
 
 
 def install_signal_handlers(daemon: Daemon) -> Callable[[], None]:

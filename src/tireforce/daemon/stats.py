@@ -55,6 +55,11 @@ class Counters:
     step's frames with it), or no bus."""
     write_errors: int = 0
     """Failed writes of --csv or --out-log (that output stops)."""
+    other_sender: int = 0
+    """Frames with an estimate frame's ID that this daemon did not send (another sender of
+    them on the bus: INPUT_HEALTH bit 11 on the next step)."""
+    own_echoes: int = 0
+    """Frames with an estimate frame's ID that are this daemon's own (a bus that echoes)."""
     by_message: dict[str, int] = field(default_factory=dict)
     """Input frames fed per message name (used or not)."""
 
@@ -115,5 +120,6 @@ def format_stats(span_s: float, now: Counters, before: Counters, lag: Samples,
         f"frames {d['error_frames']} (bus-off {d['bus_off']}), bus lost {d['bus_lost']}, "
         f"reopened {d['bus_reopened']} (since start: lost {now.bus_lost}, reopened "
         f"{now.bus_reopened}); write errors {d['write_errors']} (since start "
-        f"{now.write_errors}); now {mode_name}, valid 0x{valid:02x}, health "
-        f"0x{input_health:03x}, bus {'open' if bus_open else 'lost (reopening)'}")
+        f"{now.write_errors}); other sender {d['other_sender']}; now {mode_name}, valid "
+        f"0x{valid:02x}, health 0x{input_health:03x}, bus "
+        f"{'open' if bus_open else 'lost (reopening)'}")
