@@ -511,10 +511,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
                    args.force)
         for flag, path in (("--csv", args.csv), ("--out-log", args.out_log),
                            ("--in-log", args.in_log)):
-            if path is not None:
-                locks.take(f"{flag} {path}", f"file {path.resolve()}", args.force)
-    except OSError as exc:
-        print(f"tireforce run: lock: {exc}", file=sys.stderr)
+            if path is not None:  # by its inode (a hard link is the same file): made now
+                os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC, 0o644))
+                ident = file_id(path)
+                key = f"inode {ident[0]}:{ident[1]}" if ident else f"file {path.resolve()}"
+                locks.take(f"{flag} {path}", key, args.force)
+    except OSError as exc:  # a lock directory or an output that cannot be made
+        print(f"tireforce run: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     try:
         run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ))

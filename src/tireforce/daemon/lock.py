@@ -1,10 +1,11 @@
 """One ``tireforce run`` per bus and per output file: advisory locks (``flock``).
 
 A run takes, before it opens anything, an exclusive lock on one file per bus (interface and
-channel) and one per output (``--csv``, ``--out-log``, ``--in-log``, by its resolved path)
-in the lock directory, and writes its PID into each. A second run on the same bus or with
-the same output is refused with the first one's PID (exit 2), unless ``--force`` (then it
-only warns). The locks go with the process: the kernel drops them when it ends, however it
+channel) and one per output (``--csv``, ``--out-log``, ``--in-log``, by its device and inode:
+a hard link or another path to the same file is the same output; the CLI makes a missing
+output file first) in the lock directory, and writes its PID into each. A second run on
+the same bus or with the same output is refused with the first one's PID (exit 2), unless
+``--force`` (then it only warns). The locks go with the process: the kernel drops them when it ends, however it
 ends (no stale lock after a crash or SIGKILL).
 
 The lock directory: ``$RUNTIME_DIRECTORY`` (systemd's ``RuntimeDirectory=``), else
