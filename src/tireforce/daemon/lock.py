@@ -5,8 +5,8 @@ channel) and one per output (``--csv``, ``--out-log``, ``--in-log``, by its devi
 a hard link or another path to the same file is the same output; the CLI makes a missing
 output file first) in the lock directory, and writes its PID into each. A second run on
 the same bus or with the same output is refused with the first one's PID (exit 2), unless
-``--force`` (then it only warns). The locks go with the process: the kernel drops them when it ends, however it
-ends (no stale lock after a crash or SIGKILL).
+``--force`` (then it only warns). The locks go with the process: the kernel drops them
+when it ends, however it ends (no stale lock after a crash or SIGKILL).
 
 The lock directory: ``$RUNTIME_DIRECTORY`` (systemd's ``RuntimeDirectory=``), else
 ``/run/lock/tireforce`` where ``/run/lock`` is writable (root), else
