@@ -310,3 +310,11 @@ def test_two_runs_on_one_bus_the_second_refused(tmp_path: Path) -> None:
         first.send_signal(signal.SIGHUP)
         _, err = first.communicate(timeout=TIMEOUT_S)
     assert first.returncode == 0, err
+
+
+def test_log_level_before_and_after_the_command() -> None:
+    for args in (["--log-level", "DEBUG", "check-config", str(CONFIG)],
+                 ["check-config", str(CONFIG), "--log-level", "DEBUG"]):
+        proc = tireforce(*args)
+        assert proc.returncode == 0, proc.stderr
+        assert "DEBUG" in proc.stderr or proc.stdout.endswith("(top-level configuration)\n")

@@ -23,6 +23,7 @@ from tireforce.can.estimate_frames import load_estimates_database
 from tireforce.can.profile import Profile, load_profile
 from tireforce.config import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import HEALTH_BUS_FAULT, EstimatorOutputs
+from tireforce.limits import STEPS_MAX_BYTES, InputTooLargeError, read_limited
 from tireforce.logs.frames import BadLine, LogError, LogFrame
 from tireforce.logs.readers import filter_ids, iter_log
 from tireforce.logs.source import ReadInterruptedError
@@ -343,8 +344,8 @@ def read_step_times(path: Path) -> tuple[list[float], list[bool]]:
 
     :raises ConfigError: not such a CSV, or times not increasing (one line)."""
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
+        lines = read_limited(path, STEPS_MAX_BYTES, "--steps-from").decode().splitlines()
+    except (OSError, UnicodeDecodeError, InputTooLargeError) as exc:
         raise ConfigError([ConfigProblem(str(path), "--steps-from", "(file)",
                                          f"cannot be read: {exc}")]) from None
     if not lines or lines[0] != CSV_HEADER.strip():
