@@ -54,8 +54,11 @@ from tireforce.sim import simulate, write_log
 
 DRIVER = REPO / "tests" / "netns_driver.py"
 WATCHDOG_USEC = 400_000
-FEED_S = 6.0
-DOWN_S, UP_S, KILL_S, FILL_S = 1.0, 2.0, 3.5, 4.5
+FEED_S = 8.0
+"""Seconds of feeding: the faults' recoveries are judged on 0.5 s after each, and on a
+loaded machine ``ss -K`` alone has taken 1.35 s (the last window must still be fed)."""
+JUDGED_S = 0.5
+DOWN_S, UP_S, KILL_S, FILL_S = 1.0, 2.0, 3.7, 4.7
 """Seconds after the feeding starts: loopback down, up again, sockets destroyed, disk full."""
 CANDUMP_LINE = re.compile(r"^\(\d+\.\d{6}\) \w+ [0-9A-F]{3,8}#[0-9A-F]*( [RT])?$")
 
@@ -149,8 +152,15 @@ def test_the_estimates_stop_during_the_outage_and_resume(
     assert not [t for t, _ in status if report["down_done_us"] < t < report["up_us"]]
     fed_us = (report["feed_start_us"] + 0.5e6, report["feed_start_us"] + FEED_S * 1e6)
     before = [s for t, s in status if fed_us[0] < t < report["down_us"]]
-    after_up = [s for t, s in status if report["up_done_us"] + 1e6 < t < report["kill_us"]]
-    after_kill = [s for t, s in status if report["kill_done_us"] + 1e6 < t < fed_us[1]]
+    # Each recovery judged on JUDGED_S from 1 s after the fault's end (not up to the next
+    # event: a fault that took long to make, such as ss -K on a loaded machine, would
+    # leave too little of the window), within the feeding.
+    windows = [(report["up_done_us"] + 1e6, report["kill_us"]),
+               (report["kill_done_us"] + 1e6, fed_us[1])]
+    for lo, hi in windows:
+        assert lo + JUDGED_S * 1e6 <= hi, (lo, hi)  # the driver's timing left a window
+    after_up, after_kill = ([s for t, s in status if lo < t < lo + JUDGED_S * 1e6]
+                            for lo, _ in windows)
     for part in (before, after_up, after_kill):
         assert len(part) >= 40
         assert sum(1 for s in part if s["VALID"] & VALID_FZ) >= 0.9 * len(part)
