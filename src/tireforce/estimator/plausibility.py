@@ -93,13 +93,12 @@ class Plausibility:
     def check_inputs(self, inp: EstimatorInputs, health: int, t_a: float, t_b: float,
                      measured_torque: bool) -> int:
         """The health bits to add (0 when every check passes)."""
+        if self.record:
+            self._record_inputs(inp, health, t_a, t_b, measured_torque)
         bits = 0
         if measured_torque and not health & HEALTH_TORQUE:
             cap = self.torque_max_nm
-            big = max(-t_a, t_a, -t_b, t_b)
-            if self.record:
-                self._note("torque", big / cap)
-            if big > cap:
+            if t_a > cap or t_a < -cap or t_b > cap or t_b < -cap:
                 bits = HEALTH_TORQUE | HEALTH_CROSS_CHECK
         if not health & HEALTH_WHEEL_SPEED and self._wheels_disagree(inp, health):
             self.hold = self.hold_steps
@@ -111,91 +110,140 @@ class Plausibility:
         return bits
 
     def _wheels_disagree(self, inp: EstimatorInputs, health: int) -> bool:
+        """Whether a wheel-speed check fails (comparisons only: no call, no division)."""
         v_fl = inp.wheel_speed_fl_radps * self.re_fl
         v_fr = inp.wheel_speed_fr_radps * self.re_fr
         v_rl = inp.wheel_speed_rl_radps * self.re_rl
         v_rr = inp.wheel_speed_rr_radps * self.re_rr
-        hi = max(v_fl, v_fr, v_rl, v_rr)
-        lo = min(v_fl, v_fr, v_rl, v_rr)
-        top = max(hi, -lo)
-        record = self.record
-        limit = SPREAD_ABS_MPS + SPREAD_REL * top
-        if record:
-            self._note("spread", (hi - lo) / limit)
-        bad = hi - lo > limit
+        hi = v_fl if v_fl > v_fr else v_fr
+        lo = v_fr if v_fl > v_fr else v_fl
+        hi_r = v_rl if v_rl > v_rr else v_rr
+        lo_r = v_rr if v_rl > v_rr else v_rl
+        if hi_r > hi:
+            hi = hi_r
+        if lo_r < lo:
+            lo = lo_r
+        top = hi if hi > -lo else -lo
+        if hi - lo > SPREAD_ABS_MPS + SPREAD_REL * top:
+            return True
         v = 0.25 * (v_fl + v_fr + v_rl + v_rr)
+        speed = v if v > 0.0 else -v
         r = inp.yaw_rate_radps
-        yaw_ok = not health & 1  # HEALTH_YAW_RATE
-        if yaw_ok and (v > YAW_MIN_SPEED_MPS or v < -YAW_MIN_SPEED_MPS):
-            d = (v_rr - v_rl) * self.inv_track_r - r
-            limit = (YAW_ABS_RADPS + YAW_REL * max(r, -r)
-                     + YAW_SPEED_REL * max(v, -v) * self.inv_track_r)
-            if record:
-                self._note("yaw", max(d, -d) / limit)
-            bad = bad or d > limit or d < -limit
-        if yaw_ok and not health & 4 and (r >= AY_MIN_YAW_RADPS or r <= -AY_MIN_YAW_RADPS):
-            ay = inp.ay_mps2  # HEALTH_AY clear
-            vr = v * r
-            d = ay - vr
-            limit = AY_ABS_MPS2 + AY_REL * max(vr, -vr)
-            if record:
-                self._note("ay", max(d, -d) / limit)
-            bad = bad or d > limit or d < -limit
+        if not health & 1:  # HEALTH_YAW_RATE clear
+            r_abs = r if r > 0.0 else -r
+            if speed > YAW_MIN_SPEED_MPS:
+                d = (v_rr - v_rl) * self.inv_track_r - r
+                limit = (YAW_ABS_RADPS + YAW_REL * r_abs
+                         + YAW_SPEED_REL * speed * self.inv_track_r)
+                if d > limit or d < -limit:
+                    return True
+            if r_abs >= AY_MIN_YAW_RADPS and not health & 4:  # HEALTH_AY clear
+                vr = v * r
+                d = inp.ay_mps2 - vr
+                limit = AY_ABS_MPS2 + AY_REL * (vr if vr > 0.0 else -vr)
+                if d > limit or d < -limit:
+                    return True
         g = inp.gnss_speed_mps
         if inp.gnss_speed_valid and g > GNSS_MIN_SPEED_MPS:
-            d = max(v, -v) - g
+            d = speed - g
             limit = GNSS_ABS_MPS + GNSS_REL * g
-            if record:
-                self._note("gnss", max(d, -d) / limit)
-            bad = bad or d > limit or d < -limit
-        return bad
+            if d > limit or d < -limit:
+                return True
+        return False
 
     def check_outputs(self, out: EstimatorOutputs) -> None:
         """Clear the VALID bits of outputs beyond physics (and set HEALTH_CROSS_CHECK)."""
+        if self.record:
+            self._record_outputs(out)
         valid = out.valid
         k = self.force_k
         f0 = FORCE_FLOOR_N
-        fz1, fz2, fz3, fz4 = out.fz_fl_n, out.fz_fr_n, out.fz_rl_n, out.fz_rr_n
-        record = self.record
+        fz1 = out.fz_fl_n
+        fz2 = out.fz_fr_n
+        fz3 = out.fz_rl_n
+        fz4 = out.fz_rr_n
         clear = 0
-        if valid & VALID_FZ:
-            low = min(fz1, fz2, fz3, fz4)
-            if record:
-                self._note("fz", -low / FZ_NOISE_N)
-            if low < -FZ_NOISE_N:
-                clear = VALID_FZ | VALID_FY_WHEEL
+        if valid & VALID_FZ and (fz1 < -FZ_NOISE_N or fz2 < -FZ_NOISE_N or fz3 < -FZ_NOISE_N
+                                 or fz4 < -FZ_NOISE_N):
+            clear = VALID_FZ | VALID_FY_WHEEL
+        lim1 = k * fz1 + f0 if fz1 > 0.0 else f0
+        lim2 = k * fz2 + f0 if fz2 > 0.0 else f0
         if valid & VALID_FX_FRONT:
-            share = max(abs(out.fx_fl_n) / (k * max(fz1, 0.0) + f0),
-                        abs(out.fx_fr_n) / (k * max(fz2, 0.0) + f0))
-            if record:
-                self._note("fx_front", share)
-            if share > 1.0:
+            x1 = out.fx_fl_n
+            x2 = out.fx_fr_n
+            if x1 > lim1 or x1 < -lim1 or x2 > lim2 or x2 < -lim2:
                 clear |= VALID_FX_FRONT
-        front = k * max(fz1 + fz2, 0.0) + f0
-        rear = k * max(fz3 + fz4, 0.0) + f0
+        rear = fz3 + fz4
+        rear_lim = k * rear + f0 if rear > 0.0 else f0
         if valid & VALID_FY_AXLE:
-            share = max(abs(out.fy_front_n) / front, abs(out.fy_rear_n) / rear)
-            if record:
-                self._note("fy_axle", share)
-            if share > 1.0:
+            front = fz1 + fz2
+            front_lim = k * front + f0 if front > 0.0 else f0
+            yf = out.fy_front_n
+            yr = out.fy_rear_n
+            if (yf > front_lim or yf < -front_lim or yr > rear_lim or yr < -rear_lim):
                 clear |= VALID_FY_AXLE | VALID_FY_WHEEL
         if valid & VALID_FX_REAR:
-            share = abs(out.fx_rear_n) / rear
-            if record:
-                self._note("fx_rear", share)
-            if share > 1.0:
+            xr = out.fx_rear_n
+            if xr > rear_lim or xr < -rear_lim:
                 clear |= VALID_FX_REAR
         if valid & VALID_FY_WHEEL:
-            share = max(abs(out.fy_fl_n) / (k * max(fz1, 0.0) + f0),
-                        abs(out.fy_fr_n) / (k * max(fz2, 0.0) + f0))
-            if record:
-                self._note("fy_wheel", share)
-            if share > 1.0:
+            y1 = out.fy_fl_n
+            y2 = out.fy_fr_n
+            if y1 > lim1 or y1 < -lim1 or y2 > lim2 or y2 < -lim2:
                 clear |= VALID_FY_WHEEL
         if clear & valid:
             out.valid = valid & ~clear
             out.input_health |= HEALTH_CROSS_CHECK
             self.fired += 1.0
+
+    # -- measuring the margins (benchmarks/plausibility_margins.py): off the fast path ---
+
+    def _record_inputs(self, inp: EstimatorInputs, health: int, t_a: float, t_b: float,
+                       measured_torque: bool) -> None:
+        if measured_torque and not health & HEALTH_TORQUE:
+            self._note("torque", max(abs(t_a), abs(t_b)) / self.torque_max_nm)
+        if health & HEALTH_WHEEL_SPEED:
+            return
+        v = (inp.wheel_speed_fl_radps * self.re_fl, inp.wheel_speed_fr_radps * self.re_fr,
+             inp.wheel_speed_rl_radps * self.re_rl, inp.wheel_speed_rr_radps * self.re_rr)
+        top = max(abs(x) for x in v)
+        self._note("spread", (max(v) - min(v)) / (SPREAD_ABS_MPS + SPREAD_REL * top))
+        mean = sum(v) / 4.0
+        r = inp.yaw_rate_radps
+        if not health & 1:
+            if abs(mean) > YAW_MIN_SPEED_MPS:
+                d = (v[3] - v[2]) * self.inv_track_r - r
+                self._note("yaw", abs(d) / (YAW_ABS_RADPS + YAW_REL * abs(r) + YAW_SPEED_REL
+                                            * abs(mean) * self.inv_track_r))
+            if abs(r) >= AY_MIN_YAW_RADPS and not health & 4:
+                self._note("ay", abs(inp.ay_mps2 - mean * r)
+                           / (AY_ABS_MPS2 + AY_REL * abs(mean * r)))
+        g = inp.gnss_speed_mps
+        if inp.gnss_speed_valid and g > GNSS_MIN_SPEED_MPS:
+            self._note("gnss", abs(abs(mean) - g) / (GNSS_ABS_MPS + GNSS_REL * g))
+
+    def _record_outputs(self, out: EstimatorOutputs) -> None:
+        valid = out.valid
+        k = self.force_k
+        f0 = FORCE_FLOOR_N
+        fz = (out.fz_fl_n, out.fz_fr_n, out.fz_rl_n, out.fz_rr_n)
+
+        def lim(f: float) -> float:
+            return k * max(f, 0.0) + f0
+
+        if valid & VALID_FZ:
+            self._note("fz", -min(fz) / FZ_NOISE_N)
+        if valid & VALID_FX_FRONT:
+            self._note("fx_front", max(abs(out.fx_fl_n) / lim(fz[0]),
+                                       abs(out.fx_fr_n) / lim(fz[1])))
+        if valid & VALID_FY_AXLE:
+            self._note("fy_axle", max(abs(out.fy_front_n) / lim(fz[0] + fz[1]),
+                                      abs(out.fy_rear_n) / lim(fz[2] + fz[3])))
+        if valid & VALID_FX_REAR:
+            self._note("fx_rear", abs(out.fx_rear_n) / lim(fz[2] + fz[3]))
+        if valid & VALID_FY_WHEEL:
+            self._note("fy_wheel", max(abs(out.fy_fl_n) / lim(fz[0]),
+                                       abs(out.fy_fr_n) / lim(fz[1])))
 
     def _note(self, name: str, share: float) -> None:
         worst = self.worst
