@@ -318,3 +318,73 @@ def test_log_level_before_and_after_the_command() -> None:
         proc = tireforce(*args)
         assert proc.returncode == 0, proc.stderr
         assert "DEBUG" in proc.stderr or proc.stdout.endswith("(top-level configuration)\n")
+
+
+# -- wrong numbers flagged valid --------------------------------------------------------
+
+
+def _reencoded(tmp_path: Path, message: str, values: dict[str, float]) -> Path:
+    """The simulated lane change (80 km/h) with ``values`` in every frame of ``message``."""
+    from tireforce.can.checksums import ALGORITHMS
+    from tireforce.can.profile import load_profile
+    from tireforce.logs.readers import iter_log
+
+    config = load_config(CONFIG)
+    assert config.profile_path is not None
+    profile = load_profile(config.profile_path, config.vehicle)
+    db: Any = profile.database
+    msg = db.get_message_by_name(message)
+    checks = profile.checks.get(message)
+    sim = tmp_path / "clean.log"
+    write_log(simulate("lane_change", config), sim)
+    out = tmp_path / f"{message}.log"
+    lines = []
+    for t, ident, _flags, frame_data, channel in iter_log(sim, lambda bad: None):
+        data = frame_data
+        if ident == msg.frame_id:
+            decoded = db.decode_message(ident, data, decode_choices=False)
+            decoded.update(values)
+            raw = bytearray(msg.encode(decoded, scaling=True, strict=False))
+            if checks is not None and checks.checksum is not None:
+                i = checks.checksum.shift // 8
+                raw[i] = ALGORITHMS[checks.checksum_algorithm](ident, raw, i)
+            data = bytes(raw)
+        lines.append(f"({t:.6f}) {channel or 'can0'} {ident:03X}#{data.hex().upper()}\n")
+    out.write_text("".join(lines))
+    return out
+
+
+def _valid_counts(csv: Path) -> tuple[int, dict[int, int]]:
+    rows = [ln.split(",") for ln in csv.read_text().splitlines()[1:]]
+    bits = {b: sum(1 for r in rows if int(r[13]) & b) for b in (1, 2, 4, 8, 16)}
+    return len(rows), bits
+
+
+def test_torques_at_the_dbc_maximum_make_no_valid_forces(tmp_path: Path) -> None:
+    log = _reencoded(tmp_path, "DRIVE_TORQUE", {"TORQUE_FL": 8191.75, "TORQUE_FR": 8191.75})
+    csv = tmp_path / "out.csv"
+    proc = tireforce("replay", str(log), "--config", str(CONFIG), "--csv", str(csv))
+    assert proc.returncode == 0, proc.stderr
+    steps, valid = _valid_counts(csv)
+    assert steps > 900
+    assert valid[1] == 0 and valid[4] == 0  # Fx1, Fx2 and FxR never valid
+    assert "torque_saturated" in proc.stdout
+
+
+def test_wheel_speeds_of_zero_at_80_kmh_make_no_valid_forces(tmp_path: Path) -> None:
+    log = _reencoded(tmp_path, "WHEEL_SPEEDS", {f"WHEEL_SPEED_{w}": 0.0
+                                                for w in ("FL", "FR", "RL", "RR")})
+    clean = tmp_path / "clean.csv"
+    tireforce("replay", str(tmp_path / "clean.log"), "--config", str(CONFIG), "--csv",
+              str(clean))
+    csv = tmp_path / "out.csv"
+    proc = tireforce("replay", str(log), "--config", str(CONFIG), "--csv", str(csv))
+    assert proc.returncode == 0, proc.stderr
+    rows = [ln.split(",") for ln in csv.read_text().splitlines()[1:]]
+    ref = [ln.split(",") for ln in clean.read_text().splitlines()[1:]]
+    # the GNSS speed (the reference car has one) and, in the lane change, ay = v r tell:
+    # every step flagged, every output that needs the wheel speeds invalid
+    flagged = [r for r in rows if int(r[14]) & 0x1000]
+    assert len(flagged) == len(rows) == len(ref)
+    assert all(not int(r[13]) & 0x07 for r in flagged)  # Fx1/2, FyF/FyR, FxR not valid
+    assert sum(1 for r in rows if int(r[13]) & 1) < sum(1 for r in ref if int(r[13]) & 1)
