@@ -119,10 +119,8 @@ class Plausibility:
         lo = v_fr if v_fl > v_fr else v_fl
         hi_r = v_rl if v_rl > v_rr else v_rr
         lo_r = v_rr if v_rl > v_rr else v_rl
-        if hi_r > hi:
-            hi = hi_r
-        if lo_r < lo:
-            lo = lo_r
+        hi = hi_r if hi_r > hi else hi  # no max(): a call costs more than the check
+        lo = lo_r if lo_r < lo else lo
         top = hi if hi > -lo else -lo
         if hi - lo > SPREAD_ABS_MPS + SPREAD_REL * top:
             return True
