@@ -11,6 +11,7 @@ replayed whole.
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
 import math
 import os
@@ -19,6 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from tireforce import __version__
 from tireforce.config import (
@@ -31,11 +33,13 @@ from tireforce.config import (
     load_config,
 )
 from tireforce.daemon.journal import configure_logging
+from tireforce.daemon.lock import RunLocks, lock_dir
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
 from tireforce.daemon.service import run_daemon
 from tireforce.demo import FORCES, run_demo
 from tireforce.estimator.outputs import VALID_ALL
+from tireforce.limits import file_id
 from tireforce.live_demo import (
     DEFAULT_SCENARIO,
     DEFAULT_SPEEDUP,
@@ -47,7 +51,8 @@ from tireforce.live_demo import (
     write_plot,
 )
 from tireforce.logs.frames import LogError
-from tireforce.params import METHODS
+from tireforce.logs.source import clear_interrupt, interrupt_blocked_read
+from tireforce.params import METHODS, TireforceConfig
 from tireforce.replay import (
     STOP,
     format_summary,
@@ -158,8 +163,8 @@ def _parser() -> argparse.ArgumentParser:
                            "'inf': as fast as possible)")
     demo.add_argument("--seed", type=_seed, metavar="N", help="the simulation's seed (default: 0)")
     demo.add_argument("--plot", type=Path, metavar="PATH",
-                      help="the PNG of estimates and truth (default: "
-                           "<temp dir>/tireforce-demo/<scenario>.png)")
+                      help="the PNG of estimates and truth (default: <scenario>.png in a "
+                           "new private directory of the temp dir, tireforce-demo-XXXXXXXX)")
     demo.add_argument("--every", type=float, metavar="S",
                       help=f"print a row every S seconds of the drive (default: "
                            f"{ROW_INTERVAL_S:g}, with --synthetic 1)")
@@ -192,7 +197,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Read the profile's frames from a CAN bus (python-can, opened with "
                     "exactly these arguments: no can.conf, no environment), step the "
                     "estimator at the tuning's rate on the monotonic clock and send the "
-                    "estimate frames. SIGTERM or SIGINT: finish the step, close the logs "
+                    "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
                     "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
                     "when $NOTIFY_SOCKET is set.")
     run.add_argument("--config", type=Path, required=True, help="top-level configuration")
@@ -215,10 +220,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--in-log", type=Path, metavar="IN.log",
                      help="every frame fed to the estimator (after the receive filters), "
                           "as a candump -L log stamped on the step clock (t of --csv)")
+    run.add_argument("--force", action="store_true",
+                     help="run even where another tireforce run holds the bus or an output "
+                          "(a warning instead of the refusal)")
     run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
                      help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
-    run.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
-                     help="as before the command (default: INFO)")
 
     check = sub.add_parser(
         "check-config", help="validate configuration files (top-level, vehicle or tuning)",
@@ -288,6 +294,10 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument("--jobs", type=_jobs, default=1, metavar="N",
                      help="processes the matrix runs in (default: 1; the machine's cores at "
                           "most are useful)")
+    for name, command in sub.choices.items():  # every command takes it after its name too
+        command.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
+                             help="as before the command (default: "
+                                  + ("INFO" if name == "run" else "WARNING") + ")")
     return parser
 
 
@@ -341,7 +351,7 @@ def _demo_over_bus(args: argparse.Namespace) -> int:
         return EXIT_CONFIG
     config = load_config(args.config)
     scenario = DEFAULT_SCENARIO if args.scenario is None else args.scenario
-    plot = args.plot or Path(tempfile.gettempdir()) / "tireforce-demo" / f"{scenario}.png"
+    plot: Path | None = args.plot  # default: a private new directory (made only to plot)
     pace = "as fast as possible" if math.isinf(speedup) else f"at {speedup:g}x real time"
     print(f"tireforce demo: {SCENARIOS[scenario]} ({scenario}), streamed as CAN frames over "
           f"python-can's virtual bus {pace}")
@@ -366,6 +376,8 @@ def _demo_over_bus(args: argparse.Namespace) -> int:
               file=sys.stderr)
         status = EXIT_FAILURE
     try:
+        if plot is None:
+            plot = Path(tempfile.mkdtemp(prefix="tireforce-demo-")) / f"{scenario}.png"
         print(f"plot: {write_plot(result, plot)}")
     except PlotsUnavailableError as exc:
         print(f"tireforce demo: no plot: {exc}", file=sys.stderr)
@@ -390,8 +402,13 @@ def _outputs(path: Path | None, logs: list[Path]) -> list[Path | None]:
     return [path.with_name(f"{path.stem}.{n}{path.suffix}") for n in names]
 
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+"""The signals that stop a replay as a requested stop (SIGHUP: the terminal or the ssh
+session went away)."""
+
+
 def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
-    """SIGTERM and SIGINT stop the replay before its next step: the outputs are complete
+    """SIGTERM, SIGINT and SIGHUP stop the replay before its next step: the outputs are complete
     (whole steps, flushed and closed), the summary says where it stopped, a line on stderr
     says that it was stopped, and the exit status is that of the replay up to there (0: a
     requested stop is a normal end, as for ``tireforce run``); a signal after the last step
@@ -401,11 +418,13 @@ def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
     -15 after it had done everything); called by another program (``main(argv)``, the
     tests) the previous handlers are put back."""
     STOP.signum = 0
+    clear_interrupt()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         STOP.signum = signum
+        interrupt_blocked_read(signum)  # a FIFO's open or read that blocks ends now
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
     try:
         status, cut_short = _replay_logs(args)
     finally:
@@ -435,7 +454,8 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
     status = EXIT_OK
     csvs = _outputs(args.csv, args.logs)
     out_logs = _outputs(args.out_log, args.logs)
-    inputs: dict[str, Path | None] = {"--config": args.config, "--steps-from": args.steps_from}
+    inputs = _config_inputs(config, profile)
+    inputs["--steps-from"] = args.steps_from
     inputs.update({f"LOG {log}": log for log in args.logs})
     for csv_path, out_log in zip(csvs, out_logs, strict=True):
         _check_distinct("tireforce replay", {**inputs, "--csv": csv_path, "--out-log": out_log})
@@ -460,8 +480,12 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
         for line in format_summary(result):
             print(line)
         for kind, written in (("csv", csv_path), ("estimate frames", out_log)):
-            if written is not None:
+            if written is not None and result.opened:
                 print(f"  {kind}: {written}")
+        if result.write_errors:  # each logged with its option and file
+            print(f"tireforce replay: {log_path}: {result.write_errors} output(s) could not be "
+                  "written to the end (cut back to their last whole step)", file=sys.stderr)
+            status = EXIT_FAILURE
         if result.stopped_by:  # the outputs hold the steps up to the signal
             return status, True
         after_last = result.clock.after_last_step
@@ -489,18 +513,33 @@ def _empty_file(path: Path) -> bool:
         return False  # the reader reports it
 
 
+def _config_inputs(config: TireforceConfig, profile: Any) -> dict[str, Path | None]:
+    """Every file of a configuration, by what names it: an output may be none of them."""
+    return {"--config": config.path, "vehicle": config.vehicle_path,
+            "tuning": config.tuning_path, "profile": config.profile_path,
+            "estimates_dbc": config.estimates_dbc_path,
+            "the profile's dbc": getattr(profile, "dbc_path", None)}
+
+
 def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
     """No output may be an input or another output (the file would be overwritten or
-    interleaved): a ConfigError, one line, naming both."""
-    seen: dict[Path, str] = {}
+    interleaved): a ConfigError, one line, naming both. Files are the same when they have
+    the same device and inode (a hard link, a symbolic link, ``/dev/fd/N``), or, for one
+    that does not exist yet, the same resolved path."""
+    seen: dict[object, str] = {}
     for name, path in files.items():
         if path is None:
             continue
-        key = path.resolve()
-        if key in seen:
-            raise ConfigError([ConfigProblem(where, name, str(path),
-                                             f"the same file as {seen[key]}")])
-        seen[key] = name
+        keys: list[object] = [path.resolve()]
+        ident = file_id(path)
+        if ident is not None:
+            keys.append(ident)
+        for key in keys:
+            if key in seen and seen[key] != name:
+                raise ConfigError([ConfigProblem(where, name, str(path),
+                                                 f"the same file as {seen[key]}")])
+        for key in keys:
+            seen.setdefault(key, name)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -516,14 +555,32 @@ def _cmd_run(args: argparse.Namespace) -> int:
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
     check_frame_ids(config, profile, estimates_db)
+    _check_distinct("tireforce run", {**_config_inputs(config, profile), "--csv": args.csv,
+                                      "--out-log": args.out_log, "--in-log": args.in_log})
     options = RunOptions(bus=bus, csv_path=args.csv, out_log_path=args.out_log,
                          in_log_path=args.in_log,
                          stats_interval_s=args.stats_interval)
+    try:
+        locks = RunLocks(lock_dir(os.environ))
+        locks.take(f"bus {bus.interface}:{bus.channel}", f"bus {bus.interface} {bus.channel}",
+                   args.force)
+        for flag, path in (("--csv", args.csv), ("--out-log", args.out_log),
+                           ("--in-log", args.in_log)):
+            if path is not None:  # by its inode (a hard link is the same file): made now
+                os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC, 0o644))
+                ident = file_id(path)
+                key = f"inode {ident[0]}:{ident[1]}" if ident else f"file {path.resolve()}"
+                locks.take(f"{flag} {path}", key, args.force)
+    except OSError as exc:  # a lock directory or an output that cannot be made
+        print(f"tireforce run: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     try:
         run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ))
     except OSError as exc:
         print(f"tireforce run: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    finally:
+        locks.release()
     return EXIT_OK
 
 
@@ -597,7 +654,35 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+_STDOUT_ERRORS = frozenset({errno.EPIPE, errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO})
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The command; a standard output that cannot be written (``> /dev/full``, a closed
+    pipe: ``| head -2``) is one line on stderr and exit 1, never a traceback."""
+    try:
+        status = _main(argv)
+        sys.stdout.flush()
+    except OSError as exc:
+        if exc.filename is not None or exc.errno not in _STDOUT_ERRORS:
+            raise
+        _quiet_stdout()
+        print(f"tireforce: standard output: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    return status
+
+
+def _quiet_stdout() -> None:
+    """stdout to /dev/null, so that the interpreter's flush at exit fails no more."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
+def _main(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     if args.log_level is None:
         args.log_level = "INFO" if args.command == "run" else "WARNING"
