@@ -197,7 +197,9 @@ def _feed_forever(stop: threading.Event) -> None:
                     bus.send(msg, 0.01)
 
 
-def _daemon_once(out: Path, delay_s: float) -> dict[str, Any]:
+def _daemon_once(out: Path, delay_s: float, *, starting: bool = False) -> dict[str, Any]:
+    """One daemon, SIGTERM ``delay_s`` after its first step (``starting``: as soon as its
+    CSV is made, before the bus is open: the stop is kept and it stops after one step)."""
     out.mkdir(parents=True, exist_ok=True)
     csv, out_log, in_log = out / "d.csv", out / "d.log", out / "in.log"
     for p in (csv, out_log, in_log):
@@ -209,8 +211,11 @@ def _daemon_once(out: Path, delay_s: float) -> dict[str, Any]:
              "--out-log", str(out_log), "--in-log", str(in_log), "--log-level", "INFO"],
             stderr=err, env=_env(), cwd=REPO)
         end = time.monotonic() + 60.0
-        while not csv.exists() and proc.poll() is None and time.monotonic() < end:
-            time.sleep(0.001)
+        def started() -> bool:
+            return csv.exists() if starting else "ready:" in (out / "err.txt").read_text()
+
+        while not started() and proc.poll() is None and time.monotonic() < end:
+            time.sleep(0.0005)
         time.sleep(delay_s)
         proc.send_signal(signal.SIGTERM)
         try:
@@ -255,7 +260,11 @@ def daemon_trials_here(n: int, rng: random.Random, work: Path,
     feeder = threading.Thread(target=_feed_forever, args=(stop,), daemon=True)
     feeder.start()
     try:
-        return [_daemon_once(work / f"run{i}", rng.uniform(0.0, window_s)) for i in range(n)]
+        trials = [_daemon_once(work / f"run{i}", rng.uniform(0.0, window_s))
+                  for i in range(n)]
+        trials.append(_daemon_once(work / "starting", 0.0, starting=True)
+                      | {"kind": "run while starting"})
+        return trials
     finally:
         stop.set()
         feeder.join(5.0)
@@ -279,7 +288,7 @@ def daemon_trials(n: int, seed: int, work: Path, window_s: float) -> list[dict[s
 
 def summary(trials: list[dict[str, Any]]) -> list[str]:
     lines = []
-    for kind in ("replay", "run"):
+    for kind in ("replay", "run", "run while starting"):
         part = [t for t in trials if t["kind"] == kind]
         if not part:
             continue

@@ -38,7 +38,7 @@ def test_the_daemon_stops_on_sigterm_with_complete_outputs(tmp_path: Path) -> No
     if unshare is None or subprocess.run([unshare, "-n", "true"], check=False).returncode:
         pytest.skip("cannot create a network namespace (unshare -n: needs root)")
     results = trials.daemon_trials(4, 7, tmp_path, 1.5)
-    assert len(results) == 4
-    assert [(t["rc"], t["problems"]) for t in results] == [(0, [])] * 4
+    assert len(results) == 5  # the last: SIGTERM while it starts (its outputs made)
+    assert [(t["rc"], t["problems"]) for t in results] == [(0, [])] * 5
     assert all(t["steps"] >= 1 for t in results)
     assert sum(t["fed"] for t in results) > 0

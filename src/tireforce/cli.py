@@ -36,7 +36,7 @@ from tireforce.daemon.journal import configure_logging
 from tireforce.daemon.lock import RunLocks, lock_dir
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
-from tireforce.daemon.service import run_daemon
+from tireforce.daemon.service import EarlyStop, install_signal_handlers, run_daemon
 from tireforce.demo import FORCES, run_demo
 from tireforce.estimator.outputs import VALID_ALL
 from tireforce.limits import file_id
@@ -544,6 +544,15 @@ def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     configure_logging(args.log_level, os.environ, sys.stderr)
+    early = EarlyStop()  # a stop while starting: kept for the daemon, not a kill
+    restore = install_signal_handlers(early)
+    try:
+        return _run_daemon_command(args, early)
+    finally:
+        restore()
+
+
+def _run_daemon_command(args: argparse.Namespace, early: EarlyStop) -> int:
     if not args.stats_interval > 0:
         print(f"tireforce run: --stats-interval: {args.stats_interval}: must be > 0",
               file=sys.stderr)
@@ -575,7 +584,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"tireforce run: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     try:
-        run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ))
+        run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ),
+                   early)
     except OSError as exc:
         print(f"tireforce run: {exc}", file=sys.stderr)
         return EXIT_FAILURE

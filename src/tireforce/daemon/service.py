@@ -42,7 +42,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from types import FrameType
-from typing import Any
+from typing import Any, Protocol
 
 import can
 
@@ -422,7 +422,24 @@ class Daemon:
                 f"other sender {c.other_sender}")
 
 
-def install_signal_handlers(daemon: Daemon) -> Callable[[], None]:
+class EarlyStop:
+    """A stop signal that comes before the daemon exists (while the configuration loads,
+    the locks are taken and the outputs are made): kept, and passed on to the daemon as
+    soon as it is made (it then stops after its first step, its outputs complete)."""
+
+    def __init__(self) -> None:
+        self.stop_reason = ""
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        if not self.stop_reason:
+            self.stop_reason = reason
+
+
+class _Stoppable(Protocol):
+    def request_stop(self, reason: str = ...) -> None: ...
+
+
+def install_signal_handlers(daemon: _Stoppable) -> Callable[[], None]:
     """SIGTERM, SIGINT and SIGHUP (an ssh hang-up) stop ``daemon`` after its current step
     (main thread only);
     returns a function that puts the previous handlers back."""
@@ -441,10 +458,14 @@ def install_signal_handlers(daemon: Daemon) -> Callable[[], None]:
 
 
 def run_daemon(config: TireforceConfig, profile: Profile, estimates_db: Any,
-               options: RunOptions, notifier: Notifier) -> Counters:
-    """The daemon in the main thread with the signal handlers (the CLI's ``run``)."""
+               options: RunOptions, notifier: Notifier,
+               early: EarlyStop | None = None) -> Counters:
+    """The daemon in the main thread with the signal handlers (the CLI's ``run``); a stop
+    already requested in ``early`` stops it after its first step."""
     daemon = Daemon(config, profile, estimates_db, options, notifier)
     restore = install_signal_handlers(daemon)
+    if early is not None and early.stop_reason:
+        daemon.request_stop(early.stop_reason)
     try:
         return daemon.run()
     finally:
