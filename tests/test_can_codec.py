@@ -354,7 +354,11 @@ def test_fd_and_extended_messages_and_foreign_frames(tmp_path: Path) -> None:
     assert dec.rejected_since_fill == 0
     sixteen = struct.pack("<8xh6x", -2500)
     assert dec.feed(0.0, 0x200, FLAG_FD | FLAG_BRS, sixteen) == USED
-    assert dec.feed(0.0, 0x200, 0, sixteen) == "wrong_frame_type"  # FD message as classic
+    # CAN FD is the frame's own (its length, its flag): a log that lost the flag is read too
+    assert dec.feed(0.0, 0x200, 0, sixteen) == USED
+    assert dec.feed(0.0, 0x100, FLAG_FD, eight) == USED  # an 8-byte message as an FD frame
+    assert dec.feed(0.0, 0x200, FLAG_FD, sixteen[:12]) == "wrong_length"
+    assert dec.feed(0.0, 0x101, FLAG_EXTENDED | FLAG_FD, eight) == UNKNOWN_ID
     assert dec.rejected_since_fill == 1
     got = EstimatorInputs()
     dec.fill(0.0, got)
@@ -362,7 +366,7 @@ def test_fd_and_extended_messages_and_foreign_frames(tmp_path: Path) -> None:
     assert got.ax_mps2 == pytest.approx(2.0)
     assert got.ay_mps2 == pytest.approx(-2.5)
     summary = dec.summary()
-    assert summary["(not in the profile)"] == {"0x00000101x": 1}
+    assert summary["(not in the profile)"] == {"0x00000101x": 2}
     assert summary["(error and remote frames)"] == {ERROR_FRAME: 1, REMOTE: 1}
     assert summary["EXT (0x00000100x)"] == {USED: 1}
 

@@ -681,7 +681,10 @@ def test_run_as_a_process_stops_cleanly_with_complete_logs_and_notifies(
         finally:
             if proc.poll() is None:
                 proc.kill()
-    assert proc.returncode == 0, err
+    # No frame on the bus: stopped cleanly, but nothing estimated (said on stderr, exit 3)
+    assert proc.returncode == 3, err
+    assert ": nothing estimated: none of the profile's IDs (0x130 IMU_DATA" in err
+    assert "no other frames either (a bus passes only the profile's IDs" in err
     rows = _csv_rows(tmp_path / "e.csv")
     times = [round(float(r.split(",", 1)[0]) * 1e6) for r in rows]
     skipped = int(err.split(f"stopped ({stop.name}): ", 1)[1].split("skipped ", 1)[1]

@@ -309,7 +309,8 @@ def test_two_runs_on_one_bus_the_second_refused(tmp_path: Path) -> None:
     finally:
         first.send_signal(signal.SIGHUP)
         _, err = first.communicate(timeout=TIMEOUT_S)
-    assert first.returncode == 0, err
+    assert first.returncode == 3, err  # a bus without the profile's frames: said, exit 3
+    assert "nothing estimated: none of the profile's IDs" in err
 
 
 def test_log_level_before_and_after_the_command() -> None:

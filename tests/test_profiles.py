@@ -75,7 +75,7 @@ CASES = [
     ("messages.ENGINE", {"counter": "GEAR"}, "messages.ENGINE",
      "no mapped input comes from this message"),
     ("messages.IMU_DATA.checksum.algorithm", "crc16", "messages.IMU_DATA.checksum.algorithm",
-     "must be one of crc8_sae_j1850, toyota"),
+     "must be one of crc8_sae_j1850, crc8_autosar"),
     ("messages.IMU_DATA.checksum.signal", "YAW_RATE", "messages.IMU_DATA.checksum.signal",
      "must be one whole byte"),
     ("dbc", "missing.dbc", "dbc", "file not found"),

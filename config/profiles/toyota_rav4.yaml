@@ -7,8 +7,14 @@ dbc_strict: false
 # can0 is the powertrain bus of the recording; can1 (radar) reuses ID 0x224 for another message
 log_channel: can0
 
-# No frame checks: KINEMATICS, STEER_ANGLE_SENSOR, WHEEL_SPEEDS and BRAKE_MODULE carry no
-# counter or checksum in this DBC (Toyota's checksummed messages carry none of the inputs).
+# Frame checks: the DBC declares no checksum in KINEMATICS, STEER_ANGLE_SENSOR, WHEEL_SPEEDS
+# or BRAKE_MODULE, but KINEMATICS and STEER_ANGLE_SENSOR carry Toyota's in their last byte on
+# the car (every one of the recording's 4974 frames of each; WHEEL_SPEEDS and BRAKE_MODULE
+# do not): `byte: 7` checks it without a DBC signal. It is what tells another car's frames
+# on these IDs from the RAV4's (tests/test_replay.py::test_a_wrong_car_whose_ids_collide_...).
+messages:
+  KINEMATICS: {checksum: {byte: 7, algorithm: toyota}}
+  STEER_ANGLE_SENSOR: {checksum: {byte: 7, algorithm: toyota}}
 
 # Axes, found on the real log (tests/test_replay.py::test_rav4_axes_in_the_profile_are_the_ones_the_log_shows
 # checks them on the log, decoded by cantools): the KINEMATICS frame is

@@ -5,7 +5,9 @@ stderr, never a traceback), 1 any other failure. ``replay``: 2 also for a log th
 missing, not a log, empty or without frames (no outputs for the first three), or damaged --
 bad lines or broken BLF objects skipped, or broken off -- (the outputs hold everything that
 could be read; each damage is one line with its position); 0 only when every log was
-replayed whole.
+replayed whole. ``replay`` and ``run``: 3 (:data:`EXIT_NOTHING_ESTIMATED`) when nothing was
+estimated -- no frame of the profile's messages, no step, or no output group valid on any
+step -- with what and the likely causes on stderr (:mod:`tireforce.diagnosis`).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
 from tireforce.daemon.service import run_daemon
 from tireforce.demo import FORCES, run_demo
+from tireforce.diagnosis import EXIT_NOTHING_ESTIMATED
 from tireforce.estimator.outputs import VALID_ALL
 from tireforce.limits import file_id
 from tireforce.live_demo import (
@@ -132,10 +135,17 @@ def _jobs(text: str) -> int:
     return value
 
 
+_EXIT_CODES = ("exit codes: 0 success; 1 a failure (an output that cannot be written, ...); "
+               "2 a bad configuration, argument or log; 3 (replay, run) nothing estimated: "
+               "no frame of the profile's messages, no step, or no output valid on any step "
+               "(stderr says why)")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tireforce",
         description="Real-time tire force estimation from CAN-bus signals (RLS, AVEC 2014).",
+        epilog=_EXIT_CODES,
     )
     parser.add_argument("--version", action="version", version=f"tireforce {__version__}")
     parser.add_argument("--log-level", choices=_LOG_LEVELS,
@@ -173,7 +183,14 @@ def _parser() -> argparse.ArgumentParser:
         "replay", help="replay candump/ASC/BLF logs through the estimator",
         description="Replay logs of a drive: frames -> estimator -> estimate frames and a CSV. "
                     "Several logs are processed one after the other, each with a fresh "
-                    "estimator.")
+                    "estimator.",
+        epilog="exit codes: 0 every log replayed whole (or stopped by a signal) and "
+               "something estimated; 1 an output that cannot be written, or another "
+               "failure; 2 a bad configuration or argument, a log missing, not a log, "
+               "empty or damaged; 3 a log replayed but nothing estimated: no frame of the "
+               "profile's messages (another car or bus; another channel: stderr names it "
+               "and --channel), all of them rejected (the top reason), no step, or no "
+               "output group valid on any step (stderr says why)")
     replay.add_argument("logs", type=Path, nargs="+", metavar="LOG",
                         help="candump -L text (.log, .log.gz), .asc or .blf")
     replay.add_argument("--config", type=Path, required=True, help="top-level configuration")
@@ -190,7 +207,8 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument("--channel", metavar="NAME",
                         help="replay the frames of this channel only (default: the profile's "
                              "log_channel; 'all' for every channel). ASC and BLF logs number "
-                             "their channels ('0', '1', ...)")
+                             "their channels from 0: '0' and 'can0' are the same channel, "
+                             "'1' and 'can1', ...")
 
     run = sub.add_parser(
         "run", help="the live daemon: estimate from a CAN bus, send the estimates on it",
@@ -199,7 +217,12 @@ def _parser() -> argparse.ArgumentParser:
                     "estimator at the tuning's rate on the monotonic clock and send the "
                     "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
                     "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
-                    "when $NOTIFY_SOCKET is set.")
+                    "when $NOTIFY_SOCKET is set.",
+        epilog="exit codes: 0 stopped by a signal after estimating; 1 an output that "
+               "cannot be opened; 2 a bad configuration or argument, or a bus that cannot "
+               "be opened (stderr says why); 3 stopped, but nothing estimated: no frame "
+               "of the profile's messages, all rejected, or no output valid on any step "
+               "(stderr says why)")
     run.add_argument("--config", type=Path, required=True, help="top-level configuration")
     run.add_argument("--interface", metavar="NAME",
                      help="python-can interface: socketcan, virtual, udp_multicast, ... "
@@ -501,6 +524,12 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
         elif not result.frames and not STOP.signum:
             print(f"tireforce replay: {log_path}: no CAN frames in the log", file=sys.stderr)
             status = EXIT_CONFIG
+        if result.nothing and result.frames:  # never silent: what, and the likely causes
+            print(f"tireforce replay: {log_path}: {result.nothing[0]}", file=sys.stderr)
+            for line in result.nothing[1:]:
+                print(line, file=sys.stderr)
+            if status == EXIT_OK:
+                status = EXIT_NOTHING_ESTIMATED
         if result.bad_lines:  # each reported where it was (the first 20), the rest replayed
             status = EXIT_CONFIG
     return status, False
@@ -575,12 +604,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"tireforce run: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     try:
-        run_daemon(config, profile, estimates_db, options, Notifier.from_environ(os.environ))
+        daemon = run_daemon(config, profile, estimates_db, options,
+                            Notifier.from_environ(os.environ))
     except OSError as exc:
         print(f"tireforce run: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     finally:
         locks.release()
+    if daemon.nothing:  # never silent: what, and the likely causes
+        print(f"tireforce run: {bus.interface}:{bus.channel}: {daemon.nothing[0]}",
+              file=sys.stderr)
+        for line in daemon.nothing[1:]:
+            print(line, file=sys.stderr)
+        return EXIT_NOTHING_ESTIMATED
     return EXIT_OK
 
 

@@ -26,7 +26,7 @@ import logging
 import math
 import os
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -389,9 +389,11 @@ class Section:
             return None
         return Section(self.file, raw, f"{self.key(name)}.", self.problems)
 
-    def finish(self) -> None:
-        """Record every key that was never asked for, with a suggestion for misspellings."""
-        known = sorted(self.used)
+    def finish(self, known_keys: Iterable[str] = ()) -> None:
+        """Record every key that was never asked for, with a suggestion for misspellings
+        among the keys asked for and ``known_keys`` (every key the section can have, so
+        that a misspelled optional key gets its suggestion too)."""
+        known = sorted(self.used | set(known_keys))
         for name in self.data:
             if name in self.used:
                 continue

@@ -64,6 +64,9 @@ class Pipeline:
         self.invalid_steps_f = 0.0
         self.valid_patterns: dict[int, float] = {}
         """Steps by their ``valid`` bit field (see :meth:`valid_steps`)."""
+        self.health_patterns: dict[int, float] = {}
+        """Steps by their ``input_health`` bit field (what was wrong on every step, for
+        :func:`tireforce.diagnosis.nothing_estimated`)."""
 
     def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
              channel: str = "") -> str:
@@ -94,6 +97,9 @@ class Pipeline:
             self.invalid_steps_f += 1.0
         patterns = self.valid_patterns
         patterns[valid] = patterns.get(valid, 0.0) + 1.0
+        health = self.health_patterns
+        bits = out.input_health
+        health[bits] = health.get(bits, 0.0) + 1.0
         return self.encoder.encode(out) if encode else _NO_FRAMES
 
     @property

@@ -22,6 +22,7 @@ from tqdm import tqdm
 from tireforce.can.estimate_frames import load_estimates_database
 from tireforce.can.profile import Profile, load_profile
 from tireforce.config import ConfigError, ConfigProblem
+from tireforce.diagnosis import nothing_estimated
 from tireforce.estimator.outputs import HEALTH_BUS_FAULT, EstimatorOutputs
 from tireforce.limits import STEPS_MAX_BYTES, InputTooLargeError, read_limited
 from tireforce.logs.frames import BadLine, LogError, LogFrame
@@ -83,6 +84,9 @@ class ReplayResult:
     write_errors: int = 0
     """Outputs that could not be written to the end (each logged with its option and file,
     and cut back to its last whole step)."""
+    nothing: list[str] = field(default_factory=list)
+    """Empty when something was estimated; else what was not and its likely causes
+    (:func:`tireforce.diagnosis.nothing_estimated`), one line each."""
     stopped_by: int = 0
     """The signal (SIGTERM, SIGINT) that stopped the replay before its end (:data:`STOP`),
     0 if it ran to the end."""
@@ -267,6 +271,8 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
     result.invalid_steps = pipeline.invalid_steps
     result.valid_steps = pipeline.valid_steps()
     result.by_message = decoder.summary()
+    result.nothing = nothing_estimated(decoder, result.steps, result.valid_steps,
+                                       pipeline.health_patterns)
     result.clock = clock.stats
     if clock.t0 == clock.t0:
         result.log_span_s = clock.last_t - clock.t0

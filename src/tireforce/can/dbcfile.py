@@ -12,7 +12,7 @@ import cantools
 
 from tireforce.limits import DBC_MAX_BYTES, InputTooLargeError, cut, read_limited
 
-__all__ = ["DbcError", "load_dbc"]
+__all__ = ["DbcError", "load_dbc", "message_is_fd"]
 
 _FORMATS = {"dbc": "cp1252", "sym": "cp1252", "kcd": "utf-8", "arxml": "utf-8"}
 
@@ -42,3 +42,9 @@ def load_dbc(path: Path, strict: bool = True) -> Any:
     except Exception as exc:  # cantools raises many kinds; all mean "not loadable"
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise DbcError(cut(first)) from None
+
+
+def message_is_fd(message: Any) -> bool:
+    """Whether a DBC message can only be a CAN FD frame: the DBC says so (``VFrameFormat``)
+    or it is longer than a classic frame's 8 bytes (opendbc's FD DBCs say nothing)."""
+    return bool(getattr(message, "is_fd", False)) or int(message.length) > 8

@@ -19,17 +19,21 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from tireforce.can.checksums import ALGORITHMS
+from tireforce.can.checksums import ChecksumSpec, checksum_code
+from tireforce.can.dbcfile import message_is_fd
 from tireforce.can.profile import GROUPS, TORQUE_INPUTS, InputMapping, Profile
 from tireforce.can.signals import SignalLayout
 from tireforce.estimator.inputs import EstimatorInputs
-from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
+from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
 from tireforce.params import VehicleParams
 
 EXTENDED_KEY = 1 << 31
 """Added to a 29-bit frame ID in the decoder's keys (IDs are below 2^29)."""
-_TYPE_FLAGS = FLAG_EXTENDED | FLAG_FD | FLAG_REMOTE | FLAG_ERROR
-"""The flags that make a frame another type; BRS and ESI do not."""
+_TYPE_FLAGS = FLAG_EXTENDED | FLAG_REMOTE | FLAG_ERROR
+"""The flags that make a frame another type. FD, BRS and ESI do not: a frame is CAN FD by
+itself (its length over 8, its FD flag), whatever the DBC's attributes say (opendbc's CAN FD
+DBCs have no ``VFrameFormat``), and a message of 8 bytes or fewer may come as a classic or
+an FD frame (a CAN FD bus sends both); only its length must be the DBC's."""
 
 # Causes a frame is not used, as counted.
 USED = "used"
@@ -84,8 +88,9 @@ class _Slot:
 
 class _Message:
     __slots__ = ("algorithm", "checksum_byte", "counter", "counter_jumps", "counts",
-                 "extended", "fd", "flagged", "last_counter", "length", "name", "needs_big",
-                 "needs_little", "saturated", "slots", "source", "used")
+                 "extended", "fd", "flagged", "good", "last_counter", "length", "name",
+                 "need", "needs_big", "needs_little", "positions", "saturated", "slots",
+                 "source", "used")
 
     def __init__(self, name: str, length: int, extended: bool, fd: bool) -> None:
         self.name = name
@@ -97,7 +102,15 @@ class _Message:
         self.last_counter = -1
         self.counter_jumps = 0
         self.checksum_byte = -1
-        self.algorithm: Callable[[int, bytes | bytearray, int], int] | None = None
+        """The checksum's (last) byte index, -1: none."""
+        self.positions: tuple[int, ...] = ()
+        """The checksum's byte indices, most significant first."""
+        self.algorithm: ChecksumSpec | None = None
+        self.need = 1
+        """Frames in a row that must pass the checks before the inputs count as valid."""
+        self.good = 0
+        """Frames in a row that passed them (up to ``need``; at the start ``need`` - 1: a
+        first frame that passes counts, as a car's first frame always did)."""
         self.needs_big = False
         self.needs_little = False
         self.counts: Counter[str] = Counter()
@@ -113,6 +126,8 @@ class InputDecoder:
 
     def __init__(self, profile: Profile, vehicle: VehicleParams) -> None:
         self.profile = profile
+        self._channel: str | None = None
+        self._channels: frozenset[str] | None = None
         self.channel = profile.log_channel
         self.messages: dict[int, _Message] = {}
         """By key: the frame ID, plus EXTENDED_KEY for a 29-bit one."""
@@ -124,7 +139,7 @@ class InputDecoder:
             dec = self.messages.get(key)
             if dec is None:
                 dec = _Message(msg.name, msg.length, bool(msg.is_extended_frame),
-                               bool(getattr(msg, "is_fd", False)))
+                               message_is_fd(msg))
                 self.messages[key] = dec
             slot = _Slot(mapping)
             dec.slots.append(slot)
@@ -133,11 +148,12 @@ class InputDecoder:
             checks = profile.checks.get(dec.name)
             if checks is not None:
                 dec.counter = checks.counter
-                if checks.checksum is not None:
-                    lay = checks.checksum
-                    byte = lay.shift // 8
-                    dec.checksum_byte = dec.length - 1 - byte if lay.big_endian else byte
-                    dec.algorithm = ALGORITHMS[checks.checksum_algorithm]
+                dec.need = checks.good_frames
+                dec.good = dec.need - 1  # the first frame counts; after a rejection, need
+                if checks.checksum_spec is not None:
+                    dec.positions = checks.checksum_positions
+                    dec.checksum_byte = dec.positions[-1]
+                    dec.algorithm = checks.checksum_spec
             layouts = [s.big for s in dec.slots] + [s.flag_big for s in dec.slots if s.flag_mask]
             if dec.counter is not None:
                 layouts.append(dec.counter.big_endian)
@@ -158,9 +174,12 @@ class InputDecoder:
         self.unknown: dict[int, int] = {}
         """Frames of IDs the profile does not use, by key (ID | EXTENDED_KEY if 29-bit)."""
         self.other_channel = 0
+        self.other_channels: dict[str, int] = {}
+        """Frames of the profile's IDs dropped for their channel, by channel."""
         self.error_frames = 0
         self.remote_frames = 0
         self.rejected_since_fill = 0
+        self.frame_id_of = {dec.name: key & ~EXTENDED_KEY for key, dec in self.messages.items()}
         self.handlers = {key: self._generate(dec) for key, dec in self.messages.items()}
         self.standard = {k: h for k, h in self.handlers.items() if not k & EXTENDED_KEY}
         self.extended = {k & ~EXTENDED_KEY: h for k, h in self.handlers.items()
@@ -188,13 +207,28 @@ class InputDecoder:
             unknown = self.unknown
             unknown[key] = unknown.get(key, 0) + 1
             return UNKNOWN_ID
-        if self.channel is not None and channel != self.channel:
+        channels = self._channels
+        if channels is not None and channel not in channels:
             self.other_channel += 1
+            others = self.other_channels
+            others[channel] = others.get(channel, 0) + 1
             return OTHER_CHANNEL
         result: str = handler(t_s, arbitration_id, flags, data)
         return result
 
+    @property
+    def channel(self) -> str | None:
+        """The one channel whose frames are used (None: every channel); it matches a log's
+        channel by name or by number (:func:`channel_aliases`)."""
+        return self._channel
+
+    @channel.setter
+    def channel(self, name: str | None) -> None:
+        self._channel = name
+        self._channels = None if name is None else channel_aliases(name)
+
     def _reject(self, dec: _Message, cause: str) -> str:
+        dec.good = 0  # the next frames must pass again, dec.need in a row
         dec.counts[cause] += 1
         self.rejected_since_fill += 1
         return cause
@@ -207,17 +241,15 @@ class InputDecoder:
                               "from_bytes": int.from_bytes, "USED": USED, "FLAGGED": FLAGGED,
                               "RANGE": RANGE, "COUNTER": COUNTER, "CHECKSUM": CHECKSUM,
                               "WRONG_TYPE": WRONG_TYPE}
-        expected = (FLAG_EXTENDED if dec.extended else 0) | (FLAG_FD if dec.fd else 0)
+        expected = FLAG_EXTENDED if dec.extended else 0  # FD or not: from the frame
         code = [
             "def feed(t, arbitration_id, flags, data):",
             f"    if flags & {_TYPE_FLAGS} != {expected} or len(data) != {dec.length}:",
             "        return reject(dec, check(dec, arbitration_id, flags, data) or WRONG_TYPE)",
         ]
-        if dec.algorithm is not None:
-            ns["algorithm"] = dec.algorithm
-            i = dec.checksum_byte
-            code += [f"    if algorithm(arbitration_id, data, {i}) != data[{i}]:",
-                     "        return reject(dec, CHECKSUM)"]
+        if dec.algorithm is not None:  # table-driven, straight-line: nothing allocated
+            code += checksum_code(dec.algorithm, self.frame_id_of[dec.name], dec.length,
+                                  dec.positions, ns, "return reject(dec, CHECKSUM)")
         if dec.needs_big:
             code.append("    big = from_bytes(data, 'big')")
         if dec.needs_little:
@@ -248,6 +280,11 @@ class InputDecoder:
                          "        return reject(dec, RANGE)"]
             code.append(f"    p{i} = v{i} * {sl.scale!r} + {sl.phys_offset!r}  # DBC physical")
         oks = []
+        fresh = ""
+        if dec.need > 1:  # dec.need frames in a row must pass before the values count
+            fresh = " and fresh"
+            code += ["    g = dec.good", f"    if g < {dec.need}:", "        g += 1",
+                     "        dec.good = g", f"    fresh = g >= {dec.need}"]
         for i, sl in enumerate(dec.slots):
             if sl.flag_mask:
                 extract(f"f{i}", "big" if sl.flag_big else "little", sl.flag_shift,
@@ -266,7 +303,7 @@ class InputDecoder:
                          f"        s{i}.changed = t", f"        s{i}.value = x{i}"]
             else:
                 code.append(f"    s{i}.value = {si}")
-            code += [f"    s{i}.t = t", f"    s{i}.ok = ok{i}"]
+            code += [f"    s{i}.t = t", f"    s{i}.ok = ok{i}{fresh}"]
         if oks:
             code += [f"    if not ({' and '.join(oks)}):", "        dec.flagged += 1",
                      "        return USED"]
@@ -284,14 +321,10 @@ class InputDecoder:
             return REMOTE
         if flags & FLAG_ERROR:
             return ERROR_FRAME
-        if bool(flags & FLAG_EXTENDED) != dec.extended or bool(flags & FLAG_FD) != dec.fd:
+        if bool(flags & FLAG_EXTENDED) != dec.extended:
             return WRONG_TYPE
         if len(data) != dec.length:
             return LENGTH
-        if dec.algorithm is not None and (
-                dec.algorithm(arbitration_id, data, dec.checksum_byte)
-                != data[dec.checksum_byte]):
-            return CHECKSUM
         return None
 
     def fill(self, t_s: float, inp: EstimatorInputs) -> int:
@@ -359,6 +392,18 @@ class InputDecoder:
             out["(error and remote frames)"] = {ERROR_FRAME: self.error_frames,
                                                 REMOTE: self.remote_frames}
         return out
+
+
+def channel_aliases(name: str) -> frozenset[str]:
+    """The channel names a log may give one channel: ``can0`` and ``0`` (ASC and BLF
+    number their channels from 0 as python-can reads them; candump names them), ``can1``
+    and ``1``, ... A name that is neither (``vcan0``, ``ch_a``) is only itself."""
+    name = str(name)
+    if name.isdigit():
+        return frozenset({name, f"can{int(name)}"})
+    if name.startswith("can") and name[3:].isdigit():
+        return frozenset({name, str(int(name[3:]))})
+    return frozenset({name})
 
 
 def _raw_bounds(sl: _Slot) -> tuple[int, int] | None:

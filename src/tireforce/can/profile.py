@@ -42,12 +42,12 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from tireforce.can.checksums import ALGORITHMS
-from tireforce.can.dbcfile import DbcError, load_dbc
+from tireforce.can.checksums import ID_MODES, PRESETS, ChecksumSpec
+from tireforce.can.dbcfile import DbcError, load_dbc, message_is_fd
 from tireforce.can.signals import LayoutError, SignalLayout, compile_signal
 from tireforce.config import ConfigError, ConfigProblem, Section, read_yaml_mapping
 from tireforce.params import VehicleParams
@@ -121,11 +121,28 @@ class InputMapping:
     wheel); None for every other input."""
 
 
+GOOD_FRAMES = 3
+"""Frames in a row that must pass a checked message's checks (checksum, counter, length,
+range) before its inputs count as valid again, at the start and after any rejection: a
+frame of another car that passes a CRC-8 by chance (1 in 256) is never taken."""
+
+MESSAGE_KEYS = ("counter", "checksum", "good_frames")
+CHECKSUM_KEYS = ("signal", "byte", "algorithm", "crc", "sum", "bytes", "frame_id",
+                 "frame_id_bytes", "frame_id_order", "length")
+
+
 @dataclass(frozen=True)
 class MessageChecks:
     counter: SignalLayout | None
     checksum: SignalLayout | None
+    """The checksum's DBC signal (None: none, or given by ``byte``)."""
     checksum_algorithm: str
+    """The preset's name, ``crc`` or ``sum`` (given by parameters), or "" (no checksum)."""
+    checksum_spec: ChecksumSpec | None = None
+    checksum_positions: tuple[int, ...] = ()
+    """The checksum's byte indices in the frame, most significant first."""
+    good_frames: int = 1
+    """Frames in a row that must pass the checks before the inputs count as valid."""
 
 
 @dataclass(frozen=True)
@@ -160,7 +177,15 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
         strict = True
     channel = None
     if s.has("log_channel"):
-        channel = s.text("log_channel") or None
+        raw_channel = s.get("log_channel")
+        if isinstance(raw_channel, int) and not isinstance(raw_channel, bool) \
+                and 0 <= raw_channel < 1000:
+            channel = str(raw_channel)  # an ASC or BLF channel number (0-based)
+        elif isinstance(raw_channel, str) and raw_channel:
+            channel = raw_channel
+        else:
+            s.problem("log_channel", raw_channel, "must be a channel name (can0) or an ASC "
+                      "or BLF channel number (0, 1, ...; can0 and 0 are the same channel)")
     database = None
     dbc_path = (path.parent / dbc_name).resolve() if dbc_name else path
     if dbc_name:
@@ -330,24 +355,171 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
 
 def _message_checks(sec: Section, name: str, database: Any) -> MessageChecks | None:
     counter = checksum = None
+    spec: ChecksumSpec | None = None
     algorithm = ""
+    positions: tuple[int, ...] = ()
+    length = int(database.get_message_by_name(name).length)
     if sec.has("counter"):
         counter = _layout(sec, "counter", sec.get("counter"), database, name)
+    ok = True
     if sec.has("checksum"):
         c = sec.section("checksum")
+        ok = False
         if c is not None:
-            checksum = _layout(c, "signal", c.get("signal"), database, name)
-            algorithm = c.text("algorithm", tuple(ALGORITHMS))
-            c.finish()
-            if checksum is not None and (checksum.length != 8 or checksum.shift % 8):
-                c.problem("signal", c.data.get("signal"), "must be one whole byte")
-                checksum = None
-    sec.finish()
-    if (sec.has("counter") and counter is None) or (sec.has("checksum") and checksum is None):
+            spec, algorithm = _checksum_spec(c, length)
+            where = _checksum_place(c, name, database, length, spec)
+            if where is not None:
+                checksum, positions = where
+            c.finish(CHECKSUM_KEYS)
+            ok = spec is not None and bool(positions)
+            if ok and spec is not None:
+                covered = spec.covered(length, positions)
+                if spec.last is not None and spec.last >= length:
+                    c.problem("bytes", c.data.get("bytes"), f"the message has {length} bytes "
+                              f"(0-{length - 1})")
+                    ok = False
+                elif not covered:
+                    c.problem("bytes", c.data.get("bytes"), "covers no data byte")
+                    ok = False
+    good = 1
+    if sec.has("good_frames"):
+        g = sec.number("good_frames", lambda v: v == int(v) and 1 <= v <= 100,
+                       "must be a whole number in [1, 100]")
+        good = int(g) if math.isfinite(g) else 1
+    elif sec.has("checksum") or sec.has("counter"):
+        good = GOOD_FRAMES
+    sec.finish(MESSAGE_KEYS)
+    if (sec.has("counter") and counter is None) or not ok:
         return None
-    if sec.has("checksum") and not algorithm:
+    return MessageChecks(counter=counter, checksum=checksum, checksum_algorithm=algorithm,
+                         checksum_spec=spec, checksum_positions=positions, good_frames=good)
+
+
+def _checksum_spec(c: Section, length: int) -> tuple[ChecksumSpec | None, str]:
+    """The checksum's parameters: a preset (``algorithm``) or ``crc:`` / ``sum:``, and
+    ``bytes``, ``frame_id``, ``frame_id_bytes``, ``frame_id_order``, ``length``."""
+    given = [k for k in ("algorithm", "crc", "sum") if c.has(k)]
+    if len(given) != 1:
+        c.problem("algorithm", given or "missing", "give one of algorithm (a preset: "
+                  + ", ".join(PRESETS) + "), crc: {width, poly, init, reflect_in, "
+                  "reflect_out, xor_out} or sum: {width, init, xor_out}")
+        c.used.update(("algorithm", "crc", "sum"))
+        return None, ""
+    spec: ChecksumSpec | None = None
+    name = given[0]
+    if name == "algorithm":
+        algorithm = c.text("algorithm", tuple(PRESETS))
+        if not algorithm:
+            return None, ""
+        spec = PRESETS[algorithm]
+    else:
+        p = c.section(name)
+        if p is None:
+            return None, ""
+        algorithm = name
+        width = p.number("width", lambda v: v in (8, 16), "must be 8 or 16")
+        w = int(width) if math.isfinite(width) else 8
+        top = (1 << w) - 1
+
+        def word(key: str, default: int, required: bool = False) -> int:
+            if not p.has(key) and not required:
+                p.used.add(key)
+                return default
+            v = p.number(key, lambda x: x == int(x) and 0 <= x <= top,
+                         f"must be a whole number in [0, 0x{top:X}] (the width's bits)")
+            return int(v) if math.isfinite(v) else -1
+
+        def flag(key: str) -> bool:
+            if not p.has(key):
+                p.used.add(key)
+                return False
+            return bool(p.flag(key))
+
+        if name == "crc":
+            poly = word("poly", 0, required=True)
+            init, xor_out = word("init", 0), word("xor_out", 0)
+            refin, refout = flag("reflect_in"), flag("reflect_out")
+            p.finish()
+            if not math.isfinite(width) or min(poly, init, xor_out) < 0:
+                return None, ""
+            if not poly & 1:
+                p.problem("poly", poly, "must be odd (the catalogue's poly, without the top bit)")
+                return None, ""
+            spec = ChecksumSpec("crc", w, poly=poly, init=init, reflect_in=refin,
+                                reflect_out=refout, xor_out=xor_out)
+        else:
+            init, xor_out = word("init", 0), word("xor_out", 0)
+            p.finish()
+            if not math.isfinite(width) or min(init, xor_out) < 0:
+                return None, ""
+            spec = ChecksumSpec("sum", w, init=init, xor_out=xor_out)
+    changes: dict[str, Any] = {}
+    if c.has("bytes"):
+        pair = c.numbers("bytes", 2, lambda v: v == int(v) and 0 <= v < 64,
+                         "must be a byte index in [0, 63]")
+        if len(pair) == 2 and all(math.isfinite(v) for v in pair):
+            if pair[0] > pair[1]:
+                c.problem("bytes", list(pair), "must be [first, last] with first <= last")
+                return None, ""
+            changes["first"], changes["last"] = int(pair[0]), int(pair[1])
+        else:
+            return None, ""
+    if c.has("frame_id"):
+        mode = c.text("frame_id", ID_MODES)
+        if not mode:
+            return None, ""
+        changes["frame_id"] = mode
+    if c.has("frame_id_bytes"):
+        n = c.number("frame_id_bytes", lambda v: v in (1, 2, 4), "must be 1, 2 or 4")
+        if not math.isfinite(n):
+            return None, ""
+        changes["frame_id_bytes"] = int(n)
+    if c.has("frame_id_order"):
+        order = c.text("frame_id_order", ("little", "big"))
+        if not order:
+            return None, ""
+        changes["frame_id_order"] = order
+    if c.has("length"):
+        with_length = c.flag("length")
+        if with_length is None:
+            return None, ""
+        changes["length"] = with_length
+    return (replace(spec, **changes) if changes and spec is not None else spec), algorithm
+
+
+def _checksum_place(c: Section, name: str, database: Any, length: int,
+                    spec: ChecksumSpec | None) -> tuple[SignalLayout | None,
+                                                        tuple[int, ...]] | None:
+    """Where the checksum is: a DBC ``signal`` of whole bytes, or ``byte`` (an 8-bit
+    checksum the DBC does not declare); its byte indices, most significant first."""
+    width = spec.width if spec is not None else 8
+    if c.has("signal") == c.has("byte"):
+        c.problem("signal", c.data.get("signal", "missing"), "give either signal (a DBC "
+                  "signal of the message) or byte (the index of an 8-bit checksum)")
+        c.used.update(("signal", "byte"))
         return None
-    return MessageChecks(counter=counter, checksum=checksum, checksum_algorithm=algorithm)
+    if c.has("byte"):
+        b = c.number("byte", lambda v: v == int(v) and 0 <= v < length,
+                     f"must be a byte index of the {length}-byte message (0-{length - 1})")
+        if not math.isfinite(b):
+            return None
+        if width != 8:
+            c.problem("byte", int(b), f"a {width}-bit checksum needs its signal")
+            return None
+        return None, (int(b),)
+    lay = _layout(c, "signal", c.get("signal"), database, name)
+    if lay is None:
+        return None
+    if lay.length != width or lay.shift % 8:
+        whole = "one whole byte" if width == 8 else "two whole bytes"
+        c.problem("signal", c.data.get("signal"), f"must be {whole} (a {width}-bit checksum; "
+                  f"the signal has {lay.length} bits from bit {lay.shift})")
+        return None
+    lsb = lay.shift // 8
+    if lay.big_endian:  # byte i is bits 8 (L - 1 - i) of the big-endian integer
+        index = length - 1 - lsb
+        return lay, tuple(range(index - width // 8 + 1, index + 1))
+    return lay, tuple(range(lsb + width // 8 - 1, lsb - 1, -1))
 
 
 def _check_torque_source(sec: Section, inputs: dict[str, InputMapping],
@@ -375,7 +547,7 @@ def _check_lengths(s: Section, database: Any, used: set[str], isec: Section | No
     for name in sorted(used):
         msg = database.get_message_by_name(name)
         length = int(msg.length)
-        fd = bool(msg.is_fd)
+        fd = message_is_fd(msg)
         if (fd and length in _FD_LENGTHS) or (not fd and 0 <= length <= 8):
             continue
         rule = ("a CAN FD frame has 0-8, 12, 16, 20, 24, 32, 48 or 64 bytes" if fd else

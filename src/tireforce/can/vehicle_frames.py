@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from tireforce.can.checksums import ALGORITHMS
 from tireforce.can.profile import GROUPS, Profile
 from tireforce.estimator.inputs import EstimatorInputs
 
@@ -52,11 +51,11 @@ class VehicleFrameEncoder:
                 values[checks.counter.name] = self.counters[msg.name]
                 self.counters[msg.name] = (self.counters[msg.name] + 1) & checks.counter.mask
             data = bytearray(msg.encode(values, scaling=True, strict=False))
-            if checks is not None and checks.checksum is not None:
-                lay = checks.checksum
-                byte = lay.shift // 8
-                index = msg.length - 1 - byte if lay.big_endian else byte
-                data[index] = ALGORITHMS[checks.checksum_algorithm](msg.frame_id, data, index)
+            if checks is not None and checks.checksum_spec is not None:
+                where = checks.checksum_positions
+                value = checks.checksum_spec.compute(msg.frame_id, data, where)
+                for k, index in enumerate(reversed(where)):  # least significant byte first
+                    data[index] = (value >> (8 * k)) & 0xFF
             frames.append((msg.frame_id, bytes(data)))
         return frames
 

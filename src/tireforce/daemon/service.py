@@ -54,6 +54,7 @@ from tireforce.daemon.reader import FrameReader, bus_gone
 from tireforce.daemon.scheduler import StepSchedule, monotonic_us, set_timer_slack
 from tireforce.daemon.stats import Counters, Samples, format_stats
 from tireforce.daemon.steplogs import StepLogs
+from tireforce.diagnosis import nothing_estimated
 from tireforce.estimator.outputs import EstimatorOutputs
 from tireforce.logs.frames import FLAG_ERROR, LogFrame
 from tireforce.params import TireforceConfig
@@ -124,6 +125,9 @@ class Daemon:
         self.on_frame = on_frame
         self.on_step = on_step
         self.stop_reason = ""
+        self.nothing: list[str] = []
+        """After :meth:`run`: empty when something was estimated, else what was not and
+        its likely causes (:func:`tireforce.diagnosis.nothing_estimated`)."""
         self._stop = False
         steps_per_interval = int(options.stats_interval_s * 1e6 / self.dt_us) + 2
         self._lag = Samples(steps_per_interval)
@@ -187,6 +191,10 @@ class Daemon:
             self._refresh(logs)
             log.info("stopped (%s): %s", self.stop_reason or "error",
                      self._totals(self.clock_us() - started_us))
+            pipeline = self.pipeline
+            self.nothing = nothing_estimated(pipeline.decoder, pipeline.steps,
+                                             pipeline.valid_steps(), pipeline.health_patterns,
+                                             what="the bus")
         return self.counters
 
     # -- the loop -----------------------------------------------------------------------
@@ -441,12 +449,14 @@ def install_signal_handlers(daemon: Daemon) -> Callable[[], None]:
 
 
 def run_daemon(config: TireforceConfig, profile: Profile, estimates_db: Any,
-               options: RunOptions, notifier: Notifier) -> Counters:
-    """The daemon in the main thread with the signal handlers (the CLI's ``run``)."""
+               options: RunOptions, notifier: Notifier) -> Daemon:
+    """The daemon in the main thread with the signal handlers (the CLI's ``run``); returns
+    it, run (its ``counters``, its ``nothing``)."""
     daemon = Daemon(config, profile, estimates_db, options, notifier)
     restore = install_signal_handlers(daemon)
     try:
-        return daemon.run()
+        daemon.run()
+        return daemon
     finally:
         restore()
         notifier.close()
