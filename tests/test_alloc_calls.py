@@ -149,3 +149,38 @@ def test_the_pipelines_step_makes_no_allocator_call(
     assert len(extra) > 10_000
     limit = RARE_CALLS
     assert sum(extra) <= limit, f"{sum(extra)} allocator calls in {len(extra)} steps ({method})"
+
+
+def test_frame_checks_make_no_allocator_call(alloccount: ModuleType) -> None:
+    """Every kind of frame check (CRC-8, CRC-16 either reflection, a byte sum, the ID and
+    length mixed in) as the decoder generates it: no allocator call per frame."""
+    from tireforce.can.checksums import PRESETS, ChecksumSpec, checksum_code
+
+    specs = [PRESETS[name] for name in ("crc8_sae_j1850", "crc16_ccitt_false", "crc16_arc",
+                                        "toyota")]
+    specs.append(ChecksumSpec("sum", 16, init=7, xor_out=0x1234, frame_id="after",
+                              frame_id_bytes=4))
+    specs.append(ChecksumSpec("crc", 16, poly=0x8005, reflect_in=True, reflect_out=False))
+    for spec in specs:
+        positions = (6, 7) if spec.width == 16 else (7,)
+        ns: dict[str, Any] = {}
+        source = "\n".join(["def check(data):", *checksum_code(spec, 0x123, 8, positions,
+                                                                ns, "return False"),
+                            "    return True"])
+        exec(source, ns)  # noqa: S102
+        check = ns["check"]
+        data = bytearray(range(8))
+        value = spec.compute(0x123, data, positions)
+        for k, i in enumerate(reversed(positions)):
+            data[i] = (value >> (8 * k)) & 0xFF
+        frame = bytes(data)
+        assert check(frame)
+        counts = alloccount.counts
+        extra = 0
+        for _ in range(200):
+            c0 = counts()
+            c1 = counts()
+            check(frame)
+            c2 = counts()
+            extra += calls(alloccount, c1, c2) - calls(alloccount, c0, c1)
+        assert extra <= 0, (spec, extra)

@@ -17,10 +17,12 @@ from conftest import REPO
 from test_daemon import running
 from tireforce.bus import open_bus
 from tireforce.bus_player import FramePlayer
+from tireforce.can.input_frames import InputDecoder
+from tireforce.can.profile import load_profile
 from tireforce.config import ConfigError, load_config
 from tireforce.daemon import options as options_module
 from tireforce.daemon.notify import Notifier
-from tireforce.daemon.options import RunOptions, check_runnable
+from tireforce.daemon.options import RunOptions, check_runnable, with_fd
 from tireforce.daemon.service import Daemon
 from tireforce.logs.frames import FLAG_BRS, FLAG_FD
 from tireforce.logs.readers import iter_log
@@ -92,19 +94,41 @@ def test_the_daemon_sends_the_fd_frame_on_a_bus(tmp_path: Path) -> None:
     assert decoded["COUNTER"] == (len(received) - 1) % 256
 
 
-def test_fd_estimates_on_socketcan_need_a_bus_opened_for_fd() -> None:
+def test_the_daemon_opens_the_bus_for_fd_when_the_estimates_or_inputs_need_it(
+        tmp_path: Path) -> None:
     config = load_config(FD_CONFIG)
     profile, db = load_replay_profile(config), load_estimates_db(config)
     assert config.bus is not None and dict(config.bus.options) == {"fd": True}
     check_runnable(config, profile, db, config.bus)  # as shipped: fine
     classic = dataclasses.replace(config.bus, options=())
+    assert dict(with_fd(config, profile, db, classic).options) == {"fd": True}
+    check_runnable(config, profile, db, with_fd(config, profile, db, classic))
+    refused = dataclasses.replace(config.bus, options=(("fd", False),))
+    assert with_fd(config, profile, db, refused) == refused  # given: kept, then refused
     with pytest.raises(ConfigError) as err:
-        check_runnable(config, profile, db, classic)
+        check_runnable(config, profile, db, refused)
     assert str(err.value) == (
-        f"{FD_CONFIG}: bus.options.fd: None: the estimates DBC {config.estimates_dbc_path} "
-        "has CAN FD frames (TF_ESTIMATES_FD): the SocketCAN bus must be opened with fd: true "
-        "(bus.options, or --bus-option fd=true)")
+        f"{FD_CONFIG}: bus.options.fd (or --bus-option fd): False: the estimates DBC "
+        f"{config.estimates_dbc_path} has CAN FD frames (TF_ESTIMATES_FD): the bus must be "
+        "opened for CAN FD (remove fd: false: tireforce opens it with fd: true by itself)")
     check_runnable(config, profile, db, BusParams("virtual", "x"))  # any frame goes there
+    assert with_fd(config, profile, db, BusParams("virtual", "x")).options == ()
+    # Classic estimates, a profile whose input message is 32 bytes with no VFrameFormat
+    # (as opendbc's CAN FD DBCs): FD all the same.
+    plain = load_config(REPO / "config" / "tireforce.yaml")
+    (tmp_path / "fd.dbc").write_text(
+        'VERSION ""\n\nNS_ :\n\nBS_:\n\nBU_: A\n\n'
+        'BO_ 512 IMU32: 32 A\n SG_ YAW : 64|16@1- (0.01,0) [-300|300] "deg/s" A\n')
+    (tmp_path / "p.yaml").write_text(
+        "dbc: fd.dbc\ninputs:\n  yaw_rate_radps: {signal: IMU32.YAW, unit: deg/s, sign: 1, "
+        "timeout_s: 0.1}\n")
+    fd_profile = load_profile(tmp_path / "p.yaml", plain.vehicle)
+    plain_db = load_estimates_db(plain)
+    socketcan = BusParams("socketcan", "vcan0")
+    assert dict(with_fd(plain, fd_profile, plain_db, socketcan).options) == {"fd": True}
+    assert with_fd(plain, load_replay_profile(plain), plain_db, socketcan) == socketcan
+    decoder = InputDecoder(fd_profile, plain.vehicle)
+    assert decoder.feed(0.0, 0x200, FLAG_FD, bytes(32)) == "used"  # from the frame itself
 
 
 def test_fd_on_socketcan_needs_an_fd_mtu(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -150,8 +150,9 @@ class FrameSource:
             c = (dec.last_counter + 1) & dec.counter.mask  # the next after the last taken
             _set_bits(data, dec.counter, c)
         if dec.algorithm is not None:
-            i = dec.checksum_byte
-            data[i] = dec.algorithm(key & ~EXTENDED_KEY, data, i)
+            value = dec.algorithm.compute(key & ~EXTENDED_KEY, data, dec.positions)
+            for k, i in enumerate(reversed(dec.positions)):
+                data[i] = (value >> (8 * k)) & 0xFF
 
     def chunk(self, n: int) -> list[tuple[str, float, int, int, bytearray, str, int]]:
         """n frames: (kind, t, ID, flags, data, channel, key of the message whose counter
@@ -365,10 +366,14 @@ def test_random_frames_volume(name: str, fuzz_frames: int) -> None:
     assert not res.near_valid_bad, res.near_valid_bad
     assert res.causes[codes.USED] + res.causes[codes.FLAGGED] > 0.2 * res.frames
     # Each rejection cause is reached.
-    for cause in (codes.UNKNOWN_ID, codes.WRONG_TYPE, codes.LENGTH):
+    # (wrong_frame_type is not reached any more: CAN FD or not is the frame's own since
+    # issue 14, and an ID of the other type is another ID)
+    for cause in (codes.UNKNOWN_ID, codes.LENGTH):
         assert res.causes[cause] > 0, cause
     if any(d.algorithm for d in decoder.messages.values()):
-        assert res.causes[codes.CHECKSUM] > 0 and res.causes[codes.COUNTER] > 0
+        assert res.causes[codes.CHECKSUM] > 0
+    if any(d.counter for d in decoder.messages.values()):
+        assert res.causes[codes.COUNTER] > 0
     assert any(k & EXTENDED_KEY for k in decoder.unknown)
     assert not known & set(decoder.unknown)
     # Steps ran, every one checked, and the clock counted the time anomalies.

@@ -12,6 +12,7 @@ from typing import Any
 import yaml
 
 from tireforce.bus import CANFD_MTU, valid_bus_options
+from tireforce.can.dbcfile import message_is_fd
 from tireforce.can.input_frames import EXTENDED_KEY
 from tireforce.can.profile import Profile
 from tireforce.config import RESERVED_BUS_OPTIONS, ConfigError, ConfigProblem
@@ -116,28 +117,59 @@ def _mtu(channel: str) -> int | None:
         return None
 
 
+def fd_messages(config: TireforceConfig, profile: Profile,
+                estimates_db: Any) -> list[tuple[str, list[str]]]:
+    """The CAN FD messages the estimates send and the profile's inputs come in (by the
+    DBC's attribute or, whatever the DBC says, a length over 8: opendbc's FD DBCs have no
+    ``VFrameFormat``), each with what needs them."""
+    used = {m.layout.message for m in profile.inputs.values()}
+    return [(f"the estimates DBC {config.estimates_dbc_path}",
+             [m.name for m in estimates_db.messages if message_is_fd(m)]),
+            (f"the profile {profile.path}",
+             [m.name for m in profile.database.messages if m.name in used
+              and message_is_fd(m)])]
+
+
+def with_fd(config: TireforceConfig, profile: Profile, estimates_db: Any,
+            bus: BusParams) -> BusParams:
+    """``bus`` opened for CAN FD (``fd: true``) where the profile or the estimates need it
+    and the interface takes an ``fd`` option (SocketCAN, PCAN, Kvaser, Vector, ...; an
+    interface whose options cannot be known gets it too); an ``fd`` given stays (false with
+    FD frames is refused by :func:`check_runnable`). The virtual and UDP buses carry FD
+    frames without it."""
+    options = dict(bus.options)
+    if "fd" in options or not any(frames for _, frames in
+                                  fd_messages(config, profile, estimates_db)):
+        return bus
+    valid = valid_bus_options(bus.interface)
+    if valid is not None and "fd" not in valid:
+        return bus
+    log.info("opening %s:%s for CAN FD (fd: true): CAN FD frames in the profile or the "
+             "estimates", bus.interface, bus.channel)
+    options["fd"] = True
+    return BusParams(interface=bus.interface, channel=bus.channel,
+                     bitrate_bps=bus.bitrate_bps, options=tuple(options.items()))
+
+
 def check_runnable(config: TireforceConfig, profile: Profile, estimates_db: Any,
                    bus: BusParams | None = None) -> int:
     """The rules of a live run; returns the step in whole microseconds.
 
     :raises ConfigError: the sample time is not a whole number of microseconds, the
         profile uses an estimate frame's ID (the daemon would read its own frames), or the
-        estimates are CAN FD frames on a SocketCAN bus not opened for CAN FD (``fd``)."""
+        estimates or the profile's inputs are CAN FD frames on a bus given ``fd: false``
+        or a SocketCAN interface whose MTU is not CAN FD's."""
     problems = []
-    if bus is not None and bus.interface == "socketcan":
-        used = {m.layout.message for m in profile.inputs.values()}
-        fd = dict(bus.options).get("fd")
-        mtu = _mtu(bus.channel)
-        for what, frames in (
-                (f"the estimates DBC {config.estimates_dbc_path}",
-                 [m.name for m in estimates_db.messages if m.length > 8 or m.is_fd]),
-                (f"the profile {profile.path}",
-                 [m.name for m in profile.database.messages if m.is_fd and m.name in used])):
-            if frames and not fd:
+    if bus is not None:
+        given = dict(bus.options)
+        mtu = _mtu(bus.channel) if bus.interface == "socketcan" else None
+        for what, frames in fd_messages(config, profile, estimates_db):
+            if frames and "fd" in given and not given["fd"]:
                 problems.append(ConfigProblem(
-                    str(config.path), "bus.options.fd", repr(fd),
-                    f"{what} has CAN FD frames ({', '.join(frames)}): the SocketCAN bus must "
-                    "be opened with fd: true (bus.options, or --bus-option fd=true)"))
+                    str(config.path), "bus.options.fd (or --bus-option fd)", repr(given["fd"]),
+                    f"{what} has CAN FD frames ({', '.join(frames)}): the bus must be "
+                    "opened for CAN FD (remove fd: false: tireforce opens it with fd: true "
+                    "by itself)"))
             elif frames and mtu is not None and mtu < CANFD_MTU:
                 problems.append(ConfigProblem(
                     WHERE, "--channel", bus.channel,

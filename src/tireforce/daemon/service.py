@@ -33,6 +33,7 @@ One :class:`Daemon` runs the replay's :class:`~tireforce.pipeline.Pipeline` on a
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import logging
 import math
@@ -49,7 +50,7 @@ import can
 from tireforce.bus import FixedFrames, open_bus, receive_filters, set_receive_buffer
 from tireforce.can.profile import Profile
 from tireforce.daemon.notify import Notifier
-from tireforce.daemon.options import WHERE, RunOptions, check_runnable
+from tireforce.daemon.options import WHERE, RunOptions, check_runnable, with_fd
 from tireforce.daemon.reader import FrameReader, bus_gone
 from tireforce.daemon.scheduler import StepSchedule, monotonic_us, set_timer_slack
 from tireforce.daemon.stats import Counters, Samples, format_stats
@@ -96,6 +97,8 @@ class Daemon:
                  clock_us: Callable[[], int] = monotonic_us,
                  sleep_s: Callable[[float], None] = time.sleep,
                  reader_thread: bool = True) -> None:
+        options = dataclasses.replace(options, bus=with_fd(config, profile, estimates_db,
+                                                           options.bus))
         self.dt_us = check_runnable(config, profile, estimates_db, options.bus)
         self.clock_us = clock_us
         self.reader_thread = reader_thread
