@@ -319,10 +319,14 @@ def test_broken_config(tree: Path, name: str, mutate: Callable[[Path], None], li
 
 def test_the_copied_configuration_is_good(tree: Path, capsys: pytest.CaptureFixture[str]
                                           ) -> None:
-    """The baseline the cases break: check-config ok, the replay runs (exit 0)."""
+    """The baseline the cases break: check-config ok, the replay runs (exit 3, not 2: its
+    one frame of zeros fails IMU_DATA's checksum, so nothing is estimated, and it says so)."""
     assert main(COMMANDS["check-config"](tree)) == 0
-    assert main(COMMANDS["replay"](tree)) == 0
-    assert capsys.readouterr().err == ""
+    assert main(COMMANDS["replay"](tree)) == 3
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == (f"tireforce replay: {tree / 'drive.log'}: nothing estimated: all 1 "
+                      "frames of the profile's messages were rejected")
+    assert err[1].startswith("  top reason bad_checksum: 1 frames (most in IMU_DATA, 1)")
 
 
 def test_at_least_20_rules(tree: Path) -> None:

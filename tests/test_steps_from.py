@@ -61,9 +61,12 @@ def test_steps_that_end_before_the_log_are_not_its_run(
     log.write_text("".join(f"({0.5 + 0.01 * k:.6f}) can0 130#0000000000000000\n"
                            for k in range(100)))  # 0.5 .. 1.49 s: 49 after the step at 1 s
     assert main(["replay", str(log), "--config", str(CONFIG), "--steps-from", str(path)]) == 2
-    assert capsys.readouterr().err.strip() == (
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == (
         f"tireforce replay: {log}: 49 frames after the last step of --steps-from {path} "
         "(fed, never stepped): the steps are not this log's run")
+    assert err[1] == (f"tireforce replay: {log}: nothing estimated: all 100 frames of the "
+                      "profile's messages were rejected")  # zeros: a bad CRC-8, also said
 
 
 @pytest.mark.parametrize(("argv", "line"), [
