@@ -33,6 +33,7 @@ One :class:`Daemon` runs the replay's :class:`~tireforce.pipeline.Pipeline` on a
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import logging
 import math
@@ -49,11 +50,12 @@ import can
 from tireforce.bus import FixedFrames, open_bus, receive_filters, set_receive_buffer
 from tireforce.can.profile import Profile
 from tireforce.daemon.notify import Notifier
-from tireforce.daemon.options import WHERE, RunOptions, check_runnable
+from tireforce.daemon.options import WHERE, RunOptions, check_runnable, with_fd
 from tireforce.daemon.reader import FrameReader, bus_gone
 from tireforce.daemon.scheduler import StepSchedule, monotonic_us, set_timer_slack
 from tireforce.daemon.stats import Counters, Samples, format_stats
 from tireforce.daemon.steplogs import StepLogs
+from tireforce.diagnosis import nothing_estimated
 from tireforce.estimator.outputs import EstimatorOutputs
 from tireforce.logs.frames import FLAG_ERROR, LogFrame
 from tireforce.params import TireforceConfig
@@ -95,6 +97,8 @@ class Daemon:
                  clock_us: Callable[[], int] = monotonic_us,
                  sleep_s: Callable[[float], None] = time.sleep,
                  reader_thread: bool = True) -> None:
+        options = dataclasses.replace(options, bus=with_fd(config, profile, estimates_db,
+                                                           options.bus))
         self.dt_us = check_runnable(config, profile, estimates_db, options.bus)
         self.clock_us = clock_us
         self.reader_thread = reader_thread
@@ -124,6 +128,9 @@ class Daemon:
         self.on_frame = on_frame
         self.on_step = on_step
         self.stop_reason = ""
+        self.nothing: list[str] = []
+        """After :meth:`run`: empty when something was estimated, else what was not and
+        its likely causes (:func:`tireforce.diagnosis.nothing_estimated`)."""
         self._stop = False
         steps_per_interval = int(options.stats_interval_s * 1e6 / self.dt_us) + 2
         self._lag = Samples(steps_per_interval)
@@ -187,6 +194,10 @@ class Daemon:
             self._refresh(logs)
             log.info("stopped (%s): %s", self.stop_reason or "error",
                      self._totals(self.clock_us() - started_us))
+            pipeline = self.pipeline
+            self.nothing = nothing_estimated(pipeline.decoder, pipeline.steps,
+                                             pipeline.valid_steps(), pipeline.health_patterns,
+                                             what="the bus")
         return self.counters
 
     # -- the loop -----------------------------------------------------------------------
@@ -459,15 +470,17 @@ def install_signal_handlers(daemon: _Stoppable) -> Callable[[], None]:
 
 def run_daemon(config: TireforceConfig, profile: Profile, estimates_db: Any,
                options: RunOptions, notifier: Notifier,
-               early: EarlyStop | None = None) -> Counters:
-    """The daemon in the main thread with the signal handlers (the CLI's ``run``); a stop
-    already requested in ``early`` stops it after its first step."""
+               early: EarlyStop | None = None) -> Daemon:
+    """The daemon in the main thread with the signal handlers (the CLI's ``run``); returns
+    it, run (its ``counters``, its ``nothing``); a stop already requested in ``early``
+    stops it after its first step."""
     daemon = Daemon(config, profile, estimates_db, options, notifier)
     restore = install_signal_handlers(daemon)
     if early is not None and early.stop_reason:
         daemon.request_stop(early.stop_reason)
     try:
-        return daemon.run()
+        daemon.run()
+        return daemon
     finally:
         restore()
         notifier.close()
