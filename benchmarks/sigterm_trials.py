@@ -242,7 +242,8 @@ def _daemon_once(out: Path, delay_s: float, *, starting: bool = False) -> dict[s
         problems.append(f"out-log {len(log_times)} frames for {steps} steps")
     if len(in_times) != fed:
         problems.append(f"fed {fed}, in-log {len(in_times)} frames")
-    if rc != 0:
+    trial["nothing"] = "nothing estimated" in stderr
+    if rc != 0 and not (rc == 3 and trial["nothing"]):  # 3: stopped before any valid output
         problems.append(f"exit {rc}")
     if "Traceback" in stderr:
         problems.append("traceback: " + stderr[-500:])
