@@ -42,6 +42,9 @@ from tireforce.validation.confidence import (
 from tireforce.validation.metrics import FORCE_SYMBOLS, ConfidenceMetrics
 
 REPO = Path(__file__).resolve().parent.parent
+KALMAN_COVERAGE = 0.95
+"""The kalman method's stds: scaled to 95 % within 2 std (issue 12: 93-97 %; the
+maximum-likelihood pair alone gives about 97.5 %, its errors being heavy-tailed)."""
 
 
 def seeds(text: str) -> list[int]:
@@ -114,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     pooled_runs = [r for runs in fit_runs.values() for r in runs]
     fitted = fit_confidence([r.arrays for r in pooled_runs],
                             max(bias_floor_n(c, args.noise) for c in configs),
-                            straight_mode=method == "rls")
+                            straight_mode=method == "rls",
+                            coverage_2std=KALMAN_COVERAGE if method == "kalman" else None)
     target = f"{configs[0].tuning_path}" + (", section kalman:" if method == "kalman" else "")
     print(f"# paste into {target}:")
     print(confidence_yaml(fitted, "  " if method == "kalman" else ""))

@@ -23,6 +23,7 @@ from tireforce.estimator.outputs import (
 from tireforce.params import ConfidenceTuning, StdCalibration
 from tireforce.synthetic import demo_drive, synthesize
 from tireforce.validation.confidence import (
+    coverage_scale,
     fit_scale_and_floor,
     pooled_confidence,
     replay_library,
@@ -103,6 +104,28 @@ def test_the_fit_recovers_a_known_scale_and_floor() -> None:
     assert a == pytest.approx(1.6, rel=0.05)
     assert b == pytest.approx(40.0, rel=0.1)
     assert straight_std_n(np.array([3.0, -4.0])) == pytest.approx(math.sqrt(12.5))
+
+
+def test_the_coverage_scale_puts_the_asked_share_within_two_std() -> None:
+    """Heavy-tailed errors (Student t, 4 degrees of freedom, var 2 s^2): the factor k on
+    (a, b) = (1, 0) puts 95 % of them within 2 k s, unless that leaves mean(z^2) over its
+    bound; a Gaussian's k ~ 1 (95.4 % at 2)."""
+    rng = np.random.default_rng(3)
+    s = rng.uniform(5.0, 150.0, 100_000)
+    e = s * rng.standard_t(4, s.size)
+    k = coverage_scale(e, s, 1.0, 0.0, 0.95, max_mean_square=3.0)
+    assert float(np.mean(np.abs(e) <= 2.0 * k * s)) == pytest.approx(0.95, abs=1e-3)
+    assert k == pytest.approx(2.776 / 2.0, rel=0.02)  # t(4)'s 97.5 % point
+    assert float(np.mean((e / (k * s)) ** 2)) < 1.2  # t(4), var 2: within the bound
+    # 5 % outliers 10x as large (var 5.95): 95 % within 2 k would leave mean(z^2) at 3.5;
+    # k keeps it at 1.2 (more than 95 % within 2 k)
+    o = s * np.where(rng.uniform(size=s.size) < 0.05, 10.0, 1.0) * rng.standard_normal(s.size)
+    k = coverage_scale(o, s, 1.0, 0.0, 0.95)
+    assert float(np.mean((o / (k * s)) ** 2)) == pytest.approx(1.2, rel=1e-9)
+    assert float(np.mean(np.abs(o) <= 2.0 * k * s)) > 0.96
+    g = s * rng.standard_normal(s.size)
+    assert coverage_scale(g, s, 1.0, 0.0, 0.9545) == pytest.approx(1.0, abs=0.01)
+    assert coverage_scale(np.array([]), np.array([]), 1.0, 0.0, 0.95) == 1.0
 
 
 # --------------------------------------------------------------------------------------

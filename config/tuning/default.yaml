@@ -49,17 +49,19 @@ kalman:
   fx_rear_time_constant_s: 0.2      # FxR from eq. 5, smoothed as the rls's straight mode
   predict_to_step: true             # each estimate at the step's time, not its sample's
   # The calibration of this method's published stds, as the rls's confidence: below, fitted
-  # on the realistic preset, both cars, the library, seeds 0-4 (checked on 5-9: README
-  # "Confidence") by benchmarks/fit_confidence.py --config config/tireforce.yaml --config
+  # on the realistic preset, both cars, the library, seeds 0-4 (checked on 5-9:
+  # docs/validation.md "Confidence") by benchmarks/fit_confidence.py --config config/tireforce.yaml --config
   # config/compact_soft.yaml --method kalman --noise realistic --seeds 0-4 --check-seeds 5-9.
-  # The filters' steady-state stds are close (scales 0.9-1.2); FxR's 2.1 and its 18.5 N
-  # floor (m x the preset's ax bias std, 0.02 / sqrt 3) cover what eq. 5 collects.
+  # The filters' steady-state stds are close (maximum likelihood: scales 0.9-1.2); the
+  # errors are heavier-tailed than Gaussian, so the pair is then scaled to put 95 % of them
+  # within 2 std (docs/validation.md "Confidence"). FxR's 2.0 and its 18.5 N floor (m x
+  # the preset's ax bias std, 0.02 / sqrt 3) cover what eq. 5 collects.
   confidence:
     enabled: true
-    fx_front: {std_scale: 0.894, std_floor_n: 5.82}
-    fy_front: {std_scale: 1.17, std_floor_n: 2.93}
-    fy_rear: {std_scale: 1.09, std_floor_n: 0}
-    fx_rear: {std_scale: 2.08, std_floor_n: 18.5}
+    fx_front: {std_scale: 0.816, std_floor_n: 5.31}
+    fy_front: {std_scale: 1.11, std_floor_n: 2.77}
+    fy_rear: {std_scale: 1.05, std_floor_n: 0}
+    fx_rear: {std_scale: 2.03, std_floor_n: 18.5}
 
 # Eq. 4, one per front wheel: y = T - Iw dw/dt - Fz e [Nm], phi = Re.
 wheel_force_rls:

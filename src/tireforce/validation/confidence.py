@@ -19,6 +19,13 @@ over its used steps pooled over the scenarios (each step counts once):
    one around its best). It weighs the steps where the RLS std is large against those
    where it is small, which a fit of mean(z^2) = 1 alone (one equation, two unknowns)
    cannot; the variance and the coverage are then checks, not targets.
+   ``coverage_2std`` (the ``kalman`` method: 0.95): its errors are heavier-tailed than
+   Gaussian (the largest at the onsets of transients, the smallest in steady driving), so
+   the maximum-likelihood pair, var(z) about 1, puts about 97.5 % of them within 2 std; the
+   pair is then scaled by one factor, the 0.95 quantile of |z| over the fit's steps / 2, so
+   that 95 % are (the 2-std band is what engineers read), but by no less than leaves
+   mean(z^2) at 1.2 (Fx1, Fx2, the most heavy-tailed: 95 % would take var(z) to 1.6; at 1.2
+   about 96.5 % are within 2 std).
 2. FxR: the accelerometer's bias is drawn once per run (``sim.sensors``), the same for
    every scenario of a seed, so a seed's library shows one draw of it, not its spread: the
    data sheet's share, m x (ax bias std), is added to b in quadrature
@@ -188,6 +195,26 @@ def fit_scale_and_floor(error_n: FloatArray, raw_std_n: FloatArray) -> tuple[flo
     return a_best, b_best
 
 
+MAX_MEAN_SQUARE_Z = 1.2
+"""The largest mean(z^2) the coverage scale may leave (issue 12 allows var(z) up to 1.4;
+the margin is for the seeds not fitted on)."""
+
+
+def coverage_scale(error_n: FloatArray, raw_std_n: FloatArray, a: float, b: float,
+                   coverage_2std: float, max_mean_square: float = MAX_MEAN_SQUARE_Z) -> float:
+    """The factor k on ``(a, b)`` that puts the share ``coverage_2std`` of the errors
+    within 2 k std_pub (the ``coverage_2std`` quantile of |e| / std_pub, / 2), but no
+    smaller than leaves mean(z^2) at ``max_mean_square`` (1 without data)."""
+    e = np.asarray(error_n, dtype=np.float64)
+    if e.size == 0:
+        return 1.0
+    s = np.asarray(raw_std_n, dtype=np.float64)
+    z = np.abs(e) / np.sqrt((a * s) ** 2 + b * b)  # |z| = |e| / sqrt((a s)^2 + b^2)
+    k_coverage = float(np.quantile(z, coverage_2std)) / 2.0  # P(|z| <= 2 k) = coverage
+    k_variance = math.sqrt(float(np.mean(z * z)) / max_mean_square)  # mean((z/k)^2) = max
+    return max(k_coverage, k_variance)
+
+
 def straight_std_n(truth_n: FloatArray) -> float:
     """The std of straight driving's assumed FyF = FyR = 0: the RMS of the true force over
     the straight-mode steps ``truth_n`` (module docstring, step 3); 0 without any."""
@@ -206,16 +233,23 @@ def bias_floor_n(config: TireforceConfig, noise: str = "nominal") -> float:
 
 
 def fit_confidence(runs: Sequence[RunArrays], fx_rear_bias_n: float = 0.0,
-                   digits: int = 3, straight_mode: bool = True) -> ConfidenceTuning:
+                   digits: int = 3, straight_mode: bool = True,
+                   coverage_2std: float | None = None) -> ConfidenceTuning:
     """The enabled calibration fitted on ``runs`` (replays with raw stds), with
     ``fx_rear_bias_n`` (:func:`bias_floor_n`) added to FxR's floor in quadrature; each
     value rounded to ``digits`` significant digits (as the tuning file holds them).
-    ``straight_mode`` False (the ``kalman`` method, which has none): no ``straight_std_n``."""
+    ``straight_mode`` False (the ``kalman`` method, which has none): no ``straight_std_n``.
+    ``coverage_2std``: the pair then scaled so that this share of the errors is within 2 std
+    (module docstring, step 1)."""
     groups: dict[str, StdCalibration] = {}
     for group in CONFIDENCE_GROUPS:
         samples = group_samples(runs, group)
         rls = ~samples.straight if group in STRAIGHT_GROUPS else np.ones_like(samples.straight)
         a, b = fit_scale_and_floor(samples.error_n[rls], samples.raw_std_n[rls])
+        if coverage_2std is not None:
+            k = coverage_scale(samples.error_n[rls], samples.raw_std_n[rls], a, b,
+                               coverage_2std)
+            a, b = k * a, k * b
         if group == "fx_rear":
             b = math.hypot(b, fx_rear_bias_n)
         a, b = _round(a, digits), _round(b, digits)
