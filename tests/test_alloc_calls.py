@@ -17,6 +17,7 @@ import importlib.util
 import shutil
 import subprocess
 import sysconfig
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -184,3 +185,62 @@ def test_frame_checks_make_no_allocator_call(alloccount: ModuleType) -> None:
             c2 = counts()
             extra += calls(alloccount, c1, c2) - calls(alloccount, c0, c1)
         assert extra <= 0, (spec, extra)
+
+
+def test_the_profiles_signal_semantics_make_no_allocator_call(
+        alloccount: ModuleType, tmp_path: Path) -> None:
+    """A made-up car's profile with every signal-semantics key (invalid_values on the wheel
+    speeds, an enum brake state by its active_values, a torque status by its valid_values,
+    an axle torque's scale, a range over the DBC's, four brake torques): the fill makes no
+    allocator call, and decoding a frame makes no more than with the keys left out, not at
+    a "not available" code either (the ints from the payload are the frame's own)."""
+    from conftest import hand_vehicle
+    from test_signal_semantics import axle_frame, profile_file, profile_inputs, wheels_frame
+    from tireforce.can.input_frames import InputDecoder
+    from tireforce.can.profile import load_profile
+
+    keys = ("invalid_values", "active_values", "valid_values", "scale", "range")
+    full = load_profile(profile_file(tmp_path / "full"), hand_vehicle())
+    bare = load_profile(profile_file(tmp_path / "bare", **{
+        name: {k: v for k, v in m.items() if k not in keys}
+        for name, m in profile_inputs().items()}), hand_vehicle())
+    assert all(full.inputs[n].invalid_raw for n in ("wheel_speed_fl_radps", "brake_active"))
+    assert full.inputs["brake_active"].active_raw and full.inputs["torque_fl_nm"].flag
+    assert not any(m.invalid_raw or m.active_raw or m.scale != 1.0
+                   for m in bare.inputs.values())
+    torques = (10 | 20 << 16 | 30 << 32 | 40 << 48).to_bytes(8, "little")
+    good = [(0x100, wheels_frame(brake=1)), (0x101, axle_frame(800, steer_raw=300)),
+            (0x102, torques)]
+    unavailable = [(0x100, wheels_frame(fl=0x1FFF, brake=3)),
+                   (0x101, axle_frame(800, steer_raw=300)), (0x102, torques)]
+    counts = alloccount.counts
+
+    def per_frame(profile: Any, frames: list[tuple[int, bytes]]) -> tuple[int, int]:
+        """Calls of 100 rounds of the frames, and of 100 fills (each message's counters
+        stay below 256, CPython's cached ints)."""
+        dec = InputDecoder(profile, hand_vehicle())
+        inp = EstimatorInputs()
+        for k, (fid, data) in enumerate(frames * 10):  # warm-up
+            dec.feed(0.001 * k, fid, 0, data)
+            dec.fill(0.001 * k, inp)
+        feed = fill = 0
+        for k in range(100):
+            for fid, data in frames:
+                c0 = counts()
+                c1 = counts()
+                dec.feed(0.01 + 0.001 * k, fid, 0, data)
+                c2 = counts()
+                feed += calls(alloccount, c1, c2) - calls(alloccount, c0, c1)
+            c0 = counts()
+            c1 = counts()
+            dec.fill(0.01 + 0.001 * k, inp)
+            c2 = counts()
+            fill += calls(alloccount, c1, c2) - calls(alloccount, c0, c1)
+        return feed, fill
+
+    for frames in (good, unavailable):
+        feed_full, fill_full = per_frame(full, frames)
+        feed_bare, fill_bare = per_frame(bare, frames)
+        assert fill_full <= 0 and fill_bare <= 0
+        assert feed_full <= feed_bare, (feed_full, feed_bare)
+

@@ -4,9 +4,12 @@
 ``feed`` takes one frame: IDs the profile does not use are dropped before any decoding; a
 frame of the wrong length, with a bad checksum, a repeated rolling counter or a value
 outside its signal's range is not used at all; each cause is counted per message. Nothing
-raises. ``fill`` copies the latest values into :class:`EstimatorInputs` and sets each
-validity flag: the input's last frame is younger than its timeout, its validity/fault
-signal said valid, and (with the profile's ``stuck_s``) its value changed within that time.
+raises. A value at one of its profile's ``invalid_values`` (a "not available" code, range
+or not) leaves that input without a value (NaN) and not valid at that frame; a flag with
+``active_values`` is 1.0 at those codes and 0.0 at any other. ``fill`` copies the latest
+values into :class:`EstimatorInputs` and sets each validity flag: the input's last frame is
+younger than its timeout, its validity/fault signal said valid, and (with the profile's
+``stuck_s``) its value changed within that time.
 
 Rolling counters: a repeated value means a stuck sender and the frame is dropped; a jump
 means frames were lost on the way and is counted (``counter_jumps``), the frame is used.
@@ -50,14 +53,17 @@ FLAGGED = "flagged_invalid"
 """Used, but its validity/fault signal marks the values invalid."""
 SATURATED = "torque_saturated"
 """Used, but a torque was at its signal's range limit: that input is not valid."""
+NOT_AVAILABLE = "not_available"
+"""Used, but a value was one of its ``invalid_values`` (counted per value): that input has
+no value (NaN) and is not valid at that frame."""
 
 
 class _Slot:
     """One input: how to get it out of its frame, and its latest value."""
 
-    __slots__ = ("big", "changed", "factor", "flag_big", "flag_mask", "flag_ok", "flag_shift",
-                 "hi", "length", "lo", "mask", "name", "offset", "ok", "phys_offset", "scale",
-                 "shift", "signed", "stuck", "t", "timeout", "value")
+    __slots__ = ("active", "big", "changed", "factor", "flag_big", "flag_mask", "flag_oks",
+                 "flag_shift", "hi", "invalid", "length", "lo", "mask", "name", "offset", "ok",
+                 "phys_offset", "scale", "shift", "signed", "stuck", "t", "timeout", "value")
 
     def __init__(self, m: InputMapping) -> None:
         lay = m.layout
@@ -80,7 +86,11 @@ class _Slot:
         self.flag_big = m.flag.big_endian if m.flag else False
         self.flag_shift = m.flag.shift if m.flag else 0
         self.flag_mask = m.flag.mask if m.flag else 0
-        self.flag_ok = m.flag_ok_value  # None: fault signal, 0 = ok
+        self.flag_oks = m.flag_ok_values  # (): a fault signal, 0 = ok
+        self.invalid = m.invalid_raw
+        """Raw codes meaning "not available": no value (NaN), not valid."""
+        self.active = m.active_raw
+        """A flag's raw codes meaning active (1.0, else 0.0); (): non-zero is active."""
         self.value = math.nan
         self.t = -math.inf
         self.ok = False
@@ -90,7 +100,7 @@ class _Message:
     __slots__ = ("algorithm", "checksum_byte", "counter", "counter_jumps", "counts",
                  "extended", "fd", "flagged", "good", "last_counter", "length", "name",
                  "need", "needs_big", "needs_little", "positions", "saturated", "slots",
-                 "source", "used")
+                 "source", "unavailable", "used")
 
     def __init__(self, name: str, length: int, extended: bool, fd: bool) -> None:
         self.name = name
@@ -118,6 +128,8 @@ class _Message:
         self.flagged = 0
         self.saturated = 0
         """Frames whose torque value was at its signal's range limit (used, not valid)."""
+        self.unavailable = 0
+        """Values at one of their ``invalid_values`` (used, that input not valid)."""
         self.source = ""
 
 
@@ -240,7 +252,7 @@ class InputDecoder:
         ns: dict[str, Any] = {"dec": dec, "reject": self._reject, "check": self._check,
                               "from_bytes": int.from_bytes, "USED": USED, "FLAGGED": FLAGGED,
                               "RANGE": RANGE, "COUNTER": COUNTER, "CHECKSUM": CHECKSUM,
-                              "WRONG_TYPE": WRONG_TYPE}
+                              "WRONG_TYPE": WRONG_TYPE, "NAN": math.nan}
         expected = FLAG_EXTENDED if dec.extended else 0  # FD or not: from the frame
         code = [
             "def feed(t, arbitration_id, flags, data):",
@@ -275,10 +287,17 @@ class InputDecoder:
             extract(f"v{i}", "big" if sl.big else "little", sl.shift, sl.mask, sl.signed,
                     sl.length)
             bounds = _raw_bounds(sl)
+            if sl.invalid:  # "not available": a code that is no value, whatever the range
+                code.append(f"    na{i} = v{i} in {sl.invalid!r}")
             if bounds is not None:  # the range on the raw integer: exact, no float edge
-                code += [f"    if not {bounds[0]} <= v{i} <= {bounds[1]}:",
+                na = f"not na{i} and " if sl.invalid else ""
+                code += [f"    if {na}not {bounds[0]} <= v{i} <= {bounds[1]}:",
                          "        return reject(dec, RANGE)"]
-            code.append(f"    p{i} = v{i} * {sl.scale!r} + {sl.phys_offset!r}  # DBC physical")
+            if sl.active:  # the flag's codes that mean active
+                code.append(f"    p{i} = 1.0 if v{i} in {sl.active!r} else 0.0  # active")
+            else:
+                code.append(f"    p{i} = v{i} * {sl.scale!r} + {sl.phys_offset!r}  # DBC "
+                            "physical")
         oks = []
         fresh = ""
         if dec.need > 1:  # dec.need frames in a row must pass before the values count
@@ -289,7 +308,8 @@ class InputDecoder:
             if sl.flag_mask:
                 extract(f"f{i}", "big" if sl.flag_big else "little", sl.flag_shift,
                         sl.flag_mask, False, 1)
-                code.append(f"    ok{i} = f{i} == {0 if sl.flag_ok is None else sl.flag_ok}")
+                code.append(f"    ok{i} = f{i} in {sl.flag_oks!r}" if sl.flag_oks
+                            else f"    ok{i} = f{i} == 0")
                 oks.append(f"ok{i}")
             else:
                 code.append(f"    ok{i} = True")
@@ -297,12 +317,18 @@ class InputDecoder:
             if limits:  # a torque at its range limit is a saturated sensor, not a value
                 code += [f"    if v{i} in {limits!r}:", f"        ok{i} = False",
                          "        dec.saturated += 1"]
-            si = f"(p{i} - {sl.offset!r}) * {sl.factor!r}  # SI, ISO 8855"
+            si = (f"p{i}" if sl.active else f"(p{i} - {sl.offset!r}) * {sl.factor!r}"
+                  "  # SI, ISO 8855")
+            pad = ""
+            if sl.invalid:  # not available: no value at this frame
+                pad = "    "
+                code += [f"    if na{i}:", f"        ok{i} = False", f"        s{i}.value = NAN",
+                         "        dec.unavailable += 1", "    else:"]
             if math.isfinite(sl.stuck):  # a frozen value: when did it last change?
-                code += [f"    x{i} = {si}", f"    if x{i} != s{i}.value:",
-                         f"        s{i}.changed = t", f"        s{i}.value = x{i}"]
+                code += [f"{pad}    x{i} = {si}", f"{pad}    if x{i} != s{i}.value:",
+                         f"{pad}        s{i}.changed = t", f"{pad}        s{i}.value = x{i}"]
             else:
-                code.append(f"    s{i}.value = {si}")
+                code.append(f"{pad}    s{i}.value = {si}")
             code += [f"    s{i}.t = t", f"    s{i}.ok = ok{i}{fresh}"]
         if oks:
             code += [f"    if not ({' and '.join(oks)}):", "        dec.flagged += 1",
@@ -381,6 +407,8 @@ class InputDecoder:
                 counts[FLAGGED] = dec.flagged
             if dec.saturated:
                 counts[SATURATED] = dec.saturated
+            if dec.unavailable:
+                counts[NOT_AVAILABLE] = dec.unavailable
             if dec.counter_jumps:
                 counts["counter_jumps"] = dec.counter_jumps
             out[f"{dec.name} ({_show_key(key)})"] = counts
@@ -438,7 +466,8 @@ def _saturation_codes(sl: _Slot) -> tuple[int, ...]:
         raw_min = -(1 << (sl.length - 1)) if sl.signed else 0
         raw_max = (1 << (sl.length - 1)) - 1 if sl.signed else (1 << sl.length) - 1
         bounds = (raw_min, raw_max)
-    return tuple(code for code in bounds if code * sl.scale + sl.phys_offset != 0.0)
+    return tuple(code for code in bounds
+                 if code * sl.scale + sl.phys_offset != 0.0 and code not in sl.invalid)
 
 
 def _show_key(key: int) -> str:

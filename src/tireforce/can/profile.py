@@ -16,14 +16,19 @@ input's SI unit; a wheel speed in a linear unit goes through its ``radius_m``, s
 ``sign`` (+1 or -1: the vehicle's axis convention against ISO 8855), ``timeout_s``, and
 optionally ``offset`` (in the signal's unit, subtracted before conversion), ``range``
 ([lo, hi] in the signal's unit; default the DBC's range, ``none`` for no check), ``valid``
-(a signal of the same message that is ``valid_value``, default 1, when the value is valid)
-or ``fault`` (a signal of the same message that is non-zero on a fault), and ``stuck_s``: the
-input counts as missing once its decoded value has not changed for that long while its
-frames keep coming (a sensor frozen behind a live counter and checksum). Only for signals
-whose noise moves them every few frames (an IMU's accelerations): a coarse steering angle
-or a quantised yaw rate is constant for seconds on a straight road.
+(a signal of the same message that is ``valid_value``, default 1, or one of
+``valid_values`` when the value is valid) or ``fault`` (a signal of the same
+message that is non-zero on a fault), ``invalid_values`` (raw codes meaning "not available":
+the input has no value and is not valid at such a frame), ``active_values`` (a flag's raw
+codes meaning active, e.g. an enum brake state's "pedal" and "by the cruise control"),
+``scale`` (a multiplier on the decoded value: 0.5 for one wheel's half of an axle torque),
+and ``stuck_s``: the input counts as missing once its decoded value has not changed for
+that long while its frames keep coming (a sensor frozen behind a live counter and
+checksum). Only for signals whose noise moves them every few frames (an IMU's
+accelerations): a coarse steering angle or a quantised yaw rate is constant for seconds on
+a straight road.
 
-value_SI = sign * (raw * scale + dbc_offset - offset) * unit_factor
+value_SI = sign * scale * (raw * dbc_scale + dbc_offset - offset) * unit_factor
 
 A wheel speed in a linear unit (km/h, m/s, mph) is the ABS's omega x *its own* conversion
 radius, a fixed number in the ABS's software, not the tyre's current effective radius:
@@ -41,6 +46,7 @@ friction braking" are invalid.
 from __future__ import annotations
 
 import difflib
+import logging
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -51,6 +57,8 @@ from tireforce.can.dbcfile import DbcError, load_dbc, message_is_fd
 from tireforce.can.signals import LayoutError, SignalLayout, compile_signal
 from tireforce.config import ConfigError, ConfigProblem, Section, read_yaml_mapping
 from tireforce.params import VehicleParams
+
+log = logging.getLogger(__name__)
 
 # Quantities and the units each accepts, with the factor to the SI unit.
 _ANGLE = {"rad": 1.0, "deg": math.pi / 180.0}
@@ -77,6 +85,10 @@ INPUTS: dict[str, tuple[str, dict[str, float]]] = {
     "gear": ("count", _COUNT),
     "brake_active": ("flag", _FLAG),
     "brake_pressure_bar": ("pressure", _PRESSURE),
+    "brake_torque_fl_nm": ("brake torque", _TORQUE),
+    "brake_torque_fr_nm": ("brake torque", _TORQUE),
+    "brake_torque_rl_nm": ("brake torque", _TORQUE),
+    "brake_torque_rr_nm": ("brake torque", _TORQUE),
     "gnss_speed_mps": ("speed", _LINEAR_SPEED),
 }
 """Every input a profile can map (names of :class:`EstimatorInputs`), its quantity, units."""
@@ -90,6 +102,8 @@ GROUPS: dict[str, tuple[str, ...]] = {
                           "wheel_speed_rl_radps", "wheel_speed_rr_radps"),
     "brake_valid": ("brake_active",),
     "brake_pressure_valid": ("brake_pressure_bar",),
+    "brake_torque_valid": ("brake_torque_fl_nm", "brake_torque_fr_nm", "brake_torque_rl_nm",
+                           "brake_torque_rr_nm"),
     "gnss_speed_valid": ("gnss_speed_mps",),
 }
 """Validity flag of :class:`EstimatorInputs` -> the inputs it needs (torque: by source)."""
@@ -119,6 +133,15 @@ class InputMapping:
     """A wheel speed in a linear unit: the sender's conversion radius [m] the factor
     divides by (the profile's ``radius_m``, else the vehicle's rolling radius of that
     wheel); None for every other input."""
+    invalid_raw: tuple[int, ...] = ()
+    """Raw codes (as the decoder reads them: signed for a signed signal) meaning "not
+    available": at such a frame the input has no value (NaN) and is not valid."""
+    active_raw: tuple[int, ...] = ()
+    """A flag input's raw codes meaning active (1.0; any other code 0.0); (): non-zero."""
+    flag_ok_values: tuple[int, ...] = ()
+    """Raw values of ``flag`` meaning valid (a validity signal); (): a fault signal."""
+    scale: float = 1.0
+    """The profile's ``scale``, folded into ``factor`` (kept for the record)."""
 
 
 GOOD_FRAMES = 3
@@ -155,6 +178,8 @@ class Profile:
     inputs: dict[str, InputMapping]
     checks: dict[str, MessageChecks]
     """By message name."""
+    warnings: tuple[ConfigProblem, ...] = ()
+    """What loads but is likely wrong (logged at loading: ``check-config`` shows it)."""
 
     @property
     def has_torque(self) -> bool:
@@ -168,6 +193,7 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
     file = str(path)
     data = read_yaml_mapping(path)
     problems: list[ConfigProblem] = []
+    warnings: list[ConfigProblem] = []
     s = Section(file, data, "", problems)
     dbc_name = s.text("dbc")
     strict = s.data.get("dbc_strict", True)
@@ -214,7 +240,7 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
                     continue  # reported as unknown by finish()
                 sub = isec.section(name)
                 if sub is not None:
-                    mapping = _input(sub, name, database, vehicle)
+                    mapping = _input(sub, name, database, vehicle, warnings)
                     if mapping is not None:
                         inputs[name] = mapping
             _check_torque_source(isec, inputs, vehicle)
@@ -236,8 +262,10 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
             msec.problem(name, msec.data[name], "no mapped input comes from this message")
     if problems or database is None:
         raise ConfigError(problems)
+    for warning in warnings:
+        log.warning("%s", warning)
     return Profile(path=path, dbc_path=dbc_path, database=database, log_channel=channel,
-                   inputs=inputs, checks=checks)
+                   inputs=inputs, checks=checks, warnings=tuple(warnings))
 
 
 def _layout(sec: Section, key: str, ref: Any, database: Any,
@@ -277,13 +305,16 @@ def _close(name: str, options: list[str]) -> str:
     return f" (did you mean {match[0]!r}?)" if match else ""
 
 
-def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> InputMapping | None:
+def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams,
+           warnings: list[ConfigProblem]) -> InputMapping | None:
     quantity, units = INPUTS[name]
     layout = _layout(sec, "signal", sec.get("signal"), database)
     unit = sec.text("unit", tuple(units))
     sign = sec.number("sign", lambda v: v in (1.0, -1.0), "must be 1 or -1")
     timeout = sec.number("timeout_s", lambda v: 0.0 < v <= 10.0, "must be in (0, 10] s")
     offset = sec.number("offset", required=False) if sec.has("offset") else 0.0
+    scale = (sec.number("scale", lambda v: 0.0 < v <= 1000.0, SCALE_RULE)
+             if sec.has("scale") else 1.0)
     stuck = (sec.number("stuck_s", lambda v: 0.0 < v <= 600.0, "must be in (0, 600] s")
              if sec.has("stuck_s") else math.inf)
     if math.isfinite(stuck) and math.isfinite(timeout) and stuck <= timeout:
@@ -305,7 +336,9 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
         wheel = name.split("_")[2]  # wheel_speed_fl_radps -> fl
         radius = getattr(vehicle.rolling_radius_m, wheel)
     lo = hi = math.nan
-    if sec.has("range"):
+    explicit_range = sec.has("range")
+    bad = False  # a problem that leaves no mapping
+    if explicit_range:
         raw_range = sec.get("range")
         if raw_range == "none" or raw_range is None:
             lo, hi = -math.inf, math.inf
@@ -315,17 +348,44 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
                 lo, hi = pair
                 if lo >= hi:
                     sec.problem("range", list(pair), "must be [lo, hi] with lo < hi")
+                    bad = True
+            else:
+                bad = True
     flag: SignalLayout | None = None
-    ok_value: int | None = None
+    ok_values: tuple[int, ...] = ()
+    invalid: tuple[int, ...] = ()
+    active: tuple[int, ...] = ()
     if sec.has("valid") and sec.has("fault"):
         sec.problem("fault", sec.data["fault"], "give either valid or fault, not both")
+    if sec.has("valid_value") and sec.has("valid_values"):
+        sec.problem("valid_values", sec.data["valid_values"],
+                    "give either valid_value or valid_values, not both")
+        bad = True
+    for key in ("valid_value", "valid_values"):
+        if sec.has(key) and not sec.has("valid"):
+            sec.problem(key, sec.data[key], "only with valid (the validity signal it is a "
+                        "value of)")
+            bad = True
+    if sec.has("active_values") and quantity != "flag":
+        sec.problem("active_values", sec.data["active_values"], "only for a flag input "
+                    f"({', '.join(n for n, (q, _) in INPUTS.items() if q == 'flag')}), "
+                    f"not a {quantity}")
+        bad = True
     if layout is not None:
         if sec.has("valid"):
             flag = _layout(sec, "valid", sec.get("valid"), database, layout.message)
-            ok_value = 1
-            if sec.has("valid_value"):
-                v = sec.number("valid_value", lambda x: x == int(x), "must be an integer")
-                ok_value = int(v) if math.isfinite(v) else 1
+            ok_values = (1,)
+            if flag is not None and sec.has("valid_value") and not sec.has("valid_values"):
+                fmask = flag.mask
+                v = sec.number("valid_value", lambda x: x == int(x) and 0 <= x <= fmask,
+                               f"must be a whole number in [0, {flag.mask}] (a raw value of "
+                               f"{flag.name}, {flag.length} bits)")
+                ok_values = (int(v),) if math.isfinite(v) else (1,)
+                bad = bad or not math.isfinite(v)
+            elif flag is not None and sec.has("valid_values"):
+                codes = _raw_codes(sec, "valid_values", flag, unsigned=True)
+                ok_values = codes or (1,)
+                bad = bad or codes is None
         elif sec.has("fault"):
             flag = _layout(sec, "fault", sec.get("fault"), database, layout.message)
         if math.isnan(lo):  # the DBC's range, unless it is the "unspecified" [0|0]
@@ -334,23 +394,111 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams) -> In
                 lo, hi = -math.inf, math.inf
             else:
                 lo, hi = dmin, dmax
-    sec.used.add("valid_value")
+        elif explicit_range and not bad and math.isfinite(lo):
+            a, b = _span(layout)
+            if hi < a or lo > b:
+                sec.problem("range", [lo, hi], f"no raw value of {layout.message}."
+                            f"{layout.name} decodes into it (the signal spans [{a:g}, {b:g}]"
+                            f"{' ' + layout.unit if layout.unit else ''})")
+                bad = True
+        if sec.has("invalid_values"):
+            codes = _raw_codes(sec, "invalid_values", layout)
+            invalid = codes or ()
+            bad = bad or codes is None
+        if sec.has("active_values") and quantity == "flag":
+            codes = _raw_codes(sec, "active_values", layout)
+            active = codes or ()
+            bad = bad or codes is None
+            if codes and set(codes) & set(invalid):
+                sec.problem("active_values", sec.data["active_values"],
+                            "must not share a value with invalid_values")
+                bad = True
+        if name in SIGNED_INPUTS:
+            _warn_unsigned(sec, name, layout, lo, hi, explicit_range, warnings)
+    sec.used.update(("valid_value", "valid_values", "invalid_values", "active_values"))
     if layout is None:  # valid/fault name signals of a message that is not known: not checked
         sec.used.update(("valid", "fault"))
     sec.finish()
     unit_ok = isinstance(sec.data.get("unit"), str) and sec.data["unit"] in units  # "" is one
     if layout is None or not unit_ok or not all(math.isfinite(v)
-                                                 for v in (sign, timeout, offset)) \
-            or math.isnan(stuck):
+                                                 for v in (sign, timeout, offset, scale)) \
+            or math.isnan(stuck) or bad:
         return None
     if sec.has("radius_m") and not math.isfinite(radius):
         return None
-    factor = sign * units[unit]
+    factor = sign * units[unit] * scale
     if linear_wheel_speed:
         factor /= radius  # omega = v / r_conversion
     return InputMapping(name=name, layout=layout, factor=factor, offset=offset, range_lo=lo,
-                        range_hi=hi, timeout_s=timeout, flag=flag, flag_ok_value=ok_value,
-                        stuck_s=stuck, radius_m=radius if linear_wheel_speed else None)
+                        range_hi=hi, timeout_s=timeout, flag=flag,
+                        flag_ok_value=ok_values[0] if ok_values else None,
+                        stuck_s=stuck, radius_m=radius if linear_wheel_speed else None,
+                        invalid_raw=invalid, active_raw=active, flag_ok_values=ok_values,
+                        scale=scale)
+
+
+SCALE_RULE = ("must be in (0, 1000]: a multiplier on the decoded value (0.5: one wheel's "
+              "half of an axle's torque); sign gives the direction")
+
+SIGNED_INPUTS = frozenset({"yaw_rate_radps", "ax_mps2", "ay_mps2", "steering_wheel_angle_rad",
+                           "torque_fl_nm", "torque_fr_nm", "engine_torque_nm"})
+"""Inputs whose quantity takes either sign: ``check-config`` warns where the signal or its
+DBC range cannot give one of them (every right turn dropped as out of range)."""
+
+
+def _span(lay: SignalLayout) -> tuple[float, float]:
+    """The physical values a signal's raw codes decode to, [lowest, highest]."""
+    a = lay.raw_min * lay.scale + lay.offset
+    b = lay.raw_max * lay.scale + lay.offset
+    return (a, b) if a <= b else (b, a)
+
+
+def _raw_codes(sec: Section, key: str, lay: SignalLayout,
+               unsigned: bool = False) -> tuple[int, ...] | None:
+    """A list of the signal's raw codes (whole numbers, as in the frame: before the DBC's
+    scale and offset; a signed signal's either as its bit pattern, 0x8000, or its value,
+    -32768) -> as the decoder reads them (signed for a signed signal); None: a problem."""
+    raw = sec.get(key)
+    signed = lay.signed and not unsigned
+    lowest, highest = (lay.raw_min, lay.raw_max) if signed else (0, lay.mask)
+    what = (f"{lay.message}.{lay.name}: {lay.length} bits, "
+            + ("signed" if signed else "unsigned") + f", {lowest}..{highest}"
+            + (f" or 0..0x{lay.mask:X}" if signed else ""))
+    if not isinstance(raw, list) or not raw or any(
+            isinstance(v, bool) or not isinstance(v, int) for v in raw):
+        sec.problem(key, raw, f"must be a list of whole numbers, raw values of the signal "
+                    f"before its scale and offset, e.g. [0x{lay.mask:X}] ({what})")
+        return None
+    codes = []
+    for v in raw:
+        code = v - (lay.mask + 1) if signed and highest < v <= lay.mask else v
+        if not lowest <= code <= highest:
+            sec.problem(key, raw, f"{v} is not a raw value of {what}")
+            return None
+        codes.append(code)
+    return tuple(sorted(set(codes)))
+
+
+def _warn_unsigned(sec: Section, name: str, lay: SignalLayout, lo: float, hi: float,
+                   explicit: bool, warnings: list[ConfigProblem]) -> None:
+    """A signed quantity whose signal or DBC range cannot take one of the signs."""
+    a, b = _span(lay)
+    ref = f"{lay.message}.{lay.name}"
+    unit = f" {lay.unit}" if lay.unit else ""
+    if a >= 0.0 or b <= 0.0:
+        warnings.append(ConfigProblem(sec.file, sec.key("signal"), repr(ref), (
+            f"{name} takes either sign, but the signal can only be "
+            f"{'>= 0' if a >= 0.0 else '<= 0'} ([{a:g}, {b:g}]{unit}: "
+            f"{'unsigned' if not lay.signed else 'signed'}, offset {lay.offset:g} in the DBC): "
+            "is the DBC's sign (@1- / @1+) right?")))
+        return
+    if explicit or not (lo >= 0.0 or hi <= 0.0):
+        return
+    side = "negative" if lo >= 0.0 else "positive"
+    warnings.append(ConfigProblem(sec.file, sec.key("signal"), repr(ref), (
+        f"the DBC's range [{lo:g}, {hi:g}]{unit} excludes {side} values: every frame with a "
+        f"{side} {name} would be rejected (out_of_range); give the input its own range: "
+        f"[lo, hi] (or range: none)")))
 
 
 def _message_checks(sec: Section, name: str, database: Any) -> MessageChecks | None:

@@ -37,7 +37,14 @@ class VehicleFrameEncoder:
                 x = getattr(inp, m.name)
                 if m.name == "brake_active":
                     x = 1.0 if x else 0.0
-                values[m.layout.name] = float(x) / m.factor + m.offset  # SI -> signal unit
+                if m.active_raw:  # an enum: its first active code, or its first other one
+                    lay = m.layout
+                    code = m.active_raw[0] if x else next(
+                        c for c in range(lay.raw_min, lay.raw_max + 1)
+                        if c not in m.active_raw and c not in m.invalid_raw)
+                    values[lay.name] = code * lay.scale + lay.offset
+                else:
+                    values[m.layout.name] = float(x) / m.factor + m.offset  # SI -> signal unit
                 if m.flag is not None:  # a flag shared by inputs is bad if any of them is
                     before = flags.get(m.flag.name, (m.flag_ok_value, True))[1]
                     flags[m.flag.name] = (m.flag_ok_value, before and _input_valid(inp, m.name))

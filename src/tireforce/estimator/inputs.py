@@ -21,6 +21,11 @@ class EstimatorInputs:
         "brake_active",
         "brake_pressure_bar",
         "brake_pressure_valid",
+        "brake_torque_fl_nm",
+        "brake_torque_fr_nm",
+        "brake_torque_rl_nm",
+        "brake_torque_rr_nm",
+        "brake_torque_valid",
         "brake_valid",
         "engine_torque_nm",
         "gear",
@@ -71,6 +76,13 @@ class EstimatorInputs:
         self.brake_pressure_bar = 0.0
         """Brake pressure [bar] (master cylinder or per-circuit, as the vehicle file's brake
         gains assume); optional: without it, braking invalidates eq. 4."""
+        self.brake_torque_fl_nm = 0.0
+        """Friction brake torque at each wheel [Nm], >= 0 (its magnitude: it opposes the
+        wheel's rotation), from a profile's ``brake_torque_*_nm``. Decoded and carried, not
+        yet used: eq. 4 takes the brake torque from ``brake_pressure_bar`` x the gains."""
+        self.brake_torque_fr_nm = 0.0
+        self.brake_torque_rl_nm = 0.0
+        self.brake_torque_rr_nm = 0.0
         self.gnss_speed_mps = 0.0
         """Ground speed over the ground from GNSS [m/s] (optional: the rolling radius)."""
         self.yaw_rate_valid = True
@@ -83,6 +95,8 @@ class EstimatorInputs:
         self.brake_valid = True
         self.brake_pressure_valid = False
         """The brake pressure is there and fresh (False when the profile has none)."""
+        self.brake_torque_valid = False
+        """The four brake torques are there and fresh (False when the profile has none)."""
         self.gnss_speed_valid = False
         """The GNSS speed is there, fresh and with a valid fix."""
         # The samples' own times [s] on the step clock (the CAN layer fills them from the
