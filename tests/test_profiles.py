@@ -66,7 +66,8 @@ CASES = [
     ("inputs.yaw_rate_radps.stuck_s", 0.05, "inputs.yaw_rate_radps.stuck_s",
      "must be > timeout_s (0.05): a value holds until its next frame"),
     ("inputs.yaw_rate", {"signal": "IMU_DATA.YAW_RATE"}, "inputs.yaw_rate",
-     "unknown key (did you mean 'yaw_rate_radps'?)"),
+     "unknown input (did you mean 'yaw_rate_radps'?); every input, key and rule: "
+     "docs/profile.md or `tireforce reference profile`"),
     ("inputs.torque_fr_nm", None, "inputs.torque_fr_nm",
      "torque_source 'measured' needs torque_fl_nm and torque_fr_nm"),
     ("inputs.engine_torque_nm", {"signal": "ENGINE.ENGINE_TORQUE", "unit": "Nm", "sign": 1,

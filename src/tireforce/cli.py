@@ -256,6 +256,13 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("files", type=Path, nargs="+", metavar="FILE",
                        help="a top-level, vehicle or tuning YAML file (told apart by keys)")
 
+    ref = sub.add_parser(
+        "reference", help="print a reference generated from the code (docs/profile.md)",
+        description="Print the reference of a file kind, generated from the tables that "
+                    "validate it: 'profile', the signal profile's inputs, units, keys and "
+                    "rules (docs/profile.md is this text).")
+    ref.add_argument("what", choices=["profile"], help="the file kind: profile")
+
     sim = sub.add_parser(
         "simulate", help="simulate a scenario: the car's CAN log and the true forces",
         description="Simulate SCENARIO with the configuration's vehicle; write DIR/SCENARIO.log "
@@ -738,6 +745,11 @@ def _main(argv: list[str] | None) -> int:
             return _cmd_simulate(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "reference":
+            from tireforce.can.profile_reference import reference_text  # noqa: PLC0415
+
+            sys.stdout.write(reference_text())
+            return EXIT_OK
         return _cmd_check_config(args)
     except ConfigError as exc:
         for problem in exc.problems:

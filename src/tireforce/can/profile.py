@@ -48,6 +48,7 @@ from __future__ import annotations
 import difflib
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -69,29 +70,6 @@ _TORQUE = {"Nm": 1.0, "kNm": 1000.0}
 _COUNT = {"": 1.0, "count": 1.0}
 _FLAG = {"": 1.0, "bool": 1.0}
 _PRESSURE = {"bar": 1.0, "kPa": 0.01, "MPa": 10.0, "Pa": 1e-5}
-
-INPUTS: dict[str, tuple[str, dict[str, float]]] = {
-    "yaw_rate_radps": ("angular rate", _RATE),
-    "ax_mps2": ("acceleration", _ACCEL),
-    "ay_mps2": ("acceleration", _ACCEL),
-    "steering_wheel_angle_rad": ("angle", _ANGLE),
-    "wheel_speed_fl_radps": ("wheel speed", _RATE | _LINEAR_SPEED),
-    "wheel_speed_fr_radps": ("wheel speed", _RATE | _LINEAR_SPEED),
-    "wheel_speed_rl_radps": ("wheel speed", _RATE | _LINEAR_SPEED),
-    "wheel_speed_rr_radps": ("wheel speed", _RATE | _LINEAR_SPEED),
-    "torque_fl_nm": ("torque", _TORQUE),
-    "torque_fr_nm": ("torque", _TORQUE),
-    "engine_torque_nm": ("torque", _TORQUE),
-    "gear": ("count", _COUNT),
-    "brake_active": ("flag", _FLAG),
-    "brake_pressure_bar": ("pressure", _PRESSURE),
-    "brake_torque_fl_nm": ("brake torque", _TORQUE),
-    "brake_torque_fr_nm": ("brake torque", _TORQUE),
-    "brake_torque_rl_nm": ("brake torque", _TORQUE),
-    "brake_torque_rr_nm": ("brake torque", _TORQUE),
-    "gnss_speed_mps": ("speed", _LINEAR_SPEED),
-}
-"""Every input a profile can map (names of :class:`EstimatorInputs`), its quantity, units."""
 
 GROUPS: dict[str, tuple[str, ...]] = {
     "yaw_rate_valid": ("yaw_rate_radps",),
@@ -149,9 +127,194 @@ GOOD_FRAMES = 3
 range) before its inputs count as valid again, at the start and after any rejection: a
 frame of another car that passes a CRC-8 by chance (1 in 256) is never taken."""
 
-MESSAGE_KEYS = ("counter", "checksum", "good_frames")
-CHECKSUM_KEYS = ("signal", "byte", "algorithm", "crc", "sum", "bytes", "frame_id",
-                 "frame_id_bytes", "frame_id_order", "length")
+@dataclass(frozen=True)
+class InputSpec:
+    """One input a profile can map: the table that validates the ``inputs:`` names and
+    units, and documents them (docs/profile.md, ``tireforce reference profile``)."""
+
+    quantity: str
+    si_unit: str
+    units: dict[str, float]
+    """The units a profile may give (the DBC signal's), each with its factor to ``si_unit``."""
+    doc: str
+    signed: bool = False
+    """The quantity takes either sign: ``check-config`` warns where the signal or its DBC
+    range cannot give one of them (every right turn dropped as out of range)."""
+
+
+_WHEEL = "the wheel's angular speed, positive rolling forward; in a linear unit: see radius_m"
+_BRAKE_TORQUE = ("friction brake torque at the wheel, >= 0 (it opposes the rotation). Decoded "
+                 "and carried, not yet used: eq. 4 takes the brake torque from "
+                 "brake_pressure_bar and the vehicle's gains")
+INPUTS: dict[str, InputSpec] = {
+    "yaw_rate_radps": InputSpec("angular rate", "rad/s", _RATE, "yaw rate, positive "
+                                "counter-clockwise seen from above", signed=True),
+    "ax_mps2": InputSpec("acceleration", "m/s^2", _ACCEL, "longitudinal acceleration of the "
+                         "body-fixed accelerometer, positive forward", signed=True),
+    "ay_mps2": InputSpec("acceleration", "m/s^2", _ACCEL, "lateral acceleration of the "
+                         "body-fixed accelerometer, positive left", signed=True),
+    "steering_wheel_angle_rad": InputSpec("angle", "rad", _ANGLE, "steering-wheel angle, "
+                                          "positive left (counter-clockwise)", signed=True),
+    "wheel_speed_fl_radps": InputSpec("wheel speed", "rad/s", _RATE | _LINEAR_SPEED, _WHEEL),
+    "wheel_speed_fr_radps": InputSpec("wheel speed", "rad/s", _RATE | _LINEAR_SPEED, _WHEEL),
+    "wheel_speed_rl_radps": InputSpec("wheel speed", "rad/s", _RATE | _LINEAR_SPEED, _WHEEL),
+    "wheel_speed_rr_radps": InputSpec("wheel speed", "rad/s", _RATE | _LINEAR_SPEED, _WHEEL),
+    "torque_fl_nm": InputSpec("torque", "Nm", _TORQUE, "drive torque at the front left wheel, "
+                              "positive driving forward (torque_source: measured)", signed=True),
+    "torque_fr_nm": InputSpec("torque", "Nm", _TORQUE, "drive torque at the front right wheel "
+                              "(torque_source: measured)", signed=True),
+    "engine_torque_nm": InputSpec("torque", "Nm", _TORQUE, "engine torque (torque_source: "
+                                  "engine, with gear)", signed=True),
+    "gear": InputSpec("count", "", _COUNT, "engaged gear, 1-based index into the vehicle's "
+                      "gear_ratios; 0 neutral (torque_source: engine)"),
+    "brake_active": InputSpec("flag", "", _FLAG, "friction brakes applied: non-zero, or one "
+                              "of active_values"),
+    "brake_pressure_bar": InputSpec("pressure", "bar", _PRESSURE, "brake pressure (the "
+                                    "vehicle's brake gains x it: the brake torque of eq. 4)"),
+    "brake_torque_fl_nm": InputSpec("brake torque", "Nm", _TORQUE, _BRAKE_TORQUE),
+    "brake_torque_fr_nm": InputSpec("brake torque", "Nm", _TORQUE, _BRAKE_TORQUE),
+    "brake_torque_rl_nm": InputSpec("brake torque", "Nm", _TORQUE, _BRAKE_TORQUE),
+    "brake_torque_rr_nm": InputSpec("brake torque", "Nm", _TORQUE, _BRAKE_TORQUE),
+    "gnss_speed_mps": InputSpec("speed", "m/s", _LINEAR_SPEED, "speed over the ground from "
+                                "GNSS (the rolling radii)"),
+}
+"""Every input a profile can map (names of :class:`EstimatorInputs`), its quantity, units."""
+
+SIGNED_INPUTS = frozenset(name for name, spec in INPUTS.items() if spec.signed)
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a profile's mapping: the rule the validator applies and reports (its
+    ``rule`` is the error line's RULE) and the reference documents, written once."""
+
+    name: str
+    value: str
+    """What it takes, for the reference."""
+    doc: str
+    rule: str = ""
+    """The error's rule where a fixed one applies ("": the checks the doc describes)."""
+    required: bool = False
+    test: Callable[[float], bool] | None = None
+    """A number's test (with ``rule``)."""
+
+
+def _table(*keys: Key) -> dict[str, Key]:
+    return {k.name: k for k in keys}
+
+
+TOP_KEYS = _table(
+    Key("dbc", "path", "the DBC the inputs come from, relative to the profile",
+        "file not found / cantools cannot load it", required=True),
+    Key("dbc_strict", "true or false", "cantools' strict loading (default true; false for a "
+        "DBC with overlapping signals in a message the profile does not use)",
+        "must be true or false"),
+    Key("log_channel", "name or number", "replay only frames of this channel (can0, or an ASC "
+        "or BLF channel number: 0 and can0 are the same channel); default every channel",
+        "must be a channel name (can0) or an ASC or BLF channel number (0, 1, ...; can0 and 0 "
+        "are the same channel)"),
+    Key("messages", "mapping", "per message (by its DBC name): its frame checks, the keys of "
+        "a message below"),
+    Key("inputs", "mapping", "per input (the names below): its signal and conversion, the "
+        "keys of an input below", required=True),
+)
+
+INPUT_KEYS = _table(
+    Key("signal", "MESSAGE.SIGNAL", "the DBC signal carrying the input", "must be "
+        "MESSAGE.SIGNAL", required=True),
+    Key("unit", "text", "the DBC signal's unit: one of the input's units (the inputs' table); "
+        "converted to its SI unit", required=True),
+    Key("sign", "1 or -1", "the vehicle's axis convention against ISO 8855 (x forward, y left, "
+        "z up, yaw counter-clockwise)", "must be 1 or -1", required=True,
+        test=lambda v: v in (1.0, -1.0)),
+    Key("timeout_s", "number", "the input is missing once its last frame is older",
+        "must be in (0, 10] s", required=True, test=lambda v: 0.0 < v <= 10.0),
+    Key("offset", "number", "in the signal's unit, subtracted before the conversion "
+        "(default 0)", "must be a number"),
+    Key("scale", "number", "a multiplier on the decoded value, after the offset (default 1); "
+        "the range is checked before it",
+        "must be in (0, 1000]: a multiplier on the decoded value (0.5: one wheel's half of an "
+        "axle's torque); sign gives the direction", test=lambda v: 0.0 < v <= 1000.0),
+    Key("range", "[lo, hi] or none", "the plausible values in the signal's unit (before "
+        "scale); a frame outside is rejected (out_of_range). Default the DBC's (none where it "
+        "is [0|0]); give one where the DBC's is wrong", "must be [lo, hi] with lo < hi, and "
+        "some raw value of the signal must decode into it"),
+    Key("invalid_values", "list of raw codes", "the signal's \"not available\" codes (before "
+        "the DBC's scale and offset; a signed signal's as its bits, 0x8000, or its value, "
+        "-32768): the input has no value and is not valid at such a frame, whatever the range "
+        "(counted as not_available)", "must be a list of whole numbers, raw values of the "
+        "signal"),
+    Key("active_values", "list of raw codes", "only brake_active: the codes meaning braking "
+        "(default any non-zero)", "only for a flag input; must not share a value with "
+        "invalid_values"),
+    Key("valid", "SIGNAL", "a signal of the same message saying the value is valid "
+        "(valid_value, or one of valid_values)", "must be a signal of the same message"),
+    Key("valid_value", "raw code", "the valid signal's value meaning valid (default 1)",
+        "a raw value of the valid signal; only with valid"),
+    Key("valid_values", "list of raw codes", "the valid signal's values meaning valid (an "
+        "enum: [1, 2]); for a fault enum, name it as valid with its good codes",
+        "raw values of the valid signal; only with valid, not with valid_value"),
+    Key("fault", "SIGNAL", "a signal of the same message, non-zero on a fault (instead of "
+        "valid)", "give either valid or fault, not both"),
+    Key("stuck_s", "number", "the input is missing once its value has not changed for this "
+        "long while its frames keep coming (a frozen sensor); only for noisy signals (an "
+        "IMU's accelerations), never a coarse steering angle", "must be in (0, 600] s and > "
+        "timeout_s", test=lambda v: 0.0 < v <= 600.0),
+    Key("radius_m", "number", "only a wheel speed in a linear unit (m/s, km/h, mph): the "
+        "sender's conversion radius, omega = v / radius_m (default the vehicle's rolling "
+        "radius of that wheel)", "must be in [0.1, 1] m (the sender's conversion radius)",
+        test=lambda v: 0.1 <= v <= 1.0),
+)
+
+MESSAGE_RULES = _table(
+    Key("counter", "SIGNAL", "a rolling counter of the message (any width): a repeated value "
+        "drops the frame, a jump is counted", "must be a signal of the message"),
+    Key("checksum", "mapping", "the message's checksum, the keys of a checksum below"),
+    Key("good_frames", "whole number", "frames in a row that must pass the checks before the "
+        f"inputs count as valid, at the start and after a rejection (default {GOOD_FRAMES} "
+        "with a counter or checksum, else 1)", "must be a whole number in [1, 100]",
+        test=lambda v: v == int(v) and 1 <= v <= 100),
+)
+
+CHECKSUM_RULES = _table(
+    Key("signal", "SIGNAL", "the checksum's DBC signal (one or two whole bytes)",
+        "give either signal (a DBC signal of the message) or byte (the index of an 8-bit "
+        "checksum)"),
+    Key("byte", "byte index", "the index of an 8-bit checksum the DBC does not declare",
+        "must be a byte index of the message"),
+    Key("algorithm", "preset name", "a preset: " + ", ".join(PRESETS),
+        "give one of algorithm (a preset), crc: {...} or sum: {...}"),
+    Key("crc", "mapping", "a CRC by its parameters: the keys of crc: below"),
+    Key("sum", "mapping", "a byte sum by its parameters: the keys of sum: below"),
+    Key("bytes", "[first, last]", "the bytes covered (default every byte but the checksum's)",
+        "must be a byte index in [0, 63]", test=lambda v: v == int(v) and 0 <= v < 64),
+    Key("frame_id", "mode", "the frame ID mixed in: " + ", ".join(ID_MODES)),
+    Key("frame_id_bytes", "1, 2 or 4", "the ID's bytes mixed in", "must be 1, 2 or 4",
+        test=lambda v: v in (1, 2, 4)),
+    Key("frame_id_order", "little or big", "the ID's byte order mixed in"),
+    Key("length", "true or false", "the frame's length mixed in", "must be true or false"),
+)
+
+PARAM_RULES = _table(
+    Key("width", "8 or 16", "bits (crc and sum)", "must be 8 or 16", required=True,
+        test=lambda v: v in (8, 16)),
+    Key("poly", "number", "crc only: the catalogue's polynomial without the top bit (odd)",
+        "must be odd, a whole number of the width's bits", required=True),
+    Key("init", "number", "the register's initial value (default 0)",
+        "a whole number of the width's bits"),
+    Key("reflect_in", "true or false", "crc only: bytes reflected in (default false)"),
+    Key("reflect_out", "true or false", "crc only: the result reflected (default false)"),
+    Key("xor_out", "number", "XORed into the result (default 0)",
+        "a whole number of the width's bits"),
+)
+
+MESSAGE_KEYS = tuple(MESSAGE_RULES)
+CHECKSUM_KEYS = tuple(CHECKSUM_RULES)
+
+
+def _number(sec: Section, key: Key) -> float:
+    """A number key by its table entry (its test and rule)."""
+    return sec.number(key.name, key.test, key.rule, required=key.required)
 
 
 @dataclass(frozen=True)
@@ -199,7 +362,7 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
     strict = s.data.get("dbc_strict", True)
     s.used.add("dbc_strict")
     if not isinstance(strict, bool):
-        s.problem("dbc_strict", strict, "must be true or false")
+        s.problem("dbc_strict", strict, TOP_KEYS["dbc_strict"].rule)
         strict = True
     channel = None
     if s.has("log_channel"):
@@ -210,8 +373,7 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
         elif isinstance(raw_channel, str) and raw_channel:
             channel = raw_channel
         else:
-            s.problem("log_channel", raw_channel, "must be a channel name (can0) or an ASC "
-                      "or BLF channel number (0, 1, ...; can0 and 0 are the same channel)")
+            s.problem("log_channel", raw_channel, TOP_KEYS["log_channel"].rule)
     database = None
     dbc_path = (path.parent / dbc_name).resolve() if dbc_name else path
     if dbc_name:
@@ -228,7 +390,13 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
     isec = s.section("inputs")
     if database is not None:
         if msec is not None:
+            names = [m.name for m in database.messages]
             for name in list(msec.data):
+                if name not in names:
+                    msec.used.add(name)
+                    msec.problem(name, msec.data[name], f"no message {name!r} in the DBC"
+                                 f"{_close(str(name), names)}")
+                    continue
                 sub = msec.section(name)
                 if sub is not None:
                     mc = _message_checks(sub, name, database)
@@ -249,11 +417,17 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
             if sec is not None:
                 sec.used.update(sec.data)
     if isec is not None:
-        isec.used.update(n for n in isec.data if n in INPUTS)
-        isec.finish()
+        for name in isec.data:
+            if name not in INPUTS:  # "did you mean" among every input, not the file's
+                close = difflib.get_close_matches(str(name), list(INPUTS), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                isec.problems.append(ConfigProblem(file, isec.key(str(name)), "", (
+                    f"unknown input{hint}; every input, key and rule: docs/profile.md or "
+                    "`tireforce reference profile`")))
+        isec.used.update(isec.data)
     if msec is not None:
         msec.finish()
-    s.finish()
+    s.finish(TOP_KEYS)
     used_messages = {m.layout.message for m in inputs.values()}
     if database is not None:
         _check_lengths(s, database, used_messages, isec)
@@ -307,16 +481,15 @@ def _close(name: str, options: list[str]) -> str:
 
 def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams,
            warnings: list[ConfigProblem]) -> InputMapping | None:
-    quantity, units = INPUTS[name]
+    quantity, units = INPUTS[name].quantity, INPUTS[name].units
+    k = INPUT_KEYS
     layout = _layout(sec, "signal", sec.get("signal"), database)
     unit = sec.text("unit", tuple(units))
-    sign = sec.number("sign", lambda v: v in (1.0, -1.0), "must be 1 or -1")
-    timeout = sec.number("timeout_s", lambda v: 0.0 < v <= 10.0, "must be in (0, 10] s")
-    offset = sec.number("offset", required=False) if sec.has("offset") else 0.0
-    scale = (sec.number("scale", lambda v: 0.0 < v <= 1000.0, SCALE_RULE)
-             if sec.has("scale") else 1.0)
-    stuck = (sec.number("stuck_s", lambda v: 0.0 < v <= 600.0, "must be in (0, 600] s")
-             if sec.has("stuck_s") else math.inf)
+    sign = _number(sec, k["sign"])
+    timeout = _number(sec, k["timeout_s"])
+    offset = _number(sec, k["offset"]) if sec.has("offset") else 0.0
+    scale = _number(sec, k["scale"]) if sec.has("scale") else 1.0
+    stuck = _number(sec, k["stuck_s"]) if sec.has("stuck_s") else math.inf
     if math.isfinite(stuck) and math.isfinite(timeout) and stuck <= timeout:
         sec.problem("stuck_s", sec.data["stuck_s"],
                     f"must be > timeout_s ({timeout:g}): a value holds until its next frame")
@@ -330,8 +503,7 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams,
                 sec.problem("radius_m", sec.data["radius_m"], "only for a wheel speed in a "
                             "linear unit (" + ", ".join(_LINEAR_SPEED) + f"), not {unit!r}")
         else:
-            radius = sec.number("radius_m", lambda v: 0.1 <= v <= 1.0,
-                                "must be in [0.1, 1] m (the sender's conversion radius)")
+            radius = _number(sec, k["radius_m"])
     elif linear_wheel_speed:
         wheel = name.split("_")[2]  # wheel_speed_fl_radps -> fl
         radius = getattr(vehicle.rolling_radius_m, wheel)
@@ -368,7 +540,7 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams,
             bad = True
     if sec.has("active_values") and quantity != "flag":
         sec.problem("active_values", sec.data["active_values"], "only for a flag input "
-                    f"({', '.join(n for n, (q, _) in INPUTS.items() if q == 'flag')}), "
+                    f"({', '.join(n for n, i in INPUTS.items() if i.quantity == 'flag')}), "
                     f"not a {quantity}")
         bad = True
     if layout is not None:
@@ -418,7 +590,7 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams,
     sec.used.update(("valid_value", "valid_values", "invalid_values", "active_values"))
     if layout is None:  # valid/fault name signals of a message that is not known: not checked
         sec.used.update(("valid", "fault"))
-    sec.finish()
+    sec.finish(INPUT_KEYS)
     unit_ok = isinstance(sec.data.get("unit"), str) and sec.data["unit"] in units  # "" is one
     if layout is None or not unit_ok or not all(math.isfinite(v)
                                                  for v in (sign, timeout, offset, scale)) \
@@ -435,15 +607,6 @@ def _input(sec: Section, name: str, database: Any, vehicle: VehicleParams,
                         stuck_s=stuck, radius_m=radius if linear_wheel_speed else None,
                         invalid_raw=invalid, active_raw=active, flag_ok_values=ok_values,
                         scale=scale)
-
-
-SCALE_RULE = ("must be in (0, 1000]: a multiplier on the decoded value (0.5: one wheel's "
-              "half of an axle's torque); sign gives the direction")
-
-SIGNED_INPUTS = frozenset({"yaw_rate_radps", "ax_mps2", "ay_mps2", "steering_wheel_angle_rad",
-                           "torque_fl_nm", "torque_fr_nm", "engine_torque_nm"})
-"""Inputs whose quantity takes either sign: ``check-config`` warns where the signal or its
-DBC range cannot give one of them (every right turn dropped as out of range)."""
 
 
 def _span(lay: SignalLayout) -> tuple[float, float]:
@@ -531,8 +694,7 @@ def _message_checks(sec: Section, name: str, database: Any) -> MessageChecks | N
                     ok = False
     good = 1
     if sec.has("good_frames"):
-        g = sec.number("good_frames", lambda v: v == int(v) and 1 <= v <= 100,
-                       "must be a whole number in [1, 100]")
+        g = _number(sec, MESSAGE_RULES["good_frames"])
         good = int(g) if math.isfinite(g) else 1
     elif sec.has("checksum") or sec.has("counter"):
         good = GOOD_FRAMES
@@ -565,7 +727,7 @@ def _checksum_spec(c: Section, length: int) -> tuple[ChecksumSpec | None, str]:
         if p is None:
             return None, ""
         algorithm = name
-        width = p.number("width", lambda v: v in (8, 16), "must be 8 or 16")
+        width = _number(p, PARAM_RULES["width"])
         w = int(width) if math.isfinite(width) else 8
         top = (1 << w) - 1
 
@@ -587,7 +749,7 @@ def _checksum_spec(c: Section, length: int) -> tuple[ChecksumSpec | None, str]:
             poly = word("poly", 0, required=True)
             init, xor_out = word("init", 0), word("xor_out", 0)
             refin, refout = flag("reflect_in"), flag("reflect_out")
-            p.finish()
+            p.finish(PARAM_RULES)
             if not math.isfinite(width) or min(poly, init, xor_out) < 0:
                 return None, ""
             if not poly & 1:
@@ -597,14 +759,14 @@ def _checksum_spec(c: Section, length: int) -> tuple[ChecksumSpec | None, str]:
                                 reflect_out=refout, xor_out=xor_out)
         else:
             init, xor_out = word("init", 0), word("xor_out", 0)
-            p.finish()
+            p.finish(("width", "init", "xor_out"))
             if not math.isfinite(width) or min(init, xor_out) < 0:
                 return None, ""
             spec = ChecksumSpec("sum", w, init=init, xor_out=xor_out)
     changes: dict[str, Any] = {}
     if c.has("bytes"):
-        pair = c.numbers("bytes", 2, lambda v: v == int(v) and 0 <= v < 64,
-                         "must be a byte index in [0, 63]")
+        rule = CHECKSUM_RULES["bytes"]
+        pair = c.numbers("bytes", 2, rule.test or (lambda v: True), rule.rule)
         if len(pair) == 2 and all(math.isfinite(v) for v in pair):
             if pair[0] > pair[1]:
                 c.problem("bytes", list(pair), "must be [first, last] with first <= last")
@@ -618,7 +780,7 @@ def _checksum_spec(c: Section, length: int) -> tuple[ChecksumSpec | None, str]:
             return None, ""
         changes["frame_id"] = mode
     if c.has("frame_id_bytes"):
-        n = c.number("frame_id_bytes", lambda v: v in (1, 2, 4), "must be 1, 2 or 4")
+        n = _number(c, CHECKSUM_RULES["frame_id_bytes"])
         if not math.isfinite(n):
             return None, ""
         changes["frame_id_bytes"] = int(n)
