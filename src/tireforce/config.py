@@ -46,8 +46,10 @@ from tireforce.limits import (
 from tireforce.params import (
     CONFIDENCE_GROUPS,
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
+    DRIVE_LAYOUTS,
     GRAVITY_MPS2,
     METHODS,
+    TORQUE_SOURCES,
     BrakeGains,
     BrakeTuning,
     BusOption,
@@ -374,7 +376,9 @@ class Section:
             self.problem(name, raw, "must be a string")
             return ""
         if choices is not None and raw not in choices:
-            self.problem(name, raw, "must be one of " + ", ".join(choices))
+            close = difflib.get_close_matches(raw, choices, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            self.problem(name, raw, "must be one of " + ", ".join(choices) + hint)
             return ""
         return raw
 
@@ -423,10 +427,8 @@ def _non_negative(v: float) -> bool:
 # Vehicle file
 # --------------------------------------------------------------------------------------
 
-DRIVE_LAYOUTS = ("front_wheel_drive",)
 MAX_PITCH_GRADIENT_RADPMPS2 = 0.01
 """The largest steady-state pitch angle per m/s^2 a vehicle file may give (5.6 deg/g)."""
-TORQUE_SOURCES = ("measured", "engine")
 
 
 def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
@@ -498,6 +500,11 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
     roll_inertia, roll_damping = _roll_dynamics(s, c_f, c_r, m, h_prime, s_f, s_r)
     _check_magnitudes(s, radius)
     drive = _drive(s)
+    rear_iw: float | None = None  # eq. 4 on the rear wheels needs their inertia
+    if s.has("rear_wheel_inertia_kgm2") or (drive is not None and drive.rear_driven):
+        rear_iw = s.number("rear_wheel_inertia_kgm2", _positive,
+                           pos + " (Iw of one rear wheel with its share of the driveline; "
+                           "required for a driven rear axle: eq. 4 on wheels 3, 4)")
     brakes = _brake_gains(s) if s.has("brakes") else None
     s.finish()
     if problems or radius is None or drive is None:
@@ -512,6 +519,7 @@ def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
         steering_ratio=n_st, drive=drive, max_steering_wheel_angle_rad=max_steer,
         pitch_stiffness_nmprad=k_pitch,
         brakes=brakes, roll_inertia_kgm2=roll_inertia, roll_damping_nmsprad=roll_damping,
+        rear_wheel_inertia_kgm2=rear_iw,
     )
 
 
@@ -623,30 +631,67 @@ def _brake_gains(s: Section) -> BrakeGains | None:
 
 
 def _drive(s: Section) -> DriveLayout | None:
+    """The ``drive:`` section: the layout, one torque source for the driven axles, the
+    delay, and the source's own keys (``engine:``; ``split_left`` of an axle torque;
+    ``front_share`` of an all-wheel-drive car). Each key only where it means something."""
     d = s.section("drive")
     if d is None:
         return None
     layout = d.text("layout", DRIVE_LAYOUTS)
     source = d.text("torque_source", TORQUE_SOURCES)
     delay = d.number("torque_delay_s", lambda v: 0.0 <= v <= 1.0, "must be in [0, 1] s")
+    share_rule = "must be in [0, 1] (the front axle's share of the drive torque)"
     engine: EngineDrive | None = None
     if source == "engine":
         e = d.section("engine")
         if e is not None:
             ratios = e.numbers("gear_ratios", None, _positive, "must be > 0")
             split = e.number("split_left", lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]")
+            share = {"front_wheel_drive": 1.0, "rear_wheel_drive": 0.0}.get(layout, math.nan)
+            if layout == "all_wheel_drive":
+                share = e.number("front_share", lambda v: 0.0 < v < 1.0,
+                                 "must be in (0, 1): the centre differential's share of the "
+                                 "engine's torque on the front axle")
+            elif e.has("front_share"):
+                e.problem("front_share", e.data["front_share"], "only for all_wheel_drive")
             e.finish()
-            if ratios and all(math.isfinite(r) for r in ratios) and math.isfinite(split):
-                engine = EngineDrive(gear_ratios=ratios, split_left=split)
-    elif source == "measured" and d.has("engine"):
+            if ratios and all(math.isfinite(r) for r in ratios) and math.isfinite(split) \
+                    and math.isfinite(share):
+                engine = EngineDrive(gear_ratios=ratios, split_left=split, front_share=share)
+    elif d.has("engine"):
         d.section("engine", required=False)
         d.problem("engine", d.data["engine"], "only allowed with torque_source: engine")
+    split_left = 0.5
+    if d.has("split_left"):
+        if source == "axle":
+            split_left = d.number("split_left", lambda v: 0.0 <= v <= 1.0,
+                                  "must be in [0, 1] (the left wheel's share of an axle "
+                                  "torque; 0.5: open differential)")
+        else:
+            d.used.add("split_left")
+            d.problem("split_left", d.data["split_left"], "only with torque_source: axle "
+                      "(an engine's split is engine.split_left)")
+    front_share = {"front_wheel_drive": 1.0, "rear_wheel_drive": 0.0}.get(layout, 0.5)
+    if engine is not None:
+        front_share = engine.front_share
+    if d.has("front_share"):
+        if layout == "all_wheel_drive" and source != "engine":
+            front_share = d.number("front_share", lambda v: 0.0 < v < 1.0,
+                                   share_rule[:-1] + " the degraded mode assumes without a "
+                                   "torque signal)")
+        else:
+            d.used.add("front_share")
+            d.problem("front_share", d.data["front_share"], "only for all_wheel_drive "
+                      "without an engine (an engine's is engine.front_share)")
     d.finish()
     if not layout or not source or not math.isfinite(delay):
         return None
     if source == "engine" and engine is None:
         return None
-    return DriveLayout(layout=layout, torque_source=source, torque_delay_s=delay, engine=engine)
+    if not (math.isfinite(split_left) and math.isfinite(front_share)):
+        return None
+    return DriveLayout(layout=layout, torque_source=source, torque_delay_s=delay, engine=engine,
+                       split_left=split_left, front_share=front_share)
 
 
 # --------------------------------------------------------------------------------------

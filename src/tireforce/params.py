@@ -29,28 +29,58 @@ class WheelValues:
 
 @dataclass(frozen=True)
 class EngineDrive:
-    """Combustion-engine torque source: wheel torque = engine torque x ratio x split."""
+    """Combustion-engine torque source: wheel torque = engine torque x ratio x axle share x
+    split."""
 
     gear_ratios: tuple[float, ...]
-    """Total ratio engine -> front wheels (gearbox x final drive) per gear, gear 1 first."""
+    """Total ratio engine -> driven wheels (gearbox x final drive) per gear, gear 1 first."""
     split_left: float
-    """Share of the axle torque that goes to the front left wheel (0.5 = open differential)."""
+    """Share of an axle's torque that goes to its left wheel (0.5 = open differential)."""
+    front_share: float = 1.0
+    """All-wheel drive: the share of the engine's wheel torque on the front axle (the
+    centre differential's split; the rest goes to the rear). 1 front-, 0 rear-wheel drive."""
 
     @property
     def split_right(self) -> float:
         return 1.0 - self.split_left
 
 
+DRIVE_LAYOUTS: tuple[str, ...] = ("front_wheel_drive", "rear_wheel_drive", "all_wheel_drive")
+"""The drive layouts of a vehicle file's ``drive.layout``."""
+TORQUE_SOURCES: tuple[str, ...] = ("measured", "axle", "engine")
+"""``measured``: one torque per driven wheel (torque hubs, a motor per wheel); ``axle``: one
+torque per driven axle (a motor per axle, or a motor's torque on the bus) split left/right by
+``split_left``; ``engine``: the engine's torque x the engaged gear's ratio."""
+
+
 @dataclass(frozen=True)
 class DriveLayout:
     layout: str
-    """Only ``front_wheel_drive`` (the paper's case): wheels 1 and 2 driven."""
+    """One of :data:`DRIVE_LAYOUTS`: which axles eq. 4 runs on (the driven wheels' torques
+    are known); the other axle's force comes from the longitudinal balance (eq. 5)."""
     torque_source: str
-    """``measured``: a torque per front wheel (torque hub or e-motor); ``engine``: engine torque."""
+    """One of :data:`TORQUE_SOURCES`, for every driven axle."""
     torque_delay_s: float
     """How much the torque signal leads the other signals; the estimator delays it by this."""
     engine: EngineDrive | None
     """Present exactly when ``torque_source`` is ``engine``."""
+    split_left: float = 0.5
+    """``axle`` source: the share of each axle torque on its left wheel (0.5: open
+    differential, equal halves)."""
+    front_share: float = 1.0
+    """The share of the drive force on the front axle that the degraded mode (no torque)
+    assumes: 1 front-, 0 rear-wheel drive; all-wheel drive: the vehicle file's
+    ``drive.front_share`` (the engine's ``front_share``; default 0.5)."""
+
+    @property
+    def front_driven(self) -> bool:
+        """Eq. 4 on wheels 1, 2."""
+        return self.layout != "rear_wheel_drive"
+
+    @property
+    def rear_driven(self) -> bool:
+        """Eq. 4 on wheels 3, 4."""
+        return self.layout != "front_wheel_drive"
 
 
 @dataclass(frozen=True)
@@ -113,6 +143,10 @@ class VehicleParams:
     """Ixx of the sprung body about the roll axis [kg m^2] (optional key; sedans 450-650):
     with ``roll_damping_nmsprad`` the dynamic roll model ``Ixx phi'' + d phi' + c phi =
     m h' ay_meas`` of the ``kalman`` method; None: :func:`roll_inertia_estimate_kgm2`."""
+    rear_wheel_inertia_kgm2: float | None = None
+    """Iw of one rear wheel with its share of the driveline (optional key; required when the
+    rear axle is driven: eq. 4 on wheels 3, 4). None: a front-wheel-drive car's rear wheels,
+    whose inertia the estimator does not use."""
     roll_damping_nmsprad: float | None = None
     """d, the roll damping of the dampers front and rear together [Nm s/rad] (optional key):
     the dynamic roll model's damping (the ``kalman`` method; the paper's RLS uses the

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from tireforce.can.checksums import ALGORITHMS
-from tireforce.can.profile import GROUPS, TORQUE_INPUTS, InputMapping, Profile
+from tireforce.can.profile import GROUPS, TORQUE_INPUTS, InputMapping, Profile, torque_inputs
 from tireforce.can.signals import SignalLayout
 from tireforce.estimator.inputs import EstimatorInputs
 from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
@@ -143,14 +143,13 @@ class InputDecoder:
                 layouts.append(dec.counter.big_endian)
             dec.needs_big = any(layouts)
             dec.needs_little = not all(layouts)
-        source = vehicle.drive.torque_source
-        # Inputs whose sample time the estimator gets (EstimatorInputs.*_t_s).
+        needed = torque_inputs(vehicle.drive)
+        # Inputs whose sample time the estimator gets (EstimatorInputs.*_t_s): the torque's
+        # is the first torque input of the drive's.
         self.timed = {"yaw_rate_radps": "yaw_rate_t_s", "ay_mps2": "ay_t_s",
-                      "wheel_speed_fl_radps": "wheel_speed_t_s",
-                      ("engine_torque_nm" if source == "engine" else "torque_fl_nm"):
-                      "torque_t_s"}
+                      "wheel_speed_fl_radps": "wheel_speed_t_s", needed[0]: "torque_t_s"}
         groups = dict(GROUPS)
-        groups["torque_valid"] = TORQUE_INPUTS[source]
+        groups["torque_valid"] = needed
         self.groups: list[tuple[str, list[_Slot] | None]] = []
         for flag, names in groups.items():
             have = [self.slots[n] for n in names if n in self.slots]

@@ -50,7 +50,7 @@ from tireforce.can.checksums import ALGORITHMS
 from tireforce.can.dbcfile import DbcError, load_dbc
 from tireforce.can.signals import LayoutError, SignalLayout, compile_signal
 from tireforce.config import ConfigError, ConfigProblem, Section, read_yaml_mapping
-from tireforce.params import VehicleParams
+from tireforce.params import DriveLayout, VehicleParams
 
 # Quantities and the units each accepts, with the factor to the SI unit.
 _ANGLE = {"rad": 1.0, "deg": math.pi / 180.0}
@@ -73,6 +73,10 @@ INPUTS: dict[str, tuple[str, dict[str, float]]] = {
     "wheel_speed_rr_radps": ("wheel speed", _RATE | _LINEAR_SPEED),
     "torque_fl_nm": ("torque", _TORQUE),
     "torque_fr_nm": ("torque", _TORQUE),
+    "torque_rl_nm": ("torque", _TORQUE),
+    "torque_rr_nm": ("torque", _TORQUE),
+    "axle_torque_front_nm": ("torque", _TORQUE),
+    "axle_torque_rear_nm": ("torque", _TORQUE),
     "engine_torque_nm": ("torque", _TORQUE),
     "gear": ("count", _COUNT),
     "brake_active": ("flag", _FLAG),
@@ -94,8 +98,24 @@ GROUPS: dict[str, tuple[str, ...]] = {
 }
 """Validity flag of :class:`EstimatorInputs` -> the inputs it needs (torque: by source)."""
 
-TORQUE_INPUTS = {"measured": ("torque_fl_nm", "torque_fr_nm"),
+TORQUE_INPUTS = {"measured": ("torque_fl_nm", "torque_fr_nm", "torque_rl_nm", "torque_rr_nm"),
+                 "axle": ("axle_torque_front_nm", "axle_torque_rear_nm"),
                  "engine": ("engine_torque_nm", "gear")}
+"""Every torque input of each torque source (:func:`torque_inputs`: those a layout needs)."""
+
+
+def torque_inputs(drive: DriveLayout) -> tuple[str, ...]:
+    """The torque inputs the vehicle's drive needs: per driven wheel (``measured``), per
+    driven axle (``axle``), or the engine's torque and gear."""
+    if drive.torque_source == "engine":
+        return TORQUE_INPUTS["engine"]
+    front = drive.front_driven
+    rear = drive.rear_driven
+    if drive.torque_source == "axle":
+        return (("axle_torque_front_nm",) if front else ()) + (
+            ("axle_torque_rear_nm",) if rear else ())
+    return (("torque_fl_nm", "torque_fr_nm") if front else ()) + (
+        ("torque_rl_nm", "torque_rr_nm") if rear else ())
 
 
 @dataclass(frozen=True)
@@ -352,17 +372,22 @@ def _message_checks(sec: Section, name: str, database: Any) -> MessageChecks | N
 
 def _check_torque_source(sec: Section, inputs: dict[str, InputMapping],
                          vehicle: VehicleParams) -> None:
-    source = vehicle.drive.torque_source
-    other = "engine" if source == "measured" else "measured"
-    for name in TORQUE_INPUTS[other]:
-        if name in sec.data:
-            sec.problem(name, sec.data[name], f"the vehicle's torque_source is {source!r}: "
-                        f"map {' and '.join(TORQUE_INPUTS[source])} instead")
-    mine = [n for n in TORQUE_INPUTS[source] if n in sec.data]
-    if mine and len(mine) != len(TORQUE_INPUTS[source]):
-        missing = next(n for n in TORQUE_INPUTS[source] if n not in sec.data)
+    """The torque inputs must be those of the vehicle's drive: all of them, or none
+    (degraded mode); any other torque input is a problem that names the right ones."""
+    drive = vehicle.drive
+    source = drive.torque_source
+    needed = torque_inputs(drive)
+    need_text = " and ".join(needed)
+    every = [n for names in TORQUE_INPUTS.values() for n in names]
+    for name in every:
+        if name in sec.data and name not in needed:
+            sec.problem(name, sec.data[name], f"the vehicle's drive is {drive.layout} with "
+                        f"torque_source {source!r}: map {need_text} instead")
+    mine = [n for n in needed if n in sec.data]
+    if mine and len(mine) != len(needed):
+        missing = next(n for n in needed if n not in sec.data)
         sec.problem(missing, "missing", f"torque_source {source!r} needs "
-                    f"{' and '.join(TORQUE_INPUTS[source])} (or none of them: degraded mode)")
+                    f"{need_text} (or none of them: degraded mode)")
 
 
 _FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)

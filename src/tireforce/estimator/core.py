@@ -56,6 +56,7 @@ from tireforce.estimator.outputs import (
     HEALTH_YAW_RATE,
     VALID_FX_FRONT,
     VALID_FX_REAR,
+    VALID_FX_REAR_WHEELS,
     VALID_FY_AXLE,
     VALID_FY_WHEEL,
     VALID_FZ,
@@ -114,8 +115,11 @@ class Estimator:
     """Tire force estimator of the paper for one vehicle and one tuning."""
 
     __slots__ = (
+        "axle_source",
+        "brake_front_fx_npbar",
         "brake_front_nmpbar",
         "brake_model",
+        "brake_rear_nmpbar",
         "brake_rear_npbar",
         "calibrated",
         "dt_s",
@@ -123,8 +127,12 @@ class Estimator:
         "floor2_fx_rear",
         "floor2_fy_front",
         "floor2_fy_rear",
+        "front_driven",
+        "front_share",
         "fx_run",
         "gears",
+        "half_track_f_m",
+        "half_track_r_m",
         "inv_half_track_r",
         "inv_steering_ratio",
         "kalman",
@@ -135,8 +143,11 @@ class Estimator:
         "planar",
         "plausibility",
         "radii",
+        "rear_driven",
         "rear_radius_l_m",
         "rear_radius_r_m",
+        "rr_front_l",
+        "rr_front_r",
         "rr_rear_l",
         "rr_rear_r",
         "scale2_fx_front",
@@ -153,8 +164,12 @@ class Estimator:
         "vertical",
         "w_fl_prev",
         "w_fr_prev",
+        "w_rl_prev",
+        "w_rr_prev",
         "warmup_steps",
         "wheels",
+        "wheels_front",
+        "wheels_rear",
         "yaw_prev",
     )
 
@@ -172,16 +187,33 @@ class Estimator:
         self.vertical: VerticalLoads
         self.wheels: FrontWheelForces
         self.planar: PlanarForces | KalmanPlanar
+        # The drive layout: eq. 4 on each driven axle (vehicle's drive:, docs/drive_layouts.md)
+        drive = vehicle.drive
+        self.front_driven = drive.front_driven
+        self.rear_driven = drive.rear_driven
+        self.axle_source = drive.torque_source == "axle"
+        self.front_share = drive.front_share  # of the drive force, for the degraded mode
+        axles = (("front",) if self.front_driven else ()) + (
+            ("rear",) if self.rear_driven else ())
+        made: dict[str, FrontWheelForces] = {}
         if self.kalman:
             self.vertical = (DynamicVerticalLoads(vehicle, self.dt_s)
                              if vehicle.roll_damping_nmsprad is not None
                              else VerticalLoads(vehicle))
-            self.wheels = KalmanWheelForces(vehicle, tuning, delay_steps)
+            for axle in axles:
+                made[axle] = KalmanWheelForces(vehicle, tuning, delay_steps, axle)
             self.planar = KalmanPlanar(vehicle, tuning)
         else:
             self.vertical = VerticalLoads(vehicle)
-            self.wheels = FrontWheelForces(vehicle, tuning.wheel_force_rls, delay_steps)
+            for axle in axles:
+                made[axle] = FrontWheelForces(vehicle, tuning.wheel_force_rls, delay_steps,
+                                              axle)
             self.planar = PlanarForces(vehicle, tuning)
+        self.wheels_front = made.get("front")
+        self.wheels_rear = made.get("rear")
+        self.wheels = made[axles[0]]  # the first driven axle (its source, for the checks)
+        self.half_track_f_m = 0.5 * vehicle.track_front_m
+        self.half_track_r_m = 0.5 * vehicle.track_rear_m
         self.mass = OnlineMass(vehicle, tuning.online_mass)
         self.mass_applied_kg = vehicle.mass_kg
         self.inv_steering_ratio = 1.0 / vehicle.steering_ratio
@@ -191,6 +223,9 @@ class Estimator:
         e_half_track = vehicle.rolling_resistance_offset_m * 0.5 * vehicle.track_rear_m
         self.rr_rear_l = e_half_track / vehicle.rolling_radius_m.rl  # e (s_r/2) / Re3
         self.rr_rear_r = e_half_track / vehicle.rolling_radius_m.rr  # e (s_r/2) / Re4
+        e_half_front = vehicle.rolling_resistance_offset_m * 0.5 * vehicle.track_front_m
+        self.rr_front_l = e_half_front / vehicle.rolling_radius_m.fl  # e (s_f/2) / Re1
+        self.rr_front_r = e_half_front / vehicle.rolling_radius_m.fr  # e (s_f/2) / Re2
         self.inv_half_track_r = 2.0 / vehicle.track_rear_m
         self.warmup_steps = round(tuning.warmup_s * tuning.sample_rate_hz)
         self.torque_limit = (MAX_ENGINE_TORQUE_NM if vehicle.drive.torque_source == "engine"
@@ -202,6 +237,8 @@ class Estimator:
         self.t_prev = _NAN
         self.w_fl_prev = _NAN
         self.w_fr_prev = _NAN
+        self.w_rl_prev = _NAN
+        self.w_rr_prev = _NAN
         self.yaw_prev = _NAN
         self.steer_prev = _NAN
         self.max_steer_rad = vehicle.max_steering_wheel_angle_rad
@@ -211,8 +248,14 @@ class Estimator:
         self.brake_model = gains is not None and tuning.brakes.use_pressure
         self.brake_front_nmpbar = 0.0
         self.brake_rear_npbar = 0.0
+        self.brake_rear_nmpbar = 0.0
+        self.brake_front_fx_npbar = 0.0
         if gains is not None:
+            # the front brake force per bar, (1/Re1 + 1/Re2) gain_f: FxF_b = -it x p
+            self.brake_front_fx_npbar = gains.gain_front_nmpbar * (
+                1.0 / vehicle.rolling_radius_m.fl + 1.0 / vehicle.rolling_radius_m.fr)
             self.brake_front_nmpbar = gains.gain_front_nmpbar  # T_brake_1,2 = gain_f p
+            self.brake_rear_nmpbar = gains.gain_rear_nmpbar  # T_brake_3,4 = gain_r p
             # the rear brake force per bar, (1/Re3 + 1/Re4) gain_r: FxR_b = -it x p
             self.brake_rear_npbar = gains.gain_rear_nmpbar * (
                 1.0 / vehicle.rolling_radius_m.rl + 1.0 / vehicle.rolling_radius_m.rr)
@@ -229,7 +272,8 @@ class Estimator:
         self.floor2_fx_rear = conf.fx_rear.std_floor_n ** 2
 
     def _input_faults(self, inp: EstimatorInputs, yaw: float, ax: float, ay: float,
-                      steer: float, t_a: float, t_b: float) -> int:
+                      steer: float, t_a: float, t_b: float, t_c: float = 0.0,
+                      t_d: float = 0.0) -> int:
         """Health bits of the inputs that are flagged invalid, not finite or implausible
         (a comparison with NaN is False, so the range checks also catch NaN and inf)."""
         health = 0
@@ -249,7 +293,8 @@ class Estimator:
                 and -lim <= inp.wheel_speed_rr_radps <= lim):
             health |= HEALTH_WHEEL_SPEED
         lim_t = self.torque_limit
-        if not (inp.torque_valid and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t):
+        if not (inp.torque_valid and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t
+                and -lim_t <= t_c <= lim_t and -lim_t <= t_d <= lim_t):
             health |= HEALTH_TORQUE
         return health
 
@@ -285,12 +330,23 @@ class Estimator:
         w_fr = inp.wheel_speed_fr_radps
         w_rl = inp.wheel_speed_rl_radps
         w_rr = inp.wheel_speed_rr_radps
+        # The torque inputs of the driven axles: t_a, t_b the front (or the engine's), t_c,
+        # t_d the rear; per wheel, or one per axle (t_a, t_c), or the engine torque (t_a).
+        t_c = t_d = 0.0
         if self.wheels.engine:  # an engaged gear the vehicle does not have: no torque
             t_a = inp.engine_torque_nm if 0 <= inp.gear <= self.gears else _NAN
             t_b = 0.0
+        elif self.axle_source:
+            t_a = inp.axle_torque_front_nm if self.front_driven else 0.0
+            t_b = 0.0
+            if self.rear_driven:
+                t_c = inp.axle_torque_rear_nm
         else:
-            t_a = inp.torque_fl_nm
-            t_b = inp.torque_fr_nm
+            t_a = inp.torque_fl_nm if self.front_driven else 0.0
+            t_b = inp.torque_fr_nm if self.front_driven else 0.0
+            if self.rear_driven:
+                t_c = inp.torque_rl_nm
+                t_d = inp.torque_rr_nm
         lim_t = self.torque_limit
         lim_w = MAX_WHEEL_SPEED_RADPS
         lim_a = MAX_ACCEL_MPS2
@@ -302,15 +358,19 @@ class Estimator:
                 and -lim_s <= steer <= lim_s
                 and -lim_w <= w_fl <= lim_w and -lim_w <= w_fr <= lim_w
                 and -lim_w <= w_rl <= lim_w and -lim_w <= w_rr <= lim_w
-                and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t):
-            health |= self._input_faults(inp, yaw, ax, ay_meas, steer, t_a, t_b)
-        health |= self.plausibility.check_inputs(inp, health, t_a, t_b, not self.wheels.engine)
+                and -lim_t <= t_a <= lim_t and -lim_t <= t_b <= lim_t
+                and -lim_t <= t_c <= lim_t and -lim_t <= t_d <= lim_t):
+            health |= self._input_faults(inp, yaw, ax, ay_meas, steer, t_a, t_b, t_c, t_d)
+        health |= self.plausibility.check_inputs(inp, health, t_a, t_b, not self.wheels.engine,
+                                                 t_c, t_d, self.axle_source)
         torque_ok = not health & HEALTH_TORQUE
         # Friction brakes: known while applied only with the model on (a finite gain), a
         # valid, plausible pressure and both front wheels turning (at standstill the brake
         # holds with any torque up to gain x p).
         brake_nm = 0.0  # T_brake of each front wheel
+        brake_rear_nm = 0.0  # T_brake of each rear wheel (eq. 4 on a driven rear axle)
         fxr_brake_n = 0.0  # FxR_b, the rear brake force
+        fxf_brake_n = 0.0  # FxF_b, the front brake force (known part of a rear-drive's FxF)
         brake_known = True
         if not inp.brake_valid:
             health |= HEALTH_BRAKE
@@ -320,12 +380,20 @@ class Estimator:
             p_bar = inp.brake_pressure_bar
             brake_known = (self.brake_model and inp.brake_pressure_valid
                            and 0.0 <= p_bar <= MAX_BRAKE_PRESSURE_BAR
-                           and w_fl != 0.0 and w_fr != 0.0)
+                           and w_fl != 0.0 and w_fr != 0.0
+                           and not (self.rear_driven and (w_rl == 0.0 or w_rr == 0.0)))
             if brake_known:
                 brake_nm = self.brake_front_nmpbar * p_bar  # T_brake_i = gain_f p (eq. 4)
-                rear_n = self.brake_rear_npbar * p_bar  # (T_b3/Re3 + T_b4/Re4), same p
-                fxr_brake_n = -rear_n if w_rl + w_rr > 0.0 else (
-                    rear_n if w_rl + w_rr < 0.0 else 0.0)  # FxR_b opposes the rotation
+                if self.rear_driven:
+                    brake_rear_nm = self.brake_rear_nmpbar * p_bar  # T_brake_3,4 (eq. 4)
+                else:
+                    rear_n = self.brake_rear_npbar * p_bar  # (T_b3/Re3 + T_b4/Re4), same p
+                    fxr_brake_n = -rear_n if w_rl + w_rr > 0.0 else (
+                        rear_n if w_rl + w_rr < 0.0 else 0.0)  # FxR_b opposes the rotation
+                if not self.front_driven:
+                    front_n = self.brake_front_fx_npbar * p_bar  # T_b1/Re1 + T_b2/Re2
+                    fxf_brake_n = -front_n if w_fl + w_fr > 0.0 else (
+                        front_n if w_fl + w_fr < 0.0 else 0.0)  # FxF_b opposes the rotation
 
         # Derivatives: first-order backward differences (NaN when not available). A rate
         # beyond MAX_* is a jump: the input counts as missing at this step, and its previous
@@ -342,11 +410,25 @@ class Estimator:
                 dw_fl = dw_fr = _NAN
         else:
             dw_fl = dw_fr = _NAN
+        dw_rl = dw_rr = 0.0  # d(omega_3,4)/dt: only where eq. 4 runs on the rear wheels
+        if self.rear_driven:
+            if timing_ok and wheels_ok:
+                dw_rl = (w_rl - self.w_rl_prev) / h  # d(omega_3)/dt
+                dw_rr = (w_rr - self.w_rr_prev) / h  # d(omega_4)/dt
+                lim_dw = MAX_WHEEL_ACCEL_RADPS2
+                if dw_rl > lim_dw or dw_rl < -lim_dw or dw_rr > lim_dw or dw_rr < -lim_dw:
+                    health |= HEALTH_WHEEL_SPEED
+                    wheels_ok = False
+                    dw_fl = dw_fr = dw_rl = dw_rr = _NAN
+            else:
+                dw_rl = dw_rr = _NAN
         if wheels_ok:
             self.w_fl_prev = w_fl
             self.w_fr_prev = w_fr
+            self.w_rl_prev = w_rl
+            self.w_rr_prev = w_rr
         else:
-            self.w_fl_prev = self.w_fr_prev = _NAN
+            self.w_fl_prev = self.w_fr_prev = self.w_rl_prev = self.w_rr_prev = _NAN
         yaw_ok = not health & HEALTH_YAW_RATE
         yaw_accel = (yaw - self.yaw_prev) / h if timing_ok and yaw_ok else _NAN  # dr/dt
         if yaw_accel > MAX_YAW_ACCEL_RADPS2 or yaw_accel < -MAX_YAW_ACCEL_RADPS2:
@@ -387,15 +469,24 @@ class Estimator:
         out.fz_rl_n = vert.fz3
         out.fz_rr_n = vert.fz4
 
-        # 4. Front longitudinal forces (eq. 4), with the brake torque when it is known.
+        # 4. Longitudinal forces of the driven wheels (eq. 4), with the brake torque when it
+        # is known: wheels 1, 2 (front- and all-wheel drive), 3, 4 (rear- and all-wheel).
         not_braking = not health & (HEALTH_BRAKE | HEALTH_BRAKING)
         adapt = 0
-        wheels = self.wheels
+        wf = self.wheels_front
+        wr = self.wheels_rear
         # The torque this step uses is the one pushed torque_delay_s ago: its health is what
         # counts (a dropout shows torque_delay_s late, and so does the recovery).
-        delayed_ok = wheels.wheel_torques(inp.torque_fl_nm, inp.torque_fr_nm,
-                                          inp.engine_torque_nm, inp.gear, torque_ok, t_s,
-                                          inp.torque_t_s)
+        delayed_ok = True
+        if wf is not None:
+            delayed_ok = wf.wheel_torques(t_a if self.axle_source else inp.torque_fl_nm,
+                                          inp.torque_fr_nm, inp.engine_torque_nm, inp.gear,
+                                          torque_ok, t_s, inp.torque_t_s)
+        if wr is not None:
+            rear_ok = wr.wheel_torques(t_c if self.axle_source else inp.torque_rl_nm,
+                                       inp.torque_rr_nm, inp.engine_torque_nm, inp.gear,
+                                       torque_ok, t_s, inp.torque_t_s)
+            delayed_ok = delayed_ok and rear_ok
         if delayed_ok != torque_ok:
             health ^= HEALTH_TORQUE
             torque_ok = delayed_ok
@@ -404,31 +495,58 @@ class Estimator:
         radii.update(t_s, inp.gnss_speed_mps, inp.gnss_speed_valid,
                      timing_ok and fz_ok and wheels_ok and not health & (
                          HEALTH_YAW_RATE | HEALTH_STEERING),
-                     w_fl, w_fr, w_rl, w_rr, steer, yaw, ax, ay, wheels.torque_fl_nm,
-                     wheels.torque_fr_nm, not_braking)
-        wheels.radius_fl_m = radii.radius_fl_m
-        wheels.radius_fr_m = radii.radius_fr_m
+                     w_fl, w_fr, w_rl, w_rr, steer, yaw, ax, ay,
+                     wf.torque_fl_nm if wf is not None else 0.0,
+                     wf.torque_fr_nm if wf is not None else 0.0, not_braking)
+        if wf is not None:
+            wf.radius_fl_m = radii.radius_fl_m
+            wf.radius_fr_m = radii.radius_fr_m
+        if wr is not None:
+            wr.radius_fl_m = radii.radius_rl_m  # (the rear axle's left and right wheels)
+            wr.radius_fr_m = radii.radius_rr_m
         self.rear_radius_l_m = radii.radius_rl_m
         self.rear_radius_r_m = radii.radius_rr_m
         fx_ok = False
-        if fz_ok and brake_known and _isfinite(dw_fl + dw_fr):
-            fx_ok = wheels.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2, brake_nm, t_s,
+        if fz_ok and brake_known and _isfinite(dw_fl + dw_fr + dw_rl + dw_rr):
+            fx_ok = True
+            if wf is not None:
+                fx_ok = wf.update(w_fl, w_fr, dw_fl, dw_fr, fz1, fz2, brake_nm, t_s,
                                   inp.wheel_speed_t_s)
+            if wr is not None:  # eq. 4 on wheels 3, 4: Iw_r, Re3, Re4, Fz3, Fz4, gain_r p
+                rear_fx_ok = wr.update(w_rl, w_rr, dw_rl, dw_rr, vert.fz3, vert.fz4,
+                                       brake_rear_nm, t_s, inp.wheel_speed_t_s)
+                fx_ok = fx_ok and rear_fx_ok
             if not not_braking:
                 adapt |= ADAPT_BRAKE_TORQUE
-        fx1 = wheels.fx_fl_n
-        fx2 = wheels.fx_fr_n
-        out.fx_fl_n = fx1
-        out.fx_fr_n = fx2
-        out.std_fx_fl_n = wheels.std_fl_n()
-        out.std_fx_fr_n = wheels.std_fr_n()
+        fx1 = out.fx_fl_n
+        fx2 = out.fx_fr_n
+        fx3 = out.fx_rl_n
+        fx4 = out.fx_rr_n
+        if wf is not None:
+            fx1 = wf.fx_fl_n
+            fx2 = wf.fx_fr_n
+            out.fx_fl_n = fx1
+            out.fx_fr_n = fx2
+            out.std_fx_fl_n = wf.std_fl_n()
+            out.std_fx_fr_n = wf.std_fr_n()
+        if wr is not None:
+            fx3 = wr.fx_fl_n  # Fx3, Fx4 (eq. 4)
+            fx4 = wr.fx_fr_n
+            out.fx_rl_n = fx3
+            out.fx_rr_n = fx4
+            out.std_fx_rl_n = wr.std_fl_n()
+            out.std_fx_rr_n = wr.std_fr_n()
         # Valid after warmup_s of consecutive updates: a gap leaves a stale estimate.
         if not fx_ok:
             self.fx_run = 0
         elif self.fx_run < self.warmup_steps:
             self.fx_run += 1
-        if fx_ok and self.fx_run >= self.warmup_steps:
-            valid |= VALID_FX_FRONT
+        fx_warm = fx_ok and self.fx_run >= self.warmup_steps
+        if fx_warm:
+            if wf is not None:
+                valid |= VALID_FX_FRONT
+            if wr is not None:
+                valid |= VALID_FX_REAR_WHEELS | VALID_FX_REAR
 
         # 5. Planar forces (eq. 5-16) and the mode.
         planar = self.planar
@@ -438,13 +556,14 @@ class Estimator:
         if wheels_ok:  # rear axle speed, for drag
             out.speed_mps = 0.5 * (w_rl * self.rear_radius_l_m + w_rr * self.rear_radius_r_m)
         # Without a healthy torque signal (a car with none on the bus, or a dropout), the
-        # degraded mode keeps the axle lateral forces: the front drive force from the
-        # longitudinal balance with free-rolling rear wheels and an even left/right split.
+        # degraded mode keeps the axle lateral forces: the drive force from the longitudinal
+        # balance, on the configured axle(s) (front_share), the other free rolling, each axle
+        # split evenly left/right.
         degraded = not fx_ok and not torque_ok and fz_ok and not_braking and wheels_ok and (
             timing_ok)
-        # Online mass (estimator/mass.py): on straight steps with Fx1, Fx2 valid; the
-        # estimate, once good, replaces m (and lf, Iz) in eq. 12-15 from this step on and in
-        # eq. 1-3 from the next (this step's Fz are computed).
+        # Online mass (estimator/mass.py): on straight steps with the driven wheels' Fx valid;
+        # the estimate, once good, replaces m (and lf, Iz) in eq. 12-15 from this step on and
+        # in eq. 1-3 from the next (this step's Fz are computed).
         mass = self.mass
         if mass.enabled:
             mass.track_speed(t_s, out.speed_mps, wheels_ok and timing_ok)
@@ -454,7 +573,12 @@ class Estimator:
             if (fx_ok and steer_ok and fz_ok and wheels_ok
                     and -modes.steer_threshold_rad < steer < modes.steer_threshold_rad
                     and -modes.ay_threshold_mps2 < ay < modes.ay_threshold_mps2):
-                mass.update(t_s, ax, fx1 + fx2 + fxr_brake_n, out.speed_mps)
+                if wr is None:
+                    mass.update(t_s, ax, fx1 + fx2 + fxr_brake_n, out.speed_mps)
+                elif wf is None:
+                    mass.update(t_s, ax, fx3 + fx4 + fxf_brake_n, out.speed_mps)
+                else:
+                    mass.update(t_s, ax, fx1 + fx2 + fx3 + fx4, out.speed_mps)
             m_used = mass.mass_kg
             if not -MASS_APPLY_STEP_KG < m_used - self.mass_applied_kg < MASS_APPLY_STEP_KG:
                 self.mass_applied_kg = m_used
@@ -466,7 +590,10 @@ class Estimator:
             # Rear rolling-resistance yaw moment (Fx4 - Fx3) s_r / 2, Fx_i = -Fz_i e / Re_i.
             m_rr = (vert.fz3 * self.rr_rear_l - vert.fz4 * self.rr_rear_r) if vx > 0.0 else (
                 (vert.fz4 * self.rr_rear_r - vert.fz3 * self.rr_rear_l) if vx < 0.0 else 0.0)
-            if degraded:
+            # ... and the front's, (Fx2 - Fx1) s_f / 2 cos d (the rear-drive rows' M_x)
+            m_rr_f = (vert.fz1 * self.rr_front_l - vert.fz2 * self.rr_front_r) if vx > 0.0 else (
+                (vert.fz2 * self.rr_front_r - vert.fz1 * self.rr_front_l) if vx < 0.0 else 0.0)
+            if degraded and self.front_share == 1.0:  # front-wheel drive: the paper's car
                 # FxR assumed = rear rolling resistance -(Fz3/Re3 + Fz4/Re4) e (by direction)
                 fxr_rr = -(vert.fz3 * self.rr_rear_l + vert.fz4 * self.rr_rear_r) * (
                     self.inv_half_track_r)
@@ -478,22 +605,87 @@ class Estimator:
                 fx1 = fx2 = 0.5 * fx_front
                 out.fx_fl_n = fx1
                 out.fx_fr_n = fx2
-            planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2, m_rr,
-                          fxr_brake_n, yaw, inp.yaw_rate_t_s, inp.ay_t_s)
+                if wr is not None:  # (an all-wheel-drive car configured all to the front)
+                    out.fx_rl_n = out.fx_rr_n = 0.5 * fxr_rr
+                planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2,
+                              m_rr, 0.0 if wr is None else fxr_rr, yaw, inp.yaw_rate_t_s,
+                              inp.ay_t_s)
+            elif degraded:
+                # The drive force D on the axles by front_share q, the rolling resistances
+                # RR_F, RR_R known: FxF = RR_F + q D, FxR = RR_R + (1 - q) D and eq. 5,
+                # FxF cos d + FxR = B  ->  D = (B - RR_F cos d - RR_R) / (q cos d + 1 - q).
+                sgn = 1.0 if vx > 0.0 else (-1.0 if vx < 0.0 else 0.0)
+                rr3 = -sgn * vert.fz3 * self.rr_rear_l * self.inv_half_track_r  # -Fz3 e/Re3
+                rr4 = -sgn * vert.fz4 * self.rr_rear_r * self.inv_half_track_r
+                inv_half_f = 1.0 / self.half_track_f_m
+                rr1 = -sgn * vert.fz1 * self.rr_front_l * inv_half_f  # -Fz1 e / Re1
+                rr2 = -sgn * vert.fz2 * self.rr_front_r * inv_half_f
+                cd = math.cos(delta)
+                q = self.front_share
+                drive_n = (planar.balance_n(ax, delta, vx) - (rr1 + rr2) * cd - rr3 - rr4) / (
+                    q * cd + 1.0 - q)  # D
+                fx1 = rr1 + 0.5 * q * drive_n  # Fx1 = RR1 + q D / 2
+                fx2 = rr2 + 0.5 * q * drive_n
+                fx3 = rr3 + 0.5 * (1.0 - q) * drive_n  # Fx3 = RR3 + (1 - q) D / 2
+                fx4 = rr4 + 0.5 * (1.0 - q) * drive_n
+                out.fx_fl_n = fx1
+                out.fx_fr_n = fx2
+                out.fx_rl_n = fx3
+                out.fx_rr_n = fx4
+                m_rear = (fx4 - fx3) * self.half_track_r_m  # (Fx4 - Fx3) s_r / 2
+                if wf is None:  # rear-wheel drive: the rear-drive rows, FxR known
+                    planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1,
+                                  fz2, m_rear + m_rr_f * cd, 0.0, yaw, inp.yaw_rate_t_s,
+                                  inp.ay_t_s, fx3 + fx4)
+                else:  # all-wheel drive: the front-drive rows with FxR known
+                    planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1,
+                                  fz2, m_rear, fx3 + fx4, yaw, inp.yaw_rate_t_s, inp.ay_t_s)
+            elif wr is None:  # front-wheel drive (the paper's): theta = [FyF, FyR, FxR]
+                planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2,
+                              m_rr, fxr_brake_n, yaw, inp.yaw_rate_t_s, inp.ay_t_s)
+            elif wf is None:  # rear-wheel drive: theta = [FyF, FyR, FxF], Fx3, Fx4 known
+                m_rear = (fx4 - fx3) * self.half_track_r_m  # (Fx4 - Fx3) s_r / 2
+                planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, 0.0, 0.0, fz1, fz2,
+                              m_rear + m_rr_f * math.cos(delta), fxf_brake_n, yaw,
+                              inp.yaw_rate_t_s, inp.ay_t_s, fx3 + fx4)
+            else:  # all-wheel drive: four Fx known; the third parameter eq. 5's residual
+                m_rear = (fx4 - fx3) * self.half_track_r_m  # (Fx4 - Fx3) s_r / 2
+                planar.update(t_s, ax, ay, yaw_accel, steer, delta, vx, fx1, fx2, fz1, fz2,
+                              m_rear, fx3 + fx4, yaw, inp.yaw_rate_t_s, inp.ay_t_s)
             if planar.valid:
                 if degraded:
                     valid |= VALID_FY_AXLE | FLAG_DEGRADED_NO_TORQUE
-                else:
+                elif wf is None:  # the front axle's force from the balance
+                    valid |= VALID_FY_AXLE | VALID_FX_FRONT if fx_warm else VALID_FY_AXLE
+                elif wr is None:
                     valid |= VALID_FY_AXLE | VALID_FX_REAR
+                else:
+                    valid |= VALID_FY_AXLE
         else:
             planar.skip()
         fyf = planar.fyf
         out.fy_front_n = fyf
         out.fy_rear_n = planar.fyr
-        out.fx_rear_n = planar.fxr
+        if wr is None:  # FxR the planar's third parameter
+            out.fx_rear_n = planar.fxr
+            out.std_fx_rear_n = planar.std_fxr
+        else:  # FxR = Fx3 + Fx4 (eq. 4)
+            out.fx_rear_n = out.fx_rl_n + out.fx_rr_n
+            s3 = out.std_fx_rl_n
+            s4 = out.std_fx_rr_n
+            out.std_fx_rear_n = math.sqrt(s3 * s3 + s4 * s4)
+        if wf is None and not degraded:  # FxF the planar's third parameter, shared evenly
+            out.fx_fl_n = out.fx_fr_n = 0.5 * planar.fxr
+            out.std_fx_fl_n = out.std_fx_fr_n = 0.5 * planar.std_fxr
+            out.fx_front_n = planar.fxr
+            out.std_fx_front_n = planar.std_fxr
+        else:
+            out.fx_front_n = out.fx_fl_n + out.fx_fr_n  # FxF = Fx1 + Fx2
+            s1 = out.std_fx_fl_n
+            s2 = out.std_fx_fr_n
+            out.std_fx_front_n = math.sqrt(s1 * s1 + s2 * s2)
         out.std_fy_front_n = planar.std_fyf
         out.std_fy_rear_n = planar.std_fyr
-        out.std_fx_rear_n = planar.std_fxr
         out.mode = planar.mode
 
         # Individual front lateral forces, eq. 8 (approximate).

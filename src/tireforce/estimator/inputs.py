@@ -15,6 +15,8 @@ class EstimatorInputs:
     __slots__ = (
         "ax_mps2",
         "ax_valid",
+        "axle_torque_front_nm",
+        "axle_torque_rear_nm",
         "ay_mps2",
         "ay_t_s",
         "ay_valid",
@@ -30,6 +32,8 @@ class EstimatorInputs:
         "steering_wheel_angle_rad",
         "torque_fl_nm",
         "torque_fr_nm",
+        "torque_rl_nm",
+        "torque_rr_nm",
         "torque_t_s",
         "torque_valid",
         "wheel_speed_fl_radps",
@@ -61,6 +65,14 @@ class EstimatorInputs:
         self.torque_fl_nm = 0.0
         """Drive torque at the front left wheel [Nm] (torque source ``measured``)."""
         self.torque_fr_nm = 0.0
+        self.torque_rl_nm = 0.0
+        """Drive torque at the rear left wheel [Nm] (source ``measured``, rear axle driven)."""
+        self.torque_rr_nm = 0.0
+        self.axle_torque_front_nm = 0.0
+        """Drive torque of the front axle [Nm] (source ``axle``: a motor's torque at the
+        wheels, split left/right by the vehicle's ``split_left``)."""
+        self.axle_torque_rear_nm = 0.0
+        """Drive torque of the rear axle [Nm] (source ``axle``)."""
         self.engine_torque_nm = 0.0
         """Engine torque [Nm] (torque source ``engine``)."""
         self.gear = 1
@@ -79,7 +91,8 @@ class EstimatorInputs:
         self.steering_valid = True
         self.wheel_speed_valid = True
         self.torque_valid = True
-        """The torque signals of the configured source (measured, or engine torque and gear)."""
+        """The torque signals of the configured source on every driven axle (per wheel, per
+        axle, or engine torque and gear)."""
         self.brake_valid = True
         self.brake_pressure_valid = False
         """The brake pressure is there and fresh (False when the profile has none)."""
@@ -94,4 +107,5 @@ class EstimatorInputs:
         self.wheel_speed_t_s = math.nan
         """Of the front left wheel's speed (the wheel speeds come in one message)."""
         self.torque_t_s = math.nan
-        """Of the front left wheel's torque, or of the engine torque (engine source)."""
+        """Of the first torque input of the source: the front left wheel's (the rear left's on
+        a rear-wheel-drive car), the front axle's (the rear's), or the engine torque."""

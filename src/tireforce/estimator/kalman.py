@@ -45,6 +45,13 @@ so that the gains do not depend on m or Iz:
 * **FxR** from the longitudinal balance (eq. 5, the paper's Y1 row), exponentially
   smoothed.
 
+Drive layouts (docs/drive_layouts.md): front-wheel drive as above. Rear-wheel drive: Fx3,
+Fx4 from eq. 4 (the core's), FxR = Fx3 + Fx4 known, and the roles swap: the front axle's
+FxF from eq. 5, ``FxF = (m ax + F_drag - FxR + FyF sin d) / cos d`` (FyF of the previous
+step), smoothed like FxR, shared evenly by the front wheels; ``M_x = FxF lf sin d +
+(Fx4 - Fx3) s_r/2 + the front rolling resistance's``. All-wheel drive: all four Fx known,
+the front-wheel-drive form with FxR known; eq. 5 then only measures its own residual.
+
 Each estimate is extrapolated from its measurement's time to the step's (its rate state
 times the data's age) when the inputs carry their sample times. Standard deviations come
 from the filters' steady-state covariances (calibrated like the RLS's: ``kalman.confidence``).
@@ -75,6 +82,7 @@ class KalmanPlanar:
         "exc_decay",
         "exc_full",
         "exc_lp",
+        "front_unknown",
         "fxr",
         "fxr_rest",
         "fxr_started",
@@ -140,6 +148,7 @@ class KalmanPlanar:
         self.lr_m = v.cog_to_rear_axle_m
         self.half_track_f_m = 0.5 * v.track_front_m
         self.drag_coef_kgpm = 0.5 * v.air_density_kgpm3 * v.drag_area_m2  # eq. 16: 0.5 rho CdA
+        self.front_unknown = not v.drive.front_driven  # rear-wheel drive: FxF from eq. 5
         self.warmup_steps = round(t.warmup_s * t.sample_rate_hz)
         self.mode = MODE_COMBINED
         self.weight = 1.0  # one estimator, always in the output
@@ -173,6 +182,12 @@ class KalmanPlanar:
         return (self.mass_kg * ax_mps2 + drag - fxr_n + self.fyf * math.sin(delta_rad)) / (
             math.cos(delta_rad))
 
+    def balance_n(self, ax_mps2: float, delta_rad: float, speed_mps: float) -> float:
+        """Eq. 5 solved for the longitudinal forces, with the current FyF:
+        FxF cos d + FxR = m ax + F_drag + FyF sin d [N] (the degraded mode's)."""
+        drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16
+        return self.mass_kg * ax_mps2 + drag + self.fyf * math.sin(delta_rad)
+
     def skip(self) -> None:
         """This step could not update: the filters start again from the next measurement
         (their state is stale), the warm-up with them; the estimates hold."""
@@ -187,8 +202,12 @@ class KalmanPlanar:
                steer_rad: float, delta_rad: float, speed_mps: float, fx1_n: float,
                fx2_n: float, fz1_n: float, fz2_n: float, rear_rr_moment_nm: float,
                fxr_known_n: float = 0.0, yaw_rate_radps: float = _NAN,
-               yaw_t_s: float = _NAN, ay_t_s: float = _NAN) -> None:
+               yaw_t_s: float = _NAN, ay_t_s: float = _NAN, fxr_n: float = 0.0) -> None:
         """One step: excitation, the filters, the axle forces (module docstring).
+
+        The arguments as :meth:`tireforce.estimator.planar.PlanarForces.update`'s: on a
+        rear-wheel-drive car ``fxr_n`` is FxR = Fx3 + Fx4, ``fxr_known_n`` the front brake
+        force, and Fx1, Fx2 come from eq. 5 here.
 
         ``yaw_accel_radps2`` (the core's backward difference, for its plausibility check) is
         not used; ``yaw_t_s`` and ``ay_t_s`` are the samples' times (NaN: unknown, every step
@@ -224,12 +243,21 @@ class KalmanPlanar:
         age_yaw = sample_age_s(t_s, yaw_t_s) if self.predict else 0.0
         sd = math.sin(delta_rad)
         cd = math.cos(delta_rad)
-        fx_sum = fx1_n + fx2_n
         m = self.mass_kg
         iz = self.yaw_inertia_kgm2
         lf = self.lf_m
         lr = self.lr_m
         hs = self.half_track_f_m
+        drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16: 0.5 rho CdA vx|vx|
+        if self.front_unknown:  # FxF = (m ax + F_drag - FxR + FyF sin d) / cos d (eq. 5)
+            y1 = (m * ax_mps2 + drag - fxr_n + self.fyf * sd) / cd - fxr_known_n
+            if self.fxr_started:
+                self.fxr_rest += self.alpha_fxr * (y1 - self.fxr_rest)  # smoothed, less FxF_b
+            else:
+                self.fxr_rest = y1
+                self.fxr_started = True
+            fx1_n = fx2_n = 0.5 * (self.fxr_rest + fxr_known_n)  # Fx1 = Fx2 = FxF / 2
+        fx_sum = fx1_n + fx2_n
         # Lateral: S = m ay - (Fx1 + Fx2) sin d (eq. 6), ay from its filter at the step time.
         acc = self.accel
         acc.update(ay_mps2, new_ay, w)
@@ -263,9 +291,10 @@ class KalmanPlanar:
         fyf = (lr * s_lat + m_lat) / den  # FyF = (lr S + M) / (lr cos d + a)
         fyr = s_lat - cd * fyf  # FyR = S - cos d FyF
         # FxR: eq. 5 (Y1 of eq. 13), less the known rear brake force, smoothed.
-        drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16: 0.5 rho CdA vx|vx|
         y1 = m * ax_mps2 + drag - fx_sum * cd + fyf * sd - fxr_known_n  # FxR - FxR_b
-        if self.fxr_started:
+        if self.front_unknown:
+            pass  # FxF was smoothed above
+        elif self.fxr_started:
             self.fxr_rest += self.alpha_fxr * (y1 - self.fxr_rest)
         else:
             self.fxr_rest = y1

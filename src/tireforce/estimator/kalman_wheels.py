@@ -1,6 +1,7 @@
-"""Fx1, Fx2 of the ``kalman`` method (eq. 4 without a differentiated wheel speed).
+"""Fx of a driven axle's wheels, ``kalman`` method (eq. 4 without a differentiated wheel
+speed; wheels 1, 2, or 3, 4 with the rear wheels' Iw where the rear axle is driven).
 
-    Iw d(omega_i)/dt = T_i - T_brake,i - Fx_i Re_i - Fz_i e        (i = 1, 2)
+    Iw d(omega_i)/dt = T_i - T_brake,i - Fx_i Re_i - Fz_i e        (i = 1, 2; or 3, 4)
 
 ``Fx_i = (T_i - T_brake,i - Iw d omega_i/dt - Fz_i e) / Re_i`` with d omega_i/dt the rate
 state of a Kalman filter on the wheel speed (:class:`tireforce.estimator.filters.Chain3Filter`),
@@ -53,8 +54,9 @@ class KalmanWheelForces(FrontWheelForces):
         "wheel_t_prev",
     )
 
-    def __init__(self, v: VehicleParams, t: TuningParams, delay_steps: int) -> None:
-        super().__init__(v, t.wheel_force_rls, delay_steps)
+    def __init__(self, v: VehicleParams, t: TuningParams, delay_steps: int,
+                 axle: str = "front") -> None:
+        FrontWheelForces.__init__(self, v, t.wheel_force_rls, delay_steps, axle)
         k = t.kalman
         self.dt_s = t.sample_time_s
         self.delay_s = delay_steps * self.dt_s

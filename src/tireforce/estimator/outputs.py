@@ -23,15 +23,21 @@ MODE_NAMES = ("straight", "combined", "to_combined", "to_straight")
 
 # Validity bits (``valid``): set = the group is valid at this step.
 VALID_FX_FRONT = 1 << 0
-"""Fx1, Fx2 (eq. 4)."""
+"""Fx1, Fx2 and FxF = Fx1 + Fx2: eq. 4 on a driven front axle; on a rear-wheel-drive car
+FxF from the planar balance (the RLS's third parameter, or eq. 5) with Fx1 = Fx2 = FxF / 2
+(an undriven axle's wheels share its force evenly)."""
 VALID_FY_AXLE = 1 << 1
 """FyF, FyR (eq. 12-15)."""
 VALID_FX_REAR = 1 << 2
-"""FxR (eq. 12-15)."""
+"""FxR = Fx3 + Fx4: from the planar balance (eq. 12-15) on a front-wheel-drive car, the
+sum of eq. 4's Fx3, Fx4 where the rear axle is driven."""
 VALID_FZ = 1 << 3
 """Fz1..Fz4 (eq. 1-3)."""
 VALID_FY_WHEEL = 1 << 4
 """Fy1, Fy2 from eq. 8: approximate by construction (see FLAG_FY_WHEEL_APPROXIMATE)."""
+VALID_FX_REAR_WHEELS = 1 << 5
+"""Fx3, Fx4 (eq. 4 on a driven rear axle: rear- and all-wheel drive). A front-wheel-drive
+car never sets it: its rear axle's force is FxR, an axle sum from the balance."""
 FLAG_DEGRADED_NO_TORQUE = 1 << 6
 """With VALID_FY_AXLE: no healthy torque signal, so FyF, FyR come from the degraded mode (front
 drive force from the longitudinal balance, free-rolling rear wheels, even split); Fx1, Fx2
@@ -39,6 +45,7 @@ and FxR are then assumed, not estimated, and flagged invalid."""
 FLAG_FY_WHEEL_APPROXIMATE = 1 << 7
 """Always set with VALID_FY_WHEEL: eq. 8 overestimates the left/right difference."""
 VALID_ALL = VALID_FX_FRONT | VALID_FY_AXLE | VALID_FX_REAR | VALID_FZ | VALID_FY_WHEEL
+"""The groups every drive layout has; a car with a driven rear axle adds VALID_FX_REAR_WHEELS."""
 FORCES: tuple[tuple[str, str, int], ...] = (
     ("fx_fl", "Fx1", VALID_FX_FRONT),
     ("fx_fr", "Fx2", VALID_FX_FRONT),
@@ -51,6 +58,9 @@ FORCES: tuple[tuple[str, str, int], ...] = (
     ("fz_rr", "Fz4", VALID_FZ),
     ("fy_fl", "Fy1", VALID_FY_WHEEL),
     ("fy_fr", "Fy2", VALID_FY_WHEEL),
+    ("fx_rl", "Fx3", VALID_FX_REAR_WHEELS),
+    ("fx_rr", "Fx4", VALID_FX_REAR_WHEELS),
+    ("fx_front", "FxF", VALID_FX_FRONT),
 )
 """(column, paper's symbol, validity bit) of every force output."""
 FORCE_STDS: dict[str, str] = {
@@ -59,6 +69,9 @@ FORCE_STDS: dict[str, str] = {
     "fy_front": "std_fy_front_n",
     "fy_rear": "std_fy_rear_n",
     "fx_rear": "std_fx_rear_n",
+    "fx_rl": "std_fx_rl_n",
+    "fx_rr": "std_fx_rr_n",
+    "fx_front": "std_fx_front_n",
 }
 """Force column -> the attribute holding its published standard deviation [N] (the RLS
 estimates; the other forces publish none)."""
@@ -119,7 +132,10 @@ class EstimatorOutputs:
         "cog_to_front_axle_m",
         "fx_fl_n",
         "fx_fr_n",
+        "fx_front_n",
         "fx_rear_n",
+        "fx_rl_n",
+        "fx_rr_n",
         "fy_fl_n",
         "fy_fr_n",
         "fy_front_n",
@@ -139,7 +155,10 @@ class EstimatorOutputs:
         "std_cog_to_front_axle_m",
         "std_fx_fl_n",
         "std_fx_fr_n",
+        "std_fx_front_n",
         "std_fx_rear_n",
+        "std_fx_rl_n",
+        "std_fx_rr_n",
         "std_fy_front_n",
         "std_fy_rear_n",
         "std_mass_kg",
@@ -159,6 +178,12 @@ class EstimatorOutputs:
         """Fx1, front left longitudinal force (eq. 4)."""
         self.fx_fr_n = 0.0
         """Fx2, front right longitudinal force (eq. 4)."""
+        self.fx_rl_n = 0.0
+        """Fx3, rear left longitudinal force (eq. 4 on a driven rear axle)."""
+        self.fx_rr_n = 0.0
+        """Fx4, rear right longitudinal force (eq. 4 on a driven rear axle)."""
+        self.fx_front_n = 0.0
+        """FxF = Fx1 + Fx2, front axle longitudinal force (in the wheel frame)."""
         self.fy_front_n = 0.0
         """FyF = Fy1 + Fy2, front axle lateral force."""
         self.fy_rear_n = 0.0
@@ -179,6 +204,9 @@ class EstimatorOutputs:
         self.std_fy_front_n = 0.0
         self.std_fy_rear_n = 0.0
         self.std_fx_rear_n = 0.0
+        self.std_fx_rl_n = 0.0
+        self.std_fx_rr_n = 0.0
+        self.std_fx_front_n = 0.0
         self.mode = MODE_STRAIGHT
         self.valid = 0
         """Validity bits VALID_*, plus FLAG_FY_WHEEL_APPROXIMATE."""

@@ -30,6 +30,23 @@ at 5.5 m/s^2), and so is what dominates the remaining error, the pitch angle's s
 gravity in the measured ax (about 230 N at 5.5 m/s^2). The left/right brake forces are
 equal (one pressure), so the yaw moment gets nothing from them.
 
+Drive layouts. The third parameter is the longitudinal force of the axle whose wheels eq. 4
+does not cover, ``theta = [FyF, FyR, X]`` (docs/drive_layouts.md derives each):
+
+* front-wheel drive (the paper): X = FxR, the rows above;
+* rear-wheel drive: Fx3, Fx4 known from eq. 4, X = FxF (the front axle's, in the wheel
+  frame, shared evenly by its wheels); with FxR = Fx3 + Fx4 and M_x = (Fx4 - Fx3) s_r/2 +
+  the front rolling-resistance moment::
+
+    Y1 = m ax + F_drag - FxR               H1 = [-sin d,                      0,   cos d]
+    Y2 = m ay                              H2 = [ cos d,                      1,   sin d]
+    Y3 = Iz dr/dt - M_x                    H3 = [lf cos d + k (s_f/2) sin d, -lr,  lf sin d]
+
+  (the known part of FxF, the front brake force, moved to the left as ``H[:, 2] FxF_b``);
+* all-wheel drive: all four Fx known; the front-wheel-drive rows with FxR known
+  (``fxr_known_n``) leave X the longitudinal balance's residual (accelerometer bias, grade,
+  drag error): estimated, so that it does not reach FyF through Y1's 1 / sin d.
+
 Modes (paper section 2.1). Everything here advances only on steps that update (the caller
 calls :meth:`skip` on the others), so a gap in the inputs neither completes a switch nor
 leaves a stale estimate flagged valid:
@@ -75,6 +92,7 @@ class PlanarForces:
         "combined_run",
         "drag_coef_kgpm",
         "excited_since_s",
+        "front_unknown",
         "fxr",
         "fyf",
         "fyr",
@@ -120,6 +138,7 @@ class PlanarForces:
         self.lr_m = v.cog_to_rear_axle_m
         self.half_track_f_m = 0.5 * v.track_front_m
         self.drag_coef_kgpm = 0.5 * v.air_density_kgpm3 * v.drag_area_m2  # eq. 16: 0.5 rho CdA
+        self.front_unknown = not v.drive.front_driven  # rear-wheel drive: X = FxF
         m = t.modes
         self.steer_threshold_rad = m.steer_threshold_rad
         self.ay_threshold_mps2 = m.ay_threshold_mps2
@@ -187,6 +206,12 @@ class PlanarForces:
         return (self.mass_kg * ax_mps2 + drag - fxr_n + self.fyf * math.sin(delta_rad)) / (
             math.cos(delta_rad))
 
+    def balance_n(self, ax_mps2: float, delta_rad: float, speed_mps: float) -> float:
+        """Eq. 5 solved for the longitudinal forces, with the current FyF:
+        FxF cos d + FxR = m ax + F_drag + FyF sin d [N] (the degraded mode's)."""
+        drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16
+        return self.mass_kg * ax_mps2 + drag + self.fyf * math.sin(delta_rad)
+
     def skip(self) -> None:
         """This step could not update (an input missing, braking, a time jump): the warm-up
         and the hold timers start again; estimates and the blend hold."""
@@ -200,13 +225,23 @@ class PlanarForces:
                steer_rad: float, delta_rad: float, speed_mps: float, fx1_n: float,
                fx2_n: float, fz1_n: float, fz2_n: float, rear_rr_moment_nm: float,
                fxr_known_n: float = 0.0, yaw_rate_radps: float = math.nan,
-               yaw_t_s: float = math.nan, ay_t_s: float = math.nan) -> None:
+               yaw_t_s: float = math.nan, ay_t_s: float = math.nan,
+               fxr_n: float = 0.0) -> None:
         """Mode decision, one step of the RLS that run, then the (blended) output.
 
-        ``fxr_known_n``: the known part of FxR at this step (the rear brake force, 0 without
-        braking); the RLS estimate the rest. (The yaw rate and the samples' times are the
-        ``kalman`` method's: this one uses the differentiated yaw rate.)"""
+        ``fxr_known_n``: the known part of the third parameter at this step (the rear brake
+        force of a front-wheel-drive car, the front one of a rear-wheel-drive car, 0 without
+        braking; all-wheel drive: FxR = Fx3 + Fx4); the RLS estimate the rest.
+        ``rear_rr_moment_nm``: the known yaw moment of the forces other than Fx1, Fx2 (M_x's
+        rear and, rear-wheel drive, front rolling-resistance part). Rear-wheel drive:
+        ``fx1_n``, ``fx2_n`` are not used (FxF is the unknown) and ``fxr_n`` is Fx3 + Fx4.
+        (The yaw rate and the samples' times are the ``kalman`` method's: this one uses the
+        differentiated yaw rate.)"""
         self._decide(t_s, steer_rad, ay_mps2)
+        if self.front_unknown:
+            self._update_rear_drive(ax_mps2, ay_mps2, yaw_accel_radps2, delta_rad, speed_mps,
+                                    fz1_n, fz2_n, rear_rr_moment_nm, fxr_known_n, fxr_n)
+            return
         sd = math.sin(delta_rad)
         cd = math.cos(delta_rad)
         fx_sum = fx1_n + fx2_n
@@ -239,6 +274,42 @@ class PlanarForces:
                 self.combined_run += 1
         self._output()
         self.fxr += fxr_known_n  # FxR = FxR_b + the estimated rest
+
+    def _update_rear_drive(self, ax_mps2: float, ay_mps2: float, yaw_accel_radps2: float,
+                           delta_rad: float, speed_mps: float, fz1_n: float, fz2_n: float,
+                           moment_nm: float, fxf_known_n: float, fxr_n: float) -> None:
+        """The rear-wheel-drive rows (module docstring): theta = [FyF, FyR, FxF]."""
+        sd = math.sin(delta_rad)
+        cd = math.cos(delta_rad)
+        m = self.mass_kg
+        lf = self.lf_m
+        hs = self.half_track_f_m
+        drag = self.drag_coef_kgpm * speed_mps * abs(speed_mps)  # eq. 16: 0.5 rho CdA vx|vx|
+        y1 = m * ax_mps2 + drag - fxr_n - cd * fxf_known_n  # eq. 5: FxF cos d - FyF sin d
+        warm = self.warmup_steps
+        # Straight estimator: Y1 = FxF cos d - FyF sin d with FyF from the output.
+        if self.straight.update(y1 + sd * self.fyf, cd):
+            if self.straight_run < warm:
+                self.straight_run += 1
+        else:
+            self.straight_run = 0
+        if self.target_combined or self.weight > 0.0:
+            fz_front = fz1_n + fz2_n
+            k = (fz1_n - fz2_n) / fz_front if fz_front > 0.0 else 0.0  # eq. 8: Fy1-Fy2 = k FyF
+            y2 = m * ay_mps2 - sd * fxf_known_n  # eq. 6: FyF cos d + FyR + FxF sin d
+            y3 = (self.yaw_inertia_kgm2 * yaw_accel_radps2 - moment_nm
+                  - lf * sd * fxf_known_n)  # eq. 7: a FyF - lr FyR + lf sin d FxF
+            rls = self.combined
+            ok = (rls.update_row(y1, -sd, 0.0, cd, self.w1, True)  # H1 = [-sin d, 0, cos d]
+                  and rls.update_row(y2, cd, 1.0, sd, self.w2, False)  # H2 = [cos d, 1, sin d]
+                  and rls.update_row(y3, lf * cd + k * hs * sd, -self.lr_m, lf * sd, self.w3,
+                                     False))  # H3 = [lf cos d + k s_f/2 sin d, -lr, lf sin d]
+            if not ok:
+                self.combined_run = 0
+            elif self.combined_run < warm:
+                self.combined_run += 1
+        self._output()
+        self.fxr += fxf_known_n  # FxF = FxF_b + the estimated rest
 
     def _decide(self, t_s: float, steer_rad: float, ay_mps2: float) -> None:
         """Hold timers, the target estimator and the blend weight (once per updated step)."""

@@ -41,6 +41,7 @@ from tireforce.estimator.outputs import (
     HEALTH_WHEEL_SPEED,
     VALID_FX_FRONT,
     VALID_FX_REAR,
+    VALID_FX_REAR_WHEELS,
     VALID_FY_AXLE,
     VALID_FY_WHEEL,
     VALID_FZ,
@@ -91,14 +92,21 @@ class Plausibility:
         """The largest share of each threshold reached (with :attr:`record`)."""
 
     def check_inputs(self, inp: EstimatorInputs, health: int, t_a: float, t_b: float,
-                     measured_torque: bool) -> int:
-        """The health bits to add (0 when every check passes)."""
+                     measured_torque: bool, t_c: float = 0.0, t_d: float = 0.0,
+                     axle_torque: bool = False) -> int:
+        """The health bits to add (0 when every check passes). ``t_a`` .. ``t_d``: the
+        wheel torques (front left, right, rear left, right; 0 where not driven), or with
+        ``axle_torque`` the front and rear axle torques in ``t_a``, ``t_c`` (two wheels' cap)."""
         if self.record:
             self._record_inputs(inp, health, t_a, t_b, measured_torque)
         bits = 0
         if measured_torque and not health & HEALTH_TORQUE:
             cap = self.torque_max_nm
-            if t_a > cap or t_a < -cap or t_b > cap or t_b < -cap:
+            cap_c = cap
+            if axle_torque:  # an axle's torque: both its wheels'
+                cap_c = cap = cap + cap
+            if (t_a > cap or t_a < -cap or t_b > cap or t_b < -cap or t_c > cap_c
+                    or t_c < -cap_c or t_d > cap_c or t_d < -cap_c):
                 bits = HEALTH_TORQUE | HEALTH_CROSS_CHECK
         if not health & HEALTH_WHEEL_SPEED and self._wheels_disagree(inp, health):
             self.hold = self.hold_steps
@@ -184,6 +192,13 @@ class Plausibility:
             xr = out.fx_rear_n
             if xr > rear_lim or xr < -rear_lim:
                 clear |= VALID_FX_REAR
+        if valid & VALID_FX_REAR_WHEELS:
+            lim3 = k * fz3 + f0 if fz3 > 0.0 else f0
+            lim4 = k * fz4 + f0 if fz4 > 0.0 else f0
+            x3 = out.fx_rl_n
+            x4 = out.fx_rr_n
+            if x3 > lim3 or x3 < -lim3 or x4 > lim4 or x4 < -lim4:
+                clear |= VALID_FX_REAR_WHEELS | VALID_FX_REAR
         if valid & VALID_FY_WHEEL:
             y1 = out.fy_fl_n
             y2 = out.fy_fr_n

@@ -1,6 +1,9 @@
-"""Front longitudinal tire forces Fx1, Fx2 from the wheel dynamics (eq. 4).
+"""Longitudinal tire forces of a driven axle from the wheel dynamics (eq. 4).
 
-    Iw d(omega_i)/dt = T_i - T_brake_i - Fx_i Re_i - Fz_i e        (i = 1, 2)
+    Iw d(omega_i)/dt = T_i - T_brake_i - Fx_i Re_i - Fz_i e        (i = 1, 2; or 3, 4)
+
+The paper's front axle (wheels 1, 2, the front wheels' Iw); a driven rear axle (wheels 3,
+4) the same with the rear wheels' Iw, radii and brake gain: one object per driven axle.
 
 is the regression ``y = phi theta`` with ``y = T_i - T_brake_i - Iw d(omega_i)/dt - Fz_i e``,
 ``phi = Re_i`` and ``theta = Fx_i``, estimated by one scalar RLS per wheel. ``T_brake_i``
@@ -9,8 +12,10 @@ are off, the paper's case): like the rolling-resistance moment it opposes the ro
 its sign is that of the wheel speed, and it is zero at standstill. ``d(omega)/dt`` is
 the first-order backward difference of the wheel speed. The drive torque is the measured
 torque of that wheel, or the engine torque x the total ratio of the engaged gear x the
-configured left/right split; it passes a fixed-size ring buffer that delays it by the
-configured torque delay (a whole number of steps) so that it lines up with the other signals.
+configured left/right split (and, on an all-wheel-drive car, the axle's share of it), or
+one axle torque (a motor per axle) x the split; it passes a fixed-size ring buffer that
+delays it by the configured torque delay (a whole number of steps) so that it lines up with
+the other signals.
 """
 
 from __future__ import annotations
@@ -66,9 +71,12 @@ class TorqueDelay:
 
 
 class FrontWheelForces:
-    """Two scalar RLS (eq. 4) with the torque delay; fills ``fx1``/``fx2`` and their std."""
+    """Two scalar RLS (eq. 4) with the torque delay, for one axle (``axle``: ``front``, the
+    paper's wheels 1, 2, or ``rear``, wheels 3, 4): ``fx_fl_n`` / ``fx_fr_n`` and
+    ``radius_fl_m`` / ``radius_fr_m`` are of the axle's left and right wheel."""
 
     __slots__ = (
+        "axle_source",
         "delay",
         "engine",
         "gear_ratios",
@@ -78,12 +86,14 @@ class FrontWheelForces:
         "radius_fr_m",
         "rls_fl",
         "rls_fr",
+        "share",
         "split_left",
         "split_right",
         "updated",
     )
 
-    def __init__(self, v: VehicleParams, tuning: RlsTuning, delay_steps: int) -> None:
+    def __init__(self, v: VehicleParams, tuning: RlsTuning, delay_steps: int,
+                 axle: str = "front") -> None:
         def make() -> ScalarRls:
             return ScalarRls(tuning.forgetting_factor, tuning.row_weights[0], 0.0,
                              tuning.initial_std[0], tuning.covariance_trace_min,
@@ -92,22 +102,34 @@ class FrontWheelForces:
         self.rls_fl = make()
         self.rls_fr = make()
         self.delay = TorqueDelay(delay_steps)
-        self.inertia_kgm2 = v.wheel_inertia_kgm2
-        self.radius_fl_m = v.rolling_radius_m.fl
-        self.radius_fr_m = v.rolling_radius_m.fr
+        rear = axle == "rear"
+        if rear and v.rear_wheel_inertia_kgm2 is None:
+            raise ValueError("eq. 4 on the rear wheels needs rear_wheel_inertia_kgm2")
+        self.inertia_kgm2 = (v.rear_wheel_inertia_kgm2 if rear and v.rear_wheel_inertia_kgm2
+                             else v.wheel_inertia_kgm2)  # Iw of this axle's wheels
+        self.radius_fl_m = v.rolling_radius_m.rl if rear else v.rolling_radius_m.fl
+        self.radius_fr_m = v.rolling_radius_m.rr if rear else v.rolling_radius_m.fr
         self.offset_m = v.rolling_resistance_offset_m
         eng = v.drive.engine
         self.engine = eng is not None
+        self.axle_source = v.drive.torque_source == "axle"  # one torque for the axle
         self.gear_ratios = eng.gear_ratios if eng is not None else ()
-        self.split_left = eng.split_left if eng is not None else 0.5
-        self.split_right = eng.split_right if eng is not None else 0.5
+        split = eng.split_left if eng is not None else v.drive.split_left
+        self.split_left = split
+        self.split_right = 1.0 - split
+        # the engine's torque share of this axle (all-wheel drive: the centre split)
+        # (front 1, rear 0 on a one-axle drive: each driven axle then gets all of it)
+        front = eng.front_share if eng is not None else 1.0
+        self.share = 1.0 - front if rear else front
         self.updated = False
 
     def push_source_torques(self, delay: TorqueDelay, torque_fl_nm: float,
                             torque_fr_nm: float, engine_torque_nm: float, gear: int,
                             valid: bool) -> None:
-        """Push this step's front wheel torques from the configured source into ``delay``
-        (NaN when invalid): measured per wheel, or engine torque x ratio x split."""
+        """Push this step's wheel torques of the axle from the configured source into
+        ``delay`` (NaN when invalid): measured per wheel (``torque_fl_nm``, ``torque_fr_nm``:
+        the axle's left and right), one axle torque (``torque_fl_nm``) x split, or engine
+        torque x ratio x the axle's share x split."""
         if not valid:
             delay.push(_NAN, _NAN)
         elif self.engine:
@@ -115,9 +137,13 @@ class FrontWheelForces:
                 delay.push(0.0, 0.0)
             elif 0 < gear <= len(self.gear_ratios):
                 axle_nm = engine_torque_nm * self.gear_ratios[gear - 1]  # T_axle = T_eng i_g
+                if self.share != 1.0:
+                    axle_nm *= self.share  # T_axle = T_eng i_g q (the centre split)
                 delay.push(axle_nm * self.split_left, axle_nm * self.split_right)
             else:  # a gear the vehicle file does not know
                 delay.push(_NAN, _NAN)
+        elif self.axle_source:  # T_l = s_l T_axle, T_r = (1 - s_l) T_axle
+            delay.push(torque_fl_nm * self.split_left, torque_fl_nm * self.split_right)
         else:
             delay.push(torque_fl_nm, torque_fr_nm)
 

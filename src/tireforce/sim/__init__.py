@@ -28,14 +28,14 @@ import numpy.typing as npt
 
 from tireforce.can.profile import Profile, load_profile
 from tireforce.config import ConfigError, ConfigProblem
-from tireforce.estimator.outputs import VALID_ALL
+from tireforce.estimator.outputs import VALID_ALL, VALID_FX_REAR_WHEELS
 from tireforce.logs.frames import LogFrame
 from tireforce.logs.writer import CandumpWriter
 from tireforce.params import TireforceConfig, VehicleParams
 from tireforce.replay import CSV_COLUMNS
 from tireforce.sim.model import sim_vehicle_params
 from tireforce.sim.noise import DEFAULT_NOISE, NOISE_PRESETS, NoisePreset
-from tireforce.sim.powertrain import PowertrainParams
+from tireforce.sim.powertrain import PowertrainParams, electric_params, is_electric
 from tireforce.sim.run import Record, run_dynamics
 from tireforce.sim.scenarios import LIBRARY, SCENARIOS, Scenario
 from tireforce.sim.sensors import CHANNEL, CHASSIS_LATENCY_S, sensor_frames
@@ -129,8 +129,10 @@ def drive(name: str, config: TireforceConfig, tire: TireParams | str = DEFAULT_T
     params = tire_params(tire)
     _sensor_setup(config)
     vehicle = config.vehicle
-    rec = run_dynamics(sc, vehicle, sim_vehicle_params(vehicle, params), PowertrainParams(),
-                       step_s)
+    drive_ = vehicle.drive
+    powertrain = (electric_params() if is_electric(drive_.torque_source, drive_.layout)
+                  else PowertrainParams())
+    rec = run_dynamics(sc, vehicle, sim_vehicle_params(vehicle, params), powertrain, step_s)
     every = round(1.0 / (TRUTH_RATE_HZ * step_s))
     idx = np.arange(0, len(rec.t_s), every)
     d = rec.data
@@ -138,7 +140,8 @@ def drive(name: str, config: TireforceConfig, tire: TireParams | str = DEFAULT_T
         "fx_fl": d["fx_w1"], "fx_fr": d["fx_w2"], "fy_front": d["fy_w1"] + d["fy_w2"],
         "fy_rear": d["fy_w3"] + d["fy_w4"], "fx_rear": d["fx_w3"] + d["fx_w4"],
         "fz_fl": d["fz1"], "fz_fr": d["fz2"], "fz_rl": d["fz3"], "fz_rr": d["fz4"],
-        "fy_fl": d["fy_w1"], "fy_fr": d["fy_w2"],
+        "fy_fl": d["fy_w1"], "fy_fr": d["fy_w2"], "fx_rl": d["fx_w3"], "fx_rr": d["fx_w4"],
+        "fx_front": d["fx_w1"] + d["fx_w2"],
     }
     return Drive(scenario=name, description=sc.description, tire=params,
                  truth_t_s=rec.t_s[idx] + CHASSIS_LATENCY_S,
@@ -163,7 +166,8 @@ def _sensor_setup(config: TireforceConfig) -> tuple[object, tuple[float, ...]]:
     profile = load_profile(config.profile_path, vehicle)
     database = profile.database
     missing = {"IMU_DATA", "WHEEL_SPEEDS", "STEERING", "DRIVE_TORQUE", "ENGINE", "BRAKE",
-               "GNSS_SPEED"} - {m.name for m in database.messages}
+               "GNSS_SPEED", "DRIVE_TORQUE_REAR", "MOTOR_TORQUE"} - {
+                   m.name for m in database.messages}
     if missing:
         raise ConfigError([ConfigProblem(
             str(config.profile_path), "dbc", str(profile.dbc_path),
@@ -209,7 +213,7 @@ def write_truth_csv(result: SimResult, path: Path) -> None:
                 elif c in result.truth:
                     row.append(f"{result.truth[c][k]:.3f}")
                 elif c == "valid":
-                    row.append(str(VALID_ALL))
+                    row.append(str(VALID_ALL | VALID_FX_REAR_WHEELS))
                 elif c == "input_health":
                     row.append("0")
                 else:

@@ -98,6 +98,12 @@ class Inputs:
     driveline_inertia_kgm2: float = 0.0
     """Engine and gearbox inertia seen at the differential carrier: I_e ratio^2 (0 in
     neutral)."""
+    front_share: float = 1.0
+    """Share of ``axle_torque_nm`` (and of the driveline inertia) on the front axle, the rest
+    on the rear: 1 front-, 0 rear-wheel drive, between for all-wheel drive (a motor per axle
+    driven in that ratio, or a centre differential)."""
+    split_left_rear: float = 0.5
+    """Share of the rear axle's torque on the rear left wheel."""
     locked: bool = False
     """Add the locked differential's coupling torque to the two drive torques."""
     brake_pressure_bar: float = 0.0
@@ -149,6 +155,8 @@ def sim_vehicle_params(vehicle: VehicleParams, tire: TireParams | None = None) -
                               tire=TireParams() if tire is None else tire)
     if vehicle.pitch_stiffness_nmprad is not None:
         sim = dataclasses.replace(sim, pitch_stiffness_nmprad=vehicle.pitch_stiffness_nmprad)
+    if vehicle.rear_wheel_inertia_kgm2 is not None:  # the true car's, where the file has it
+        sim = dataclasses.replace(sim, rear_wheel_inertia_kgm2=vehicle.rear_wheel_inertia_kgm2)
     if vehicle.roll_inertia_kgm2 is not None or vehicle.roll_damping_nmsprad is not None:
         # the Ixx the vehicle file means (its key, else config's estimate, as the estimator's
         # dynamic roll model takes it): a damping given without it is of that Ixx
@@ -161,6 +169,19 @@ def sim_vehicle_params(vehicle: VehicleParams, tire: TireParams | None = None) -
         return sim
     return dataclasses.replace(sim, brake_gain_front_nmpbar=vehicle.brakes.gain_front_nmpbar,
                                brake_gain_rear_nmpbar=vehicle.brakes.gain_rear_nmpbar)
+
+
+def _axle_accels(iw_l: float, iw_r: float, s_l: float, s_r: float, j_kgm2: float,
+                 b_l: float, b_r: float, general: bool = False) -> tuple[float, float]:
+    """d omega/dt of an axle's two wheels with the net torques b and the driveline inertia
+    J at the carrier, w_c = (w_l + w_r) / 2: (Iw + a_i) dw_i + a_i dw_j = b_i, a_i = s_i J/2
+    (``general``: the 2x2 solution even with J = 0, as the front axle always had)."""
+    if j_kgm2 == 0.0 and not general:
+        return b_l / iw_l, b_r / iw_r
+    a1 = 0.5 * s_l * j_kgm2
+    a2 = 0.5 * s_r * j_kgm2
+    det = (iw_l + a1) * (iw_r + a2) - a1 * a2
+    return ((iw_r + a2) * b_l - a1 * b_r) / det, ((iw_l + a1) * b_r - a2 * b_l) / det
 
 
 class VehicleModel:
@@ -229,10 +250,15 @@ class VehicleModel:
         # (solved with the wheel equations below); the locked differential adds a coupling.
         s_l = u.split_left
         s_r = 1.0 - s_l
+        q = u.front_share
+        t_front = q * u.axle_torque_nm if q != 1.0 else u.axle_torque_nm
+        t_rear = (1.0 - q) * u.axle_torque_nm
+        r_l = u.split_left_rear
+        r_r = 1.0 - r_l
         coupling = 0.0
         if u.locked:
             coupling = self.sim.lock_damping_nmsprad * (omega[1] - omega[0])
-        torques = [s_l * u.axle_torque_nm + coupling, s_r * u.axle_torque_nm - coupling, 0.0, 0.0]
+        torques = [s_l * t_front + coupling, s_r * t_front - coupling, r_l * t_rear, r_r * t_rear]
         brake = (u.brake_pressure_bar * self.sim.brake_gain_front_nmpbar,
                  u.brake_pressure_bar * self.sim.brake_gain_front_nmpbar,
                  u.brake_pressure_bar * self.sim.brake_gain_rear_nmpbar,
@@ -274,23 +300,22 @@ class VehicleModel:
                 out.fx_w[i] = fx_w
                 out.fy_w[i] = fy_w
                 out.fz[i] = fz[i]
-        # Front wheels with the driveline inertia J (the 2x2 system
-        # (Iw + a_i) dw_i + a_i dw_j = b_i, a_i = s_i J / 2), rear wheels alone.
-        iw1, iw2 = self.iw[0], self.iw[1]
-        a1 = 0.5 * s_l * u.driveline_inertia_kgm2
-        a2 = 0.5 * s_r * u.driveline_inertia_kgm2
-        b1, b2 = d_omega[0], d_omega[1]
-        det = (iw1 + a1) * (iw2 + a2) - a1 * a2
-        dw1 = ((iw2 + a2) * b1 - a1 * b2) / det
-        dw2 = ((iw1 + a1) * b2 - a2 * b1) / det
-        d_omega[0], d_omega[1] = dw1, dw2
-        d_omega[2] /= self.iw[2]
-        d_omega[3] /= self.iw[3]
+        # Each driven axle's wheels with its driveline inertia J (the 2x2 system
+        # (Iw + a_i) dw_i + a_i dw_j = b_i, a_i = s_i J / 2); J by the axles' torque shares.
+        j_front = q * u.driveline_inertia_kgm2 if q != 1.0 else u.driveline_inertia_kgm2
+        j_rear = (1.0 - q) * u.driveline_inertia_kgm2
+        dw1, dw2 = _axle_accels(self.iw[0], self.iw[1], s_l, s_r, j_front, d_omega[0],
+                                d_omega[1], general=True)
+        dw3, dw4 = _axle_accels(self.iw[2], self.iw[3], r_l, r_r, j_rear, d_omega[2],
+                                d_omega[3])
+        d_omega[0], d_omega[1], d_omega[2], d_omega[3] = dw1, dw2, dw3, dw4
         if out is not None:
-            inertia = u.driveline_inertia_kgm2 * 0.5 * (dw1 + dw2)  # J dw_c/dt
+            inertia = j_front * 0.5 * (dw1 + dw2)  # J dw_c/dt
             out.torque_nm[0] = torques[0] - s_l * inertia
             out.torque_nm[1] = torques[1] - s_r * inertia
-            out.torque_nm[2] = out.torque_nm[3] = 0.0
+            inertia_r = j_rear * 0.5 * (dw3 + dw4)
+            out.torque_nm[2] = torques[2] - r_l * inertia_r
+            out.torque_nm[3] = torques[3] - r_r * inertia_r
         drag = self.drag * vx * abs(vx)
         ax = (sum_fx - drag) / m - g * sg  # road-frame acceleration of the CoG
         ay = sum_fy / m - g * sb * cg

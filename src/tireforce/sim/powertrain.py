@@ -49,6 +49,30 @@ class PowertrainParams:
     overshoot_lag_s: float = 0.2
 
 
+ELECTRIC_RATIO = 9.0
+"""The reduction ratio of the simulated electric motor(s) (single-speed, 8-10 in EVs)."""
+
+
+def electric_params(max_torque_nm: float = 420.0, min_torque_nm: float = -250.0,
+                    ratio: float = ELECTRIC_RATIO) -> PowertrainParams:
+    """Electric motor(s): one fixed ratio (no shift), a 20 ms torque response, regenerative
+    braking to ``min_torque_nm``, and the inverter's reported torque exact (no overshoot: the
+    motor's torque follows its currents). The rotor's inertia is lumped into the wheels'
+    (the vehicle file's ``wheel_inertia_kgm2`` with its share of the driveline), so the
+    driveline inertia at the carrier is 0."""
+    return PowertrainParams(gear_ratios=(ratio,), max_torque_nm=max_torque_nm,
+                            min_torque_nm=min_torque_nm, engine_lag_s=0.02,
+                            engine_inertia_kgm2=0.0, overshoot_gain=0.0)
+
+
+def is_electric(torque_source: str, layout: str) -> bool:
+    """Whether the simulator drives the car with motors: a torque per axle, or per wheel on
+    a car whose rear is driven. The paper's front-wheel-drive car with torque hubs (and the
+    engine source) has the combustion engine of :class:`PowertrainParams`."""
+    return torque_source == "axle" or (torque_source == "measured"
+                                       and layout != "front_wheel_drive")
+
+
 class Powertrain:
     """:meth:`update` once per step; then ``engine_torque_nm``, ``reported_torque_nm``,
     ``gear`` and ``axle_torque_nm`` hold the step's values."""
@@ -57,7 +81,7 @@ class Powertrain:
         self.p = p
         self.neutral = False
         self._since_shift_s = math.inf
-        self.gear = self._gear_for(speed_radps, 2, 0.1)
+        self.gear = self._gear_for(speed_radps, min(2, len(p.gear_ratios)), 0.1)
         self.engine_torque_nm = 0.0
         self.reported_torque_nm = 0.0
         self._slow_nm = 0.0

@@ -32,7 +32,7 @@ from tireforce.sim.model import (
     SimVehicleParams,
     VehicleModel,
 )
-from tireforce.sim.powertrain import Powertrain, PowertrainParams
+from tireforce.sim.powertrain import Powertrain, PowertrainParams, is_electric
 from tireforce.sim.scenarios import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -47,11 +47,13 @@ RECORD_FIELDS = (
     "steering_wheel_rad", "road_wheel_rad", "w1", "w2", "w3", "w4",
     "torque_fl", "torque_fr", "engine_delivered", "engine_reported", "gear", "brake_bar",
     "fx_w1", "fx_w2", "fx_w3", "fx_w4", "fy_w1", "fy_w2", "fy_w3", "fy_w4",
-    "fz1", "fz2", "fz3", "fz4", "bank_rad", "grade_rad",
+    "fz1", "fz2", "fz3", "fz4", "bank_rad", "grade_rad", "torque_rl", "torque_rr",
+    "axle_torque_front", "axle_torque_rear",
 )
 """Per step: states, specific force in road axes (f = a - g) [m/s^2], steering [rad], wheel
 speeds [rad/s], wheel torques [Nm], engine torque delivered and as the engine reports it
-[Nm], gear, brake pressure [bar], tire forces in the wheel frames [N], road angles [rad]."""
+[Nm], gear, brake pressure [bar], tire forces in the wheel frames [N], road angles [rad],
+the rear wheels' hub torques and each axle's motor torque at the wheels as reported [Nm]."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,10 @@ class Record:
     step_s: float
     t_s: FloatArray
     data: dict[str, FloatArray]
+    front_share: float = 1.0
+    """The drive torque's share on the front axle (1: front-, 0: rear-wheel drive)."""
+    electric: bool = False
+    """Driven by motors (:func:`tireforce.sim.powertrain.is_electric`)."""
 
 
 def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
@@ -75,7 +81,10 @@ def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
                                 rolling_n)
     yaw_ctl = YawRateController(vehicle.wheelbase_m, UNDERSTEER_SPM2)
     brake_gain = 2.0 * (sim.brake_gain_front_nmpbar + sim.brake_gain_rear_nmpbar)
-    u = Inputs(mu=sc.mu, locked=sc.differential == "locked")
+    drive = vehicle.drive
+    q = drive.front_share  # the drive torque's share on the front axle
+    u = Inputs(mu=sc.mu, locked=sc.differential == "locked", front_share=q,
+               split_left_rear=drive.split_left if drive.torque_source == "axle" else 0.5)
     out = Forces()
     rows = np.zeros((n, len(RECORD_FIELDS)))
     ratio_sw = vehicle.steering_ratio
@@ -105,7 +114,8 @@ def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
             command = 0.0
         pt.update(step_s, command, 0.5 * (s[W1] + s[W2]))
         u.axle_torque_nm = pt.axle_torque_nm
-        u.split_left = sc.split_left if sc.differential == "split" else 0.5
+        u.split_left = sc.split_left if sc.differential == "split" else (
+            drive.split_left if drive.torque_source == "axle" else 0.5)
         u.driveline_inertia_kgm2 = pt.driveline_inertia_kgm2()
         if sc.steering_wheel_deg is not None:
             # open loop: linear over the step, so that the step size does not delay it
@@ -118,6 +128,7 @@ def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
         u.brake_pressure_bar = brake_bar
         u.bank_rad = math.radians(sc.bank_deg(t))
         u.grade_rad = math.radians(sc.grade_deg(t))
+        reported_axle_nm = 0.0 if pt.neutral else pt.reported_torque_nm * pt.ratio()
         state = s
         s = model.step(s, u, step_s, out)
         f = out.specific_force
@@ -127,6 +138,9 @@ def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
             state[W1], state[W2], state[W3], state[W4],
             out.torque_nm[0], out.torque_nm[1], pt.delivered_nm, pt.reported_torque_nm,
             pt.gear_signal(), brake_bar, *out.fx_w, *out.fy_w, *out.fz, u.bank_rad, u.grade_rad,
+            out.torque_nm[2], out.torque_nm[3],
+            q * reported_axle_nm, (1.0 - q) * reported_axle_nm,
         )
     t_s: FloatArray = np.arange(n, dtype=np.float64) * step_s
-    return Record(step_s, t_s, {name: rows[:, i].copy() for i, name in enumerate(RECORD_FIELDS)})
+    return Record(step_s, t_s, {name: rows[:, i].copy() for i, name in enumerate(RECORD_FIELDS)},
+                  front_share=q, electric=is_electric(drive.torque_source, drive.layout))

@@ -40,9 +40,10 @@ CHASSIS_LATENCY_S = 0.07
 """How much later than the torque hubs' the chassis signals reach the bus (the paper: 70 ms)."""
 JITTER_S = 1e-4
 PHASE_S = {"IMU_DATA": 0.0010, "WHEEL_SPEEDS": 0.0030, "STEERING": 0.0050,
-           "DRIVE_TORQUE": 0.0070, "ENGINE": 0.0080, "BRAKE": 0.0090, "GNSS_SPEED": 0.0045}
+           "DRIVE_TORQUE": 0.0070, "ENGINE": 0.0080, "BRAKE": 0.0090, "GNSS_SPEED": 0.0045,
+           "DRIVE_TORQUE_REAR": 0.0072, "MOTOR_TORQUE": 0.0075}
 """Send phase of each message within its cycle [s]."""
-LEADING = frozenset({"DRIVE_TORQUE"})
+LEADING = frozenset({"DRIVE_TORQUE", "DRIVE_TORQUE_REAR", "MOTOR_TORQUE"})
 """Messages without the chassis latency."""
 CHANNEL = "can0"
 
@@ -96,6 +97,15 @@ class _Signals:
             return {"TORQUE_FL": self.noisy("torque_nm", float(d["torque_fl"][i])),
                     "TORQUE_FR": self.noisy("torque_nm", float(d["torque_fr"][i])),
                     "TORQUE_VALID": 1}
+        if name == "DRIVE_TORQUE_REAR":
+            return {"TORQUE_RL": self.noisy("torque_nm", float(d["torque_rl"][i])),
+                    "TORQUE_RR": self.noisy("torque_nm", float(d["torque_rr"][i])),
+                    "TORQUE_VALID": 1}
+        if name == "MOTOR_TORQUE":
+            return {"AXLE_TORQUE_FRONT": self.noisy("torque_nm",
+                                                    float(d["axle_torque_front"][i])),
+                    "AXLE_TORQUE_REAR": self.noisy("torque_nm", float(d["axle_torque_rear"][i])),
+                    "MOTOR_TORQUE_VALID": 1}
         if name == "ENGINE":
             return {"ENGINE_TORQUE": self.noisy("engine_torque_nm",
                                                 float(d["engine_reported"][i])),
@@ -137,6 +147,16 @@ def _encoder(msg: Any) -> Callable[[dict[str, float], int], bytes]:
     return encode
 
 
+def sends(rec: Record, message: str) -> bool:
+    """Whether the simulated car sends ``message``: the rear wheels' torques only where the
+    rear axle is driven, the motors' only on an electric car (the paper's car neither)."""
+    if message == "DRIVE_TORQUE_REAR":
+        return rec.front_share < 1.0
+    if message == "MOTOR_TORQUE":
+        return rec.electric
+    return True
+
+
 def sensor_frames(rec: Record, database: Any, re_m: tuple[float, ...], seed: int,
                   noise: NoisePreset = NOISE_PRESETS[DEFAULT_NOISE]) -> list[LogFrame]:
     """Every message of ``database`` over the record, in time order, with the sensor noise
@@ -147,6 +167,8 @@ def sensor_frames(rec: Record, database: Any, re_m: tuple[float, ...], seed: int
     end_s = float(rec.t_s[-1])
     frames: list[LogFrame] = []
     for msg in database.messages:
+        if not sends(rec, msg.name):
+            continue
         period = msg.cycle_time / 1000.0
         latency = 0.0 if msg.name in LEADING else CHASSIS_LATENCY_S
         encode = _encoder(msg)
