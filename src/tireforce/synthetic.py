@@ -9,10 +9,13 @@ the same backward differences the estimator takes). The estimator must converge 
 forces: this is the check of its algebra, and the demo. Validation against a richer
 simulator (transient load transfer, tyre model, noise) is a different thing.
 
-Per sample, the unknowns FyF, FyR and the front axle's drive torque T solve the linear
-balances eq. 5-7, with T split left/right by the manoeuvre's (or the engine's) split, each
-Fx_i = (T_i - Fz_i e - Iw dw_i/dt) / Re_i affine in T (eq. 4), and the rear wheels free
-rolling, Fx_i = -(Fz_i e + Iw dw_i/dt) / Re_i.
+Per sample, the unknowns FyF, FyR and the drive torque T solve the linear balances eq.
+5-7, with T on the axles by the vehicle's drive (front-wheel drive: all on the front axle;
+rear-wheel drive: all on the rear; all-wheel drive: ``front_share`` q on the front, 1 - q on
+the rear), each axle's share split left/right by the manoeuvre's (or the engine's, or the
+axle source's) split, each driven Fx_i = (T_i - Fz_i e - Iw dw_i/dt) / Re_i affine in T (eq.
+4, the rear wheels with their own Iw), and the undriven wheels free rolling, Fx_i = -(Fz_i e
++ Iw dw_i/dt) / Re_i.
 """
 
 from __future__ import annotations
@@ -39,7 +42,9 @@ TRUTH_COLUMNS = (
     "fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear", "fz_fl", "fz_fr", "fz_rl", "fz_rr",
     "fy_fl", "fy_fr",
 )
-"""Truth columns [N], named as the replay CSV will name the estimates."""
+"""Truth columns [N] every layout estimates, named as the replay CSV names the estimates."""
+LAYOUT_TRUTH_COLUMNS = ("fx_rl", "fx_rr", "fx_front")
+"""Further truth columns [N]: Fx3, Fx4 (estimated where the rear axle is driven), FxF."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,10 @@ class SyntheticRun:
         inp.wheel_speed_rr_radps = float(s["wheel_speed_rr_radps"][k])
         inp.torque_fl_nm = float(s["torque_fl_nm"][k])
         inp.torque_fr_nm = float(s["torque_fr_nm"][k])
+        inp.torque_rl_nm = float(s["torque_rl_nm"][k])
+        inp.torque_rr_nm = float(s["torque_rr_nm"][k])
+        inp.axle_torque_front_nm = float(s["axle_torque_front_nm"][k])
+        inp.axle_torque_rear_nm = float(s["axle_torque_rear_nm"][k])
         inp.engine_torque_nm = float(s["engine_torque_nm"][k])
         inp.gear = 1
         inp.brake_active = False
@@ -185,22 +194,33 @@ def synthesize(vehicle: VehicleParams, sample_rate_hz: float, man: Manoeuvre) ->
         return d
 
     yaw_accel = ddt(yaw)
-    truth = {c: np.zeros(n) for c in TRUTH_COLUMNS}
+    truth = {c: np.zeros(n) for c in TRUTH_COLUMNS + LAYOUT_TRUTH_COLUMNS}
     torque_fl = np.zeros(n)
     torque_fr = np.zeros(n)
+    torque_rl = np.zeros(n)
+    torque_rr = np.zeros(n)
     dw = {"fl": ddt(w_fl), "fr": ddt(w_fr), "rl": ddt(w_rl), "rr": ddt(w_rr)}
     engine = v.drive.engine
     # The split is of the drive torque (the paper's 70/30 torque vectoring, or the engine's
-    # differential); with an engine as torque source it is the vehicle's own.
-    sl = engine.split_left if engine is not None else man.split_left
+    # differential); with an engine or an axle torque as source it is the vehicle's own.
+    sl = engine.split_left if engine is not None else (
+        v.drive.split_left if v.drive.torque_source == "axle" else man.split_left)
     sr = 1.0 - sl
+    q = v.drive.front_share  # of T on the front axle
+    iw_r = v.rear_wheel_inertia_kgm2 if v.drive.rear_driven and v.rear_wheel_inertia_kgm2 \
+        else iw  # (a front-wheel-drive car's rear wheels: the estimator has no rear Iw)
     a1, a2 = sl / re.fl, sr / re.fr  # Fx_i = a_i T_axle + b_i (eq. 4 solved for Fx_i)
+    c3, c4 = sl * (1.0 - q) / re.rl, sr * (1.0 - q) / re.rr  # the rear's Fx_i = c_i T + b_i
+    if q != 1.0:
+        a1 *= q
+        a2 *= q
     for k in range(n):
         loads.update(float(ax[k]), float(ay[k]))
         fz1, fz2, fz3, fz4 = loads.fz1, loads.fz2, loads.fz3, loads.fz4
-        # Rear wheels roll freely: Iw dw/dt = -Fx Re - Fz e.
-        fx3 = -(fz3 * e + iw * dw["rl"][k]) / re.rl
-        fx4 = -(fz4 * e + iw * dw["rr"][k]) / re.rr
+        # Undriven rear wheels roll freely: Iw dw/dt = -Fx Re - Fz e.
+        b3 = -(fz3 * e + iw_r * dw["rl"][k]) / re.rl
+        b4 = -(fz4 * e + iw_r * dw["rr"][k]) / re.rr
+        fx3, fx4 = b3, b4
         fxr = fx3 + fx4
         b1 = -(fz1 * e + iw * dw["fl"][k]) / re.fl
         b2 = -(fz2 * e + iw * dw["fr"][k]) / re.fr
@@ -209,11 +229,19 @@ def synthesize(vehicle: VehicleParams, sample_rate_hz: float, man: Manoeuvre) ->
         kk = (fz1 - fz2) / (fz1 + fz2)
         drag = drag_coef * speed[k] * abs(speed[k])
         # Unknowns FyF, FyR and the axle drive torque T; eq. 5, 6, 7 with eq. 8.
-        a_mat = np.array([
-            [-sd, 0.0, cd * (a1 + a2)],
-            [cd, 1.0, sd * (a1 + a2)],
-            [lf * cd + kk * hs_f * sd, -lr, hs_f * cd * (a2 - a1) + lf * sd * (a1 + a2)],
-        ])
+        if q == 1.0:  # front-wheel drive (the paper's car)
+            a_mat = np.array([
+                [-sd, 0.0, cd * (a1 + a2)],
+                [cd, 1.0, sd * (a1 + a2)],
+                [lf * cd + kk * hs_f * sd, -lr, hs_f * cd * (a2 - a1) + lf * sd * (a1 + a2)],
+            ])
+        else:  # the rear's share c_i T in FxR and in (Fx4 - Fx3) s_r/2
+            a_mat = np.array([
+                [-sd, 0.0, cd * (a1 + a2) + c3 + c4],
+                [cd, 1.0, sd * (a1 + a2)],
+                [lf * cd + kk * hs_f * sd, -lr, hs_f * cd * (a2 - a1) + lf * sd * (a1 + a2)
+                 + hs_r * (c4 - c3)],
+            ])
         b_vec = np.array([
             m * ax[k] + drag - fxr - cd * (b1 + b2),
             m * ay[k] - sd * (b1 + b2),
@@ -222,11 +250,16 @@ def synthesize(vehicle: VehicleParams, sample_rate_hz: float, man: Manoeuvre) ->
         ])
         fyf, fyr, t_axle = np.linalg.solve(a_mat, b_vec)
         fx1, fx2 = a1 * t_axle + b1, a2 * t_axle + b2
-        torque_fl[k] = sl * t_axle
-        torque_fr[k] = sr * t_axle
+        if q != 1.0:
+            fx3, fx4 = c3 * t_axle + b3, c4 * t_axle + b4
+            fxr = fx3 + fx4
+        torque_fl[k] = sl * q * t_axle if q != 1.0 else sl * t_axle
+        torque_fr[k] = sr * q * t_axle if q != 1.0 else sr * t_axle
+        torque_rl[k] = sl * (1.0 - q) * t_axle
+        torque_rr[k] = sr * (1.0 - q) * t_axle
         row = (fx1, fx2, fyf, fyr, fxr, fz1, fz2, fz3, fz4,
-               fyf * fz1 / (fz1 + fz2), fyf * fz2 / (fz1 + fz2))
-        for name, value in zip(TRUTH_COLUMNS, row, strict=True):
+               fyf * fz1 / (fz1 + fz2), fyf * fz2 / (fz1 + fz2), fx3, fx4, fx1 + fx2)
+        for name, value in zip(TRUTH_COLUMNS + LAYOUT_TRUTH_COLUMNS, row, strict=True):
             truth[name][k] = value
 
     # The torque signal leads the others by the configured delay.
@@ -234,8 +267,10 @@ def synthesize(vehicle: VehicleParams, sample_rate_hz: float, man: Manoeuvre) ->
     if lead:
         torque_fl = np.concatenate([torque_fl[lead:], np.full(lead, torque_fl[-1])])
         torque_fr = np.concatenate([torque_fr[lead:], np.full(lead, torque_fr[-1])])
+        torque_rl = np.concatenate([torque_rl[lead:], np.full(lead, torque_rl[-1])])
+        torque_rr = np.concatenate([torque_rr[lead:], np.full(lead, torque_rr[-1])])
     if engine is not None:  # engine torque in gear 1 that gives these wheel torques
-        engine_torque = (torque_fl + torque_fr) / engine.gear_ratios[0]
+        engine_torque = (torque_fl + torque_fr + torque_rl + torque_rr) / engine.gear_ratios[0]
     else:
         engine_torque = np.zeros(n)
     ay_meas = np.array([loads.measured_ay(float(x)) for x in ay])
@@ -250,6 +285,10 @@ def synthesize(vehicle: VehicleParams, sample_rate_hz: float, man: Manoeuvre) ->
         "wheel_speed_rr_radps": w_rr,
         "torque_fl_nm": torque_fl,
         "torque_fr_nm": torque_fr,
+        "torque_rl_nm": torque_rl,
+        "torque_rr_nm": torque_rr,
+        "axle_torque_front_nm": torque_fl + torque_fr,
+        "axle_torque_rear_nm": torque_rl + torque_rr,
         "engine_torque_nm": engine_torque,
     }
     return SyntheticRun(manoeuvre=man, t_s=t, signals=signals, truth=truth)

@@ -30,6 +30,13 @@ to Fx1 + Fx2): ``Fx3 + Fx4 = -(Fz3 + Fz4) e / Re - 2 Iw (dv/dt) / Re^2`` with eq
 the rear wheels' speed, not f_x', which also holds the grade: on a 6 % climb that would be
 22 kg of error).
 
+**Drive layouts.** The undriven axle is the one that rolls freely: the front on a
+rear-wheel-drive car (``Fz1 + Fz2 = m (g lr - f_x h) / L``, the front radius and Iw, so
+``phi = f_x' + (g lr - f_x' h) e / (L Re_f)``, and the caller passes Fx3 + Fx4 plus the
+front brake force); none on an all-wheel-drive car (``phi = f_x'``, all four Fx known).
+An axle torque source (a motor's) is measured torque too: its rotor's inertia is in the
+vehicle file's wheel inertia, so in eq. 4's Fx.
+
 **Gates** (an update only where the regression holds and is informative): Fx1, Fx2 valid at
 this step (eq. 4 held: no friction braking without its torque, healthy inputs and timing),
 straight driving (|steering-wheel angle| and |ay| below the mode thresholds: the lateral
@@ -89,6 +96,7 @@ class OnlineMass:
         "configured_kg",
         "drag_coef_kgpm",
         "enabled",
+        "front_free",
         "gear_prev",
         "iz_kgm2",
         "iz_nominal_kgm2",
@@ -112,21 +120,31 @@ class OnlineMass:
         "used",
         "weight_sum",
         "wheel_accel_mps2",
+        "wheelbase_m",
     )
 
     def __init__(self, v: VehicleParams, t: MassTuning) -> None:
         m = v.mass_kg
         # Measured wheel torques only (module docstring, "Torque source").
-        self.enabled = t.enabled and v.drive.torque_source == "measured"
+        self.enabled = t.enabled and v.drive.torque_source in ("measured", "axle")
         self.configured_kg = m
         self.lf_nominal_m = v.cog_to_front_axle_m
         self.iz_nominal_kgm2 = v.yaw_inertia_kgm2
         self.cog_height_m = v.cog_height_m
+        self.wheelbase_m = v.wheelbase_m
         self.load_x_m = (t.load_from_front_axle_m if t.load_from_front_axle_m is not None
                          else v.cog_to_front_axle_m)
         re_r = 0.5 * (v.rolling_radius_m.rl + v.rolling_radius_m.rr)
         self.coef_rr = v.rolling_resistance_offset_m / (v.wheelbase_m * re_r)  # e / (L Re_r)
         self.rear_inertia_kg = 2.0 * v.wheel_inertia_kgm2 / (re_r * re_r)  # 2 Iw / Re_r^2
+        self.front_free = not v.drive.front_driven  # rear-wheel drive: the front rolls freely
+        if self.front_free:
+            re_f = 0.5 * (v.rolling_radius_m.fl + v.rolling_radius_m.fr)
+            self.coef_rr = v.rolling_resistance_offset_m / (v.wheelbase_m * re_f)  # e/(L Re_f)
+            self.rear_inertia_kg = 2.0 * v.wheel_inertia_kgm2 / (re_f * re_f)  # 2 Iw_f/Re_f^2
+        elif v.drive.rear_driven:  # all-wheel drive: no free-rolling wheel
+            self.coef_rr = 0.0
+            self.rear_inertia_kg = 0.0
         self.drag_coef_kgpm = 0.5 * v.air_density_kgpm3 * v.drag_area_m2  # eq. 16
         self.min_speed_mps = t.min_speed_mps
         self.min_accel_mps2 = t.min_accel_mps2
@@ -193,7 +211,11 @@ class OnlineMass:
             return False
         drag = self.drag_coef_kgpm * speed_mps * speed_mps  # eq. 16: 0.5 rho CdA vx^2
         y = fx_known_n - drag - self.rear_inertia_kg * self.wheel_accel_mps2  # - 2 Iw dv/dt/Re^2
-        phi = f_x + (GRAVITY_MPS2 * self.lf_m + f_x * self.cog_height_m) * self.coef_rr
+        if self.front_free:  # Fz1 + Fz2 = m (g lr - f_x h) / L
+            lr = self.wheelbase_m - self.lf_m
+            phi = f_x + (GRAVITY_MPS2 * lr - f_x * self.cog_height_m) * self.coef_rr
+        else:
+            phi = f_x + (GRAVITY_MPS2 * self.lf_m + f_x * self.cog_height_m) * self.coef_rr
         if not self.rls.update(y, phi):  # y = m phi
             return False
         rls = self.rls

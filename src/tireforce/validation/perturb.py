@@ -240,9 +240,17 @@ def vehicle_mapping(v: VehicleParams) -> dict[str, Any]:
         elif f.name == "drive":
             drive = dataclasses.asdict(value)
             engine = drive.pop("engine")
+            awd = value.layout == "all_wheel_drive"
             if engine is not None:
                 drive["engine"] = {"gear_ratios": list(engine["gear_ratios"]),
                                    "split_left": engine["split_left"]}
+                if awd:
+                    drive["engine"]["front_share"] = engine["front_share"]
+            # each key only where the file may have it (config._drive's rules)
+            if value.torque_source != "axle":
+                del drive["split_left"]
+            if not awd or engine is not None:
+                del drive["front_share"]
             value = drive
         elif value is None:  # an optional key or section absent
             continue
