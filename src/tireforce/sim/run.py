@@ -114,8 +114,11 @@ def run_dynamics(sc: Scenario, vehicle: VehicleParams, sim: SimVehicleParams,
             command = 0.0
         pt.update(step_s, command, 0.5 * (s[W1] + s[W2]))
         u.axle_torque_nm = pt.axle_torque_nm
-        u.split_left = sc.split_left if sc.differential == "split" else (
-            drive.split_left if drive.torque_source == "axle" else 0.5)
+        # An axle torque (a motor per axle) goes through the car's own differential: the
+        # scenario's torque vectoring is the paper's hubs' (measured per wheel, or the engine's
+        # even split, wrong by design), which one axle torque cannot describe.
+        u.split_left = drive.split_left if drive.torque_source == "axle" else (
+            sc.split_left if sc.differential == "split" else 0.5)
         u.driveline_inertia_kgm2 = pt.driveline_inertia_kgm2()
         if sc.steering_wheel_deg is not None:
             # open loop: linear over the step, so that the step size does not delay it
