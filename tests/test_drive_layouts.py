@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import pytest
 
 from conftest import hand_vehicle, tuning
@@ -37,6 +38,8 @@ LAYOUTS: dict[str, dict[str, Any]] = {
                    "engine": {"gear_ratios": [12.0, 8.0], "split_left": 0.5,
                               "front_share": 0.3}},
     "fwd_axle": {"layout": "front_wheel_drive", "torque_source": "axle"},
+    "rwd_engine": {"layout": "rear_wheel_drive", "torque_source": "engine",
+                   "engine": {"gear_ratios": [12.0, 8.0], "split_left": 0.5}},
 }
 
 
@@ -174,3 +177,85 @@ def test_rear_and_axle_inputs_need_the_drive() -> None:
         hand_vehicle(drive={"layout": "rear_wheel_drive"})
     v = layout_vehicle("awd_engine")
     assert v.drive.engine is not None and math.isclose(v.drive.front_share, 0.3)
+
+
+def steady_steered(v: VehicleParams, method: str, torques: tuple[float, float, float, float],
+                   delta_rad: float = 0.05, steps: int = 1000) -> EstimatorOutputs:
+    """Hold one steady state: 20 m/s, every wheel at 20 / 0.3 rad/s (d omega/dt = 0), road
+    wheels at ``delta_rad``, ax = ay = 0, no yaw rate (so dr/dt = 0, no load transfer,
+    k = 0), the wheel torques T1..T4 per wheel."""
+    tu = tuning(method)
+    est, inp, out = Estimator(v, tu), EstimatorInputs(), EstimatorOutputs()
+    for k in range(steps):
+        for w in ("fl", "fr", "rl", "rr"):
+            setattr(inp, f"wheel_speed_{w}_radps", 20.0 / 0.3)
+        inp.ax_mps2 = inp.ay_mps2 = inp.yaw_rate_radps = 0.0
+        inp.steering_wheel_angle_rad = delta_rad * v.steering_ratio
+        inp.torque_fl_nm, inp.torque_fr_nm, inp.torque_rl_nm, inp.torque_rr_nm = torques
+        inp.brake_active = False
+        est.step(k * tu.sample_time_s, inp, out)
+    return out
+
+
+@pytest.mark.parametrize("method", ["rls", "kalman"])
+def test_all_wheel_drive_rows_by_hand(method: str) -> None:
+    """The all-wheel-drive rows (docs/drive_layouts.md) on a steady state worked by hand, the
+    hand-worked car with a torque per wheel, T = 60, 120, 90, 180 Nm, steered d = 0.05 rad
+    with no ay and no yaw rate: the yaw moment of the drive forces alone. Fz by eq. 1-3
+    with ax = ay = 0: 1000 g 1.5 / 5 = 2942.0 N front, 1961.3 N rear, so eq. 4 (d omega/dt
+    = 0): Fx_i = (T_i - Fz_i e) / Re = 170.58, 370.58, 280.39, 580.39 N. Y2 = m ay - FxF
+    sin d = -541.16 x 0.04998 = -27.05 = cos d FyF + FyR; Y3 = Iz dr/dt - FxF lf sin d -
+    (Fx2 - Fx1) s_f/2 cos d - (Fx4 - Fx3) s_r/2 = -(27.05 + 149.81 + 225) = -401.86 = lf cos d
+    FyF - lr FyR. So FyF = (-401.86 - 1.5 x 27.05) / (cos d + 1.5 cos d) = -177.2 N and
+    FyR = -27.05 + 177.2 cos d = 149.9 N (the rear axle's force against the front's)."""
+    v = hand_vehicle(drive={"layout": "all_wheel_drive", "front_share": 0.4},
+                     rear_wheel_inertia_kgm2=1.5)
+    out = steady_steered(v, method, (60.0, 120.0, 90.0, 180.0))
+    fz_f = 1000 * 9.80665 * 1.5 / 5.0
+    fz_r = 1000 * 9.80665 * 1.0 / 5.0
+    fx = [(t - fz * 0.003) / 0.3 for t, fz in ((60.0, fz_f), (120.0, fz_f), (90.0, fz_r),
+                                                (180.0, fz_r))]
+    assert fx == pytest.approx([170.58, 370.58, 280.39, 580.39], abs=0.01)
+    sd, cd = math.sin(0.05), math.cos(0.05)
+    fxf = fx[0] + fx[1]
+    y2 = -fxf * sd
+    y3 = -(fxf * 1.0 * sd + (fx[1] - fx[0]) * 0.75 * cd + (fx[3] - fx[2]) * 0.75)
+    fyf = (y3 + 1.5 * y2) / (1.0 * cd + 1.5 * cd)  # a FyF - lr (y2 - cd FyF) = y3
+    fyr = y2 - cd * fyf
+    assert (fyf, fyr) == (pytest.approx(-177.2, abs=0.1), pytest.approx(149.9, abs=0.1))
+    assert out.valid & VALID_FY_AXLE and out.valid & VALID_FX_REAR_WHEELS
+    for got, want in zip((out.fx_fl_n, out.fx_fr_n, out.fx_rl_n, out.fx_rr_n), fx,
+                         strict=True):
+        assert got == pytest.approx(want, abs=0.05), method
+    assert out.fy_front_n == pytest.approx(fyf, abs=0.5), method
+    assert out.fy_rear_n == pytest.approx(fyr, abs=0.5), method
+    assert out.fx_front_n == pytest.approx(fxf, abs=0.1)
+    assert out.fx_rear_n == pytest.approx(fx[2] + fx[3], abs=0.1)
+
+
+@pytest.mark.parametrize("method", ["rls", "kalman"])
+def test_rear_wheel_drive_rows_by_hand(method: str) -> None:
+    """The rear-wheel-drive rows, theta = [FyF, FyR, FxF] (docs/drive_layouts.md), on the
+    same steady state with T3 = 90, T4 = 180 Nm (the front wheels free): Fx3, Fx4 = 280.39,
+    580.39 N (eq. 4), FxR = 860.78 N, F_drag = 120 N, M_rr,F = 0 (equal front loads), and
+    the three rows, solved here as written in the docs page:
+    Y1 = m ax + F_drag - FxR = -740.78 = -sin d FyF + cos d FxF;
+    Y2 = m ay = 0 = cos d FyF + FyR + sin d FxF;
+    Y3 = Iz dr/dt - (Fx4 - Fx3) s_r/2 = -225 = lf cos d FyF - lr FyR + lf sin d FxF."""
+    v = layout_vehicle("rwd_wheels")
+    out = steady_steered(v, method, (0.0, 0.0, 90.0, 180.0))
+    fz_r = 1000 * 9.80665 * 1.0 / 5.0
+    fx3, fx4 = (90.0 - fz_r * 0.003) / 0.3, (180.0 - fz_r * 0.003) / 0.3
+    sd, cd = math.sin(0.05), math.cos(0.05)
+    h = np.array([[-sd, 0.0, cd], [cd, 1.0, sd], [cd, -1.5, sd]])
+    y = np.array([120.0 - fx3 - fx4, 0.0, -(fx4 - fx3) * 0.75])
+    fyf, fyr, fxf = np.linalg.solve(h, y)
+    assert fxf == pytest.approx(-744.3, abs=0.1)  # the balance: what keeps ax = 0
+    assert out.valid & (VALID_FY_AXLE | VALID_FX_FRONT | VALID_FX_REAR_WHEELS) == (
+        VALID_FY_AXLE | VALID_FX_FRONT | VALID_FX_REAR_WHEELS)
+    assert out.fx_rl_n == pytest.approx(fx3, abs=0.05)
+    assert out.fx_rr_n == pytest.approx(fx4, abs=0.05)
+    assert out.fy_front_n == pytest.approx(fyf, abs=0.5), method
+    assert out.fy_rear_n == pytest.approx(fyr, abs=0.5), method
+    assert out.fx_front_n == pytest.approx(fxf, abs=0.5), method
+    assert out.fx_fl_n == pytest.approx(0.5 * fxf, abs=0.25)

@@ -712,11 +712,24 @@ class Estimator:
                 adapt |= ADAPT_LOAD_POSITION
         out.adapt = adapt
         # 7. Calibrated stds (module docstring): std_pub = sqrt((a std_rls)^2 + b^2).
+        # By layout: fx_front's calibration is eq. 4's (every driven wheel's), fx_rear's
+        # the planar balance's (the undriven axle's force: FxR, or a rear drive's FxF).
         if self.calibrated:
-            s = out.std_fx_fl_n
-            out.std_fx_fl_n = math.sqrt(self.scale2_fx_front * s * s + self.floor2_fx_front)
-            s = out.std_fx_fr_n
-            out.std_fx_fr_n = math.sqrt(self.scale2_fx_front * s * s + self.floor2_fx_front)
+            if wf is not None:  # eq. 4 on wheels 1, 2
+                s = out.std_fx_fl_n
+                out.std_fx_fl_n = math.sqrt(self.scale2_fx_front * s * s
+                                            + self.floor2_fx_front)  # sqrt(a^2 s^2 + b^2)
+                s = out.std_fx_fr_n
+                out.std_fx_fr_n = math.sqrt(self.scale2_fx_front * s * s
+                                            + self.floor2_fx_front)  # sqrt(a^2 s^2 + b^2)
+                s1 = out.std_fx_fl_n
+                s2 = out.std_fx_fr_n
+                out.std_fx_front_n = math.sqrt(s1 * s1 + s2 * s2)  # std(Fx1 + Fx2)
+            else:  # the rear-drive rows' FxF, shared evenly
+                s = out.std_fx_front_n
+                s = math.sqrt(self.scale2_fx_rear * s * s + self.floor2_fx_rear)  # std(FxF)
+                out.std_fx_front_n = s
+                out.std_fx_fl_n = out.std_fx_fr_n = 0.5 * s  # std(FxF / 2)
             if planar.weight > 0.0:  # straight driving's FyF = FyR = 0: its own std
                 s = out.std_fy_front_n
                 out.std_fy_front_n = math.sqrt(self.scale2_fy_front * s * s
@@ -724,8 +737,20 @@ class Estimator:
                 s = out.std_fy_rear_n
                 out.std_fy_rear_n = math.sqrt(self.scale2_fy_rear * s * s
                                               + self.floor2_fy_rear)  # sqrt(a^2 s^2 + b^2)
-            s = out.std_fx_rear_n
-            out.std_fx_rear_n = math.sqrt(self.scale2_fx_rear * s * s + self.floor2_fx_rear)
+            if wr is None:  # the front-drive rows' FxR
+                s = out.std_fx_rear_n
+                out.std_fx_rear_n = math.sqrt(self.scale2_fx_rear * s * s
+                                              + self.floor2_fx_rear)  # sqrt(a^2 s^2 + b^2)
+            else:  # eq. 4 on wheels 3, 4, with eq. 4's calibration
+                s = out.std_fx_rl_n
+                out.std_fx_rl_n = math.sqrt(self.scale2_fx_front * s * s
+                                            + self.floor2_fx_front)  # sqrt(a^2 s^2 + b^2)
+                s = out.std_fx_rr_n
+                out.std_fx_rr_n = math.sqrt(self.scale2_fx_front * s * s
+                                            + self.floor2_fx_front)  # sqrt(a^2 s^2 + b^2)
+                s3 = out.std_fx_rl_n
+                s4 = out.std_fx_rr_n
+                out.std_fx_rear_n = math.sqrt(s3 * s3 + s4 * s4)  # std(Fx3 + Fx4)
 
         out.t_s = t_s
         out.valid = valid
