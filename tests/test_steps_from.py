@@ -13,7 +13,7 @@ from tireforce.cli import main
 from tireforce.replay import CSV_HEADER, read_step_times
 
 ROW = ("1.000000" + ",0.000" * 11 + ",0,0,1024" + ",0.000" * 5 + ",1600.00,0.00" + ",0.0" * 6
-       + ",0\n")
+       + ",0" + ",0.000" * 6 + "\n")
 
 
 def test_the_times_and_bus_faults_are_read(tmp_path: Path) -> None:
@@ -26,7 +26,7 @@ def test_the_times_and_bus_faults_are_read(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("text", "where", "rule"), [
     ("t,fx_fl\n1,2\n", "", "not a CSV of replay's columns (tireforce run --csv)"),
     (CSV_HEADER + ROW + ROW, ":3", "t 1.000000 not after 1.000000"),
-    (CSV_HEADER + "1.0,2\n", ":2", "2 fields, not 29"),
+    (CSV_HEADER + "1.0,2\n", ":2", "2 fields, not 35"),
     (CSV_HEADER + ROW.replace("1.000000", "x"), ":2", "could not convert string to float"),
     (CSV_HEADER + ROW.replace("1.000000", "inf"), ":2", "t inf is not finite"),
     (CSV_HEADER + ROW.replace("1.000000", "nan"), ":2", "t nan is not finite"),

@@ -37,21 +37,24 @@ CSV_COLUMNS = (
     "fz_rr", "fy_fl", "fy_fr", "mode", "valid", "input_health", "std_fx_fl", "std_fx_fr",
     "std_fy_front", "std_fy_rear", "std_fx_rear", "mass", "std_mass", "lf", "std_lf",
     "re_front", "re_rear", "std_re_front", "std_re_rear", "adapt",
+    "fx_rl", "fx_rr", "fx_front", "std_fx_rl", "std_fx_rr", "std_fx_front",
 )
 """The replay CSV's columns: t [s] (the log's clock), forces and their standard deviations
 in N (ISO 8855, front wheel forces in the wheel frame), mode (0 straight, 1 combined,
 2 to combined, 3 to straight), valid and input_health bit fields (see the README); then the
 vehicle parameters the estimator used, mass [kg], lf [m], the rolling radii front and rear
-[m], each with its standard deviation (0: the configured value), and the adapt bits."""
+[m], each with its standard deviation (0: the configured value), and the adapt bits; then
+(issue 14, the drive layouts) Fx3, Fx4 (eq. 4 on a driven rear axle; 0 on a front-wheel-drive
+car, never valid there) and FxF = Fx1 + Fx2, with their standard deviations [N]."""
 
 _ROW_ATTRS = ("t_s", *(f"{c}_n" for c in CSV_COLUMNS[1:12]), "mode", "valid", "input_health",
               *(f"{c}_n" for c in CSV_COLUMNS[15:20]), "mass_kg", "std_mass_kg",
               "cog_to_front_axle_m", "std_cog_to_front_axle_m", "rolling_radius_front_m",
               "rolling_radius_rear_m", "std_rolling_radius_front_m", "std_rolling_radius_rear_m",
-              "adapt")
+              "adapt", *(f"{c}_n" for c in CSV_COLUMNS[29:35]))
 _ROW_VALUES = operator.attrgetter(*_ROW_ATTRS)
 _ROW_FORMAT = ("%.6f," + "%.3f," * 11 + "%d,%d,%d," + "%.3f," * 5 + "%.2f,%.2f,"
-               + "%.5f," * 2 + "%.6f," * 4 + "%d\n")
+               + "%.5f," * 2 + "%.6f," * 4 + "%d," + "%.3f," * 5 + "%.3f\n")
 CSV_HEADER = ",".join(CSV_COLUMNS) + "\n"
 
 
