@@ -4,7 +4,9 @@ count of blocks (``test_allocation.py``) misses an object that is allocated and 
 a step, such as an int counter past 256 replaced every step or a ``round()`` that allocates
 its bound method; this counts every call.
 
-Steady state, both methods: 0 calls per step of ``Estimator.step`` over a simulated drive's
+Steady state, both methods, each drive layout (the reference front-wheel-drive car, the
+electric rear- and all-wheel-drive sedans: eq. 4 on the rear wheels, the axle torques, the
+rear-drive rows): 0 calls per step of ``Estimator.step`` over a simulated drive's
 decoded inputs (with their sample times, braking, the online mass adapting) and of
 ``Pipeline.step`` without encoding (the decoder's fill, the step, the counters). The
 measured loop's own calls (an empty loop over the same data) are subtracted.
@@ -24,7 +26,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from tireforce.config import TireforceConfig
+from tireforce.config import TireforceConfig, load_config
 from tireforce.estimator import Estimator, EstimatorInputs, EstimatorOutputs
 from tireforce.pipeline import Pipeline, StepClock
 from tireforce.replay import load_estimates_db, load_replay_profile
@@ -54,6 +56,16 @@ def alloccount(tmp_path_factory: pytest.TempPathFactory) -> ModuleType:
 
 def calls(hook: ModuleType, before: tuple[int, ...], after: tuple[int, ...]) -> int:
     return sum(b - a for a, b in zip(before[:3], after[:3], strict=True))
+
+
+CARS = ("tireforce", "sedan_rwd_electric", "sedan_awd_electric")
+"""The cars (top-level files in config/): one of each drive layout."""
+
+
+@pytest.fixture(scope="module", params=CARS)
+def config(request: pytest.FixtureRequest) -> TireforceConfig:
+    """Each car's shipped configuration (overrides conftest's reference car)."""
+    return load_config(REPO / "config" / f"{request.param}.yaml")
 
 
 @pytest.fixture(scope="module")
