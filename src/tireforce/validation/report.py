@@ -89,6 +89,7 @@ from tireforce.validation.results import (
     ValidationResult,
     true_parameters,
 )
+from tireforce.validation.targets import TARGET_METHOD, TARGET_NOISE, TARGETS, check
 
 SCHEMA_VERSION = 3
 
@@ -372,10 +373,20 @@ def sensitivity_rows(cases: dict[str, dict[str, ForceMetrics]]) -> list[tuple[st
     return rows
 
 
+def summary_forces(result: ValidationResult) -> tuple[str, ...]:
+    """SUMMARY_FORCES, with Fx3 after Fx1 when a car of ``result`` drives its rear axle."""
+    if any(car.vehicle.drive.rear_driven for car in result.cars.values()):
+        i = SUMMARY_FORCES.index("fx_fl") + 1
+        return (*SUMMARY_FORCES[:i], "fx_rl", *SUMMARY_FORCES[i:])
+    return SUMMARY_FORCES
+
+
 def summary_table(result: ValidationResult) -> list[str]:
     """report.md's summary: per scenario and condition, NRMSE (lag) of SUMMARY_FORCES per
-    method, the nominal case, worst over the seeds; and each further method's NRMSE ratio."""
-    symbols = [FORCE_SYMBOLS[c] for c in SUMMARY_FORCES]
+    method, the nominal case, worst over the seeds; and each further method's NRMSE ratio.
+    With a car whose rear axle is driven, Fx3 (its eq. 4 wheel) after Fx1."""
+    forces = summary_forces(result)
+    symbols = [FORCE_SYMBOLS[c] for c in forces]
     others = result.methods[1:]
     head = "| scenario | car | tyre | noise |" + "".join(
         f" {s} {m} |" for m in result.methods for s in symbols) + "".join(
@@ -387,12 +398,50 @@ def summary_table(result: ValidationResult) -> list[str]:
             worst = {m: result.worst(scenario, condition, m) for m in result.methods}
             row = f"| {scenario} | {condition.car} | {condition.tire} | {condition.noise} |"
             for m in result.methods:
-                row += "".join(f" {_nrmse_lag(worst[m].get(c))} |" for c in SUMMARY_FORCES)
+                row += "".join(f" {_nrmse_lag(worst[m].get(c))} |" for c in forces)
             reference = worst[result.reference_method]
             for m in others:
                 row += "".join(f" {_fmt(nrmse_ratio(worst[m].get(c), reference.get(c)), 1, 2)} |"
-                               for c in SUMMARY_FORCES)
+                               for c in forces)
             lines.append(row)
+    return lines
+
+
+def targets_table(result: ValidationResult) -> list[str]:
+    """report.md's targets (:mod:`tireforce.validation.targets`): per condition, each target
+    of the car's drive layout whose scenario ran, per method the worst over the seeds (the
+    largest NRMSE of the target's forces, the lag of largest magnitude) and whether it is
+    met; no lines when no target's scenario ran."""
+    head = "| car | layout | tyre | noise | scenario | forces | limit |" + "".join(
+        f" {m} |" for m in result.methods)
+    lines = [head, "|---|---|---|---|---|---|---|" + "---|" * len(result.methods)]
+    for condition in result.conditions:
+        layout = result.cars[condition.car].vehicle.drive.layout
+        for target in TARGETS.get(layout, ()):
+            if target.scenario not in result.scenarios:
+                continue
+            limit = f"{target.nrmse_max * 100:g} %"
+            if math.isfinite(target.lag_max_s):
+                limit += f", \\|lag\\| {target.lag_max_s * 1000:g} ms"
+            row = (f"| {condition.car} | {layout} | {condition.tire} | {condition.noise} | "
+                   f"{target.scenario} | "
+                   + ", ".join(FORCE_SYMBOLS[c] for c in target.forces) + f" | {limit} |")
+            for method in result.methods:
+                c = check(target, result.worst(target.scenario, condition, method))
+                value = _fmt(c.nrmse, 100)
+                if math.isfinite(target.lag_max_s):
+                    value += f" ({_fmt(c.lag_s, 1000, 0)} ms)"
+                row += f" {value} {'met' if c.met else '**not met**'} |"
+            lines.append(row)
+    whys = dict.fromkeys(t.why for targets in TARGETS.values() for t in targets if t.why)
+    notes = [f"* {why}." for why in whys if any(
+        why == t.why and t.scenario in result.scenarios
+        for c in result.conditions
+        for t in TARGETS.get(result.cars[c.car].vehicle.drive.layout, ()))]
+    if len(lines) == 2:
+        return []
+    if notes:
+        lines += ["", "Where a limit differs from the reference car's:", "", *notes]
     return lines
 
 
@@ -444,8 +493,17 @@ def report_markdown(result: ValidationResult) -> str:
            "error, the lag of largest magnitude, the smallest valid share).", "",
            *_matrix_lines(result),
            "## Summary", "",
-           "NRMSE (lag) of FyF, FyR, Fx1, Fz1, the nominal case, worst over the seeds.", "",
+           "NRMSE (lag) of FyF, FyR, Fx1, Fz1 (and Fx3 with a rear-driven car), the nominal "
+           "case, worst over the seeds.", "",
            *summary_table(result), ""]
+    targets = targets_table(result)
+    if targets:
+        out += ["## Targets", "",
+                f"Per drive layout (`validation/targets.py`, docs/drive_layouts.md): set for "
+                f"the {TARGET_NOISE} noise preset and the {TARGET_METHOD} method; every "
+                "condition and method is shown against them. Each cell: the worst over the "
+                "seeds of the largest NRMSE [%] of the forces (and the lag of largest "
+                "magnitude), the nominal case.", "", *targets, ""]
     if len(result.cases) > 1:
         out += ["## Cases", "", "| case | what the estimator believes | vehicle fields |",
                 "|---|---|---|"]
