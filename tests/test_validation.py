@@ -21,7 +21,7 @@ from tireforce.config import ConfigError, TireforceConfig, load_config, parse_ve
 from tireforce.estimator.outputs import VALID_FX_FRONT, VALID_FY_AXLE, VALID_FZ
 from tireforce.params import METHODS, WheelValues
 from tireforce.sim import DEFAULT_TIRE, SCENARIOS
-from tireforce.synthetic import TRUTH_COLUMNS
+from tireforce.synthetic import LAYOUT_TRUTH_COLUMNS, TRUTH_COLUMNS
 from tireforce.validation.metrics import FORCE_BITS, compare, estimate_lag_s
 from tireforce.validation.perturb import (
     NOMINAL_CASE,
@@ -423,12 +423,13 @@ def test_validate_writes_metrics_json_in_its_schema(validated: tuple[Path, str])
     by = {(r["car"], r["noise"], r["seed"], r["method"], r["case"]): r for r in runs}
     for r in runs:
         assert r["scenario"] == MATRIX_SCENARIO
-        assert tuple(r["forces"]) == TRUTH_COLUMNS
+        assert tuple(r["forces"]) == TRUTH_COLUMNS + LAYOUT_TRUTH_COLUMNS  # every FORCES column
         for metrics in r["forces"].values():
             assert set(metrics) == METRIC_KEYS
             assert all(v is None or isinstance(v, float) for v in metrics.values())
             assert 0.0 <= metrics["valid_share"] <= 1.0
-        assert list(r["confidence"]) == ["fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear"]
+        assert list(r["confidence"]) == ["fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear",
+                                             "fx_front"]  # (no Fx3, Fx4: front drive)
         nominal = by[r["car"], r["noise"], r["seed"], r["method"], "nominal"]
         assert nominal["forces"]["fz_fl"]["nrmse"] < 0.05  # the true car's load transfer
         if r["case"] == "mass_+15pct":
@@ -514,7 +515,7 @@ def test_validate_writes_the_report_with_the_methods_side_by_side(
     assert f"| {rls} | mass_kg_x0_9 | - | 1107 (-10.00 %)" in text
     confidence = text.split("## Confidence")[1]
     rows = [line for line in confidence.splitlines() if line.startswith("| ")][1:]
-    assert len(rows) == len(CARS) * len(NOISES) * len(METHODS) * len(SEEDS) * 5
+    assert len(rows) == len(CARS) * len(NOISES) * len(METHODS) * len(SEEDS) * 6  # with FxF
     assert rows[0].startswith(f"| tireforce | {DEFAULT_TIRE} | nominal | {rls} | 3 | Fx1 |")
     # the short summary on stdout
     assert "FyF NRMSE" in stdout and "mass_+15pct" in stdout
@@ -558,7 +559,7 @@ def test_a_method_added_to_methods_runs_beside_the_others_and_jobs_change_nothin
                     assert (value if math.isfinite(value) else None) == want[column][key]
     trace = result.traces[RunKey(MATRIX_SCENARIO, condition, 4, "twin", "nominal")]
     assert trace.t_s.shape == trace.valid.shape
-    assert set(trace.estimates) == set(TRUTH_COLUMNS)
+    assert set(trace.estimates) == set(TRUTH_COLUMNS + LAYOUT_TRUTH_COLUMNS)
     text = (tmp_path / "api" / "report.md").read_text()
     assert f"| twin / {METHODS[0]} NRMSE |" in text
     assert f"| FyF twin / {METHODS[0]} |" in text.split("## Summary")[1]

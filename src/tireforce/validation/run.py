@@ -89,7 +89,9 @@ def run_case(config: TireforceConfig, sim: SimResult, case: Case, estimates_db: 
     mode = table[:, 2].astype(np.int64)
     estimates = {c: table[:, 3 + i] for i, c in enumerate(FORCE_COLUMNS)}
     first_std = 3 + len(FORCE_COLUMNS)
-    stds = {c: table[:, first_std + i] for i, c in enumerate(STD_COLUMNS)}
+    # Fx3, Fx4 only where the car publishes them (a driven rear axle: eq. 4)
+    never = () if config.vehicle.drive.rear_driven else ("fx_rl", "fx_rr")
+    stds = {c: table[:, first_std + i] for i, c in enumerate(STD_COLUMNS) if c not in never}
     first_parameter = first_std + len(STD_COLUMNS)
     parameters = {a: table[:, first_parameter + i] for i, a in enumerate(PARAMETER_ATTRS)}
     metrics = compare(t_s, estimates, valid, sim.truth_t_s, sim.truth)
