@@ -72,7 +72,7 @@ CASES = [
      "torque_source 'measured' needs torque_fl_nm and torque_fr_nm"),
     ("inputs.engine_torque_nm", {"signal": "ENGINE.ENGINE_TORQUE", "unit": "Nm", "sign": 1,
                                  "timeout_s": 0.05}, "inputs.engine_torque_nm",
-     "the vehicle's torque_source is 'measured'"),
+     "the vehicle's drive is front_wheel_drive with torque_source 'measured'"),
     ("messages.ENGINE", {"counter": "GEAR"}, "messages.ENGINE",
      "no mapped input comes from this message"),
     ("messages.IMU_DATA.checksum.algorithm", "crc16", "messages.IMU_DATA.checksum.algorithm",
