@@ -140,12 +140,15 @@ def open_bus(interface: str, channel: str, *, bitrate: int | None = None,
     return bus
 
 
-def receive_filters(decoder: InputDecoder) -> list[CanFilter]:
+def receive_filters(decoder: InputDecoder, bus: str | None = None) -> list[CanFilter]:
     """Filters that pass exactly the frames of the decoder's profile: one per message, the
     whole 11-bit or 29-bit ID, and the ID type (an extended frame with the bits of a
-    standard ID does not pass). Sorted by ID, standard IDs first."""
+    standard ID does not pass). Sorted by ID, standard IDs first. ``bus``: only the
+    messages of that bus of a profile with ``buses:``."""
     filters: list[CanFilter] = []
     for key in sorted(decoder.messages, key=lambda k: (bool(k & EXTENDED_KEY), k)):
+        if bus is not None and decoder.bus_of(decoder.messages[key].name) != bus:
+            continue
         extended = bool(key & EXTENDED_KEY)
         filters.append({"can_id": key & ~EXTENDED_KEY,
                         "can_mask": EXTENDED_ID_MASK if extended else STANDARD_ID_MASK,

@@ -37,7 +37,7 @@ from tireforce.config import (
 from tireforce.daemon.journal import configure_logging
 from tireforce.daemon.lock import RunLocks, lock_dir
 from tireforce.daemon.notify import Notifier
-from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
+from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus, resolve_buses
 from tireforce.daemon.service import EarlyStop, install_signal_handlers, run_daemon
 from tireforce.demo import FORCES, run_demo
 from tireforce.diagnosis import EXIT_NOTHING_ESTIMATED
@@ -62,6 +62,7 @@ from tireforce.replay import (
     load_estimates_db,
     load_replay_profile,
     read_step_times,
+    replay_channels,
     replay_log,
 )
 from tireforce.sim import (
@@ -204,11 +205,13 @@ def _parser() -> argparse.ArgumentParser:
                         help="step at the times of a `tireforce run --csv` (with its bus "
                              "faults) instead of the fixed grid: that run's --in-log "
                              "replayed so gives its CSV and estimate frames again (one log)")
-    replay.add_argument("--channel", metavar="NAME",
+    replay.add_argument("--channel", metavar="NAME", action="append",
                         help="replay the frames of this channel only (default: the profile's "
                              "log_channel; 'all' for every channel). ASC and BLF logs number "
                              "their channels from 0: '0' and 'can0' are the same channel, "
-                             "'1' and 'can1', ...")
+                             "'1' and 'can1', ... A profile with buses: takes each message "
+                             "from its bus's channel; BUS=CHANNEL (repeatable) gives a bus "
+                             "another channel in this log")
 
     run = sub.add_parser(
         "run", help="the live daemon: estimate from a CAN bus, send the estimates on it",
@@ -236,6 +239,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--bus-option", action="append", metavar="KEY=VALUE",
                      help="an interface keyword argument (repeatable; VALUE a YAML scalar), "
                           "over bus.options")
+    run.add_argument("--bus", action="append", metavar="NAME=INTERFACE:CHANNEL",
+                     help="a profile with buses: the interface and channel of its bus NAME "
+                          "(repeatable, one per bus; replaces bus.buses.NAME)")
+    run.add_argument("--estimates-bus", metavar="NAME",
+                     help="a profile with buses: the bus the estimate frames are sent on "
+                          "(default: bus.estimates)")
     run.add_argument("--csv", type=Path, metavar="OUT.csv",
                      help="one row per step, the replay's columns (t: the monotonic clock)")
     run.add_argument("--out-log", type=Path, metavar="OUT.log",
@@ -472,8 +481,7 @@ def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
     check_frame_ids(config, profile, estimates_db)
-    channel = "profile" if args.channel is None else (None if args.channel == "all"
-                                                      else args.channel)
+    channel = replay_channels(args.channel, profile)
     steps = None
     if args.steps_from is not None:
         if len(args.logs) != 1:
@@ -596,19 +604,26 @@ def _run_daemon_command(args: argparse.Namespace, early: EarlyStop) -> int:
     _check_distinct("tireforce run", {"--config": args.config, "--csv": args.csv,
                                       "--out-log": args.out_log, "--in-log": args.in_log})
     config = load_config(args.config)
-    bus = resolve_bus(config, args.interface, args.channel, args.bitrate, args.bus_option or [])
     profile = load_replay_profile(config)
+    buses, estimates_bus = resolve_buses(
+        config, profile, args.bus or [], args.estimates_bus,
+        any(v for v in (args.interface, args.channel, args.bitrate, args.bus_option)))
+    bus = (dict(buses)[estimates_bus] if buses else
+           resolve_bus(config, args.interface, args.channel, args.bitrate,
+                       args.bus_option or []))
     estimates_db = load_estimates_db(config)
     check_frame_ids(config, profile, estimates_db)
     _check_distinct("tireforce run", {**_config_inputs(config, profile), "--csv": args.csv,
                                       "--out-log": args.out_log, "--in-log": args.in_log})
     options = RunOptions(bus=bus, csv_path=args.csv, out_log_path=args.out_log,
                          in_log_path=args.in_log,
-                         stats_interval_s=args.stats_interval)
+                         stats_interval_s=args.stats_interval, buses=buses,
+                         estimates_bus=estimates_bus)
     try:
         locks = RunLocks(lock_dir(os.environ))
-        locks.take(f"bus {bus.interface}:{bus.channel}", f"bus {bus.interface} {bus.channel}",
-                   args.force)
+        for one in [p for _, p in buses] or [bus]:
+            locks.take(f"bus {one.interface}:{one.channel}",
+                       f"bus {one.interface} {one.channel}", args.force)
         for flag, path in (("--csv", args.csv), ("--out-log", args.out_log),
                            ("--in-log", args.in_log)):
             if path is not None:  # by its inode (a hard link is the same file): made now
@@ -628,7 +643,8 @@ def _run_daemon_command(args: argparse.Namespace, early: EarlyStop) -> int:
     finally:
         locks.release()
     if daemon.nothing:  # never silent: what, and the likely causes
-        print(f"tireforce run: {bus.interface}:{bus.channel}: {daemon.nothing[0]}",
+        where = ", ".join(f"{p.interface}:{p.channel}" for _, p in buses or [("", bus)])
+        print(f"tireforce run: {where}: {daemon.nothing[0]}",
               file=sys.stderr)
         for line in daemon.nothing[1:]:
             print(line, file=sys.stderr)

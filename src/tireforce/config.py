@@ -970,6 +970,33 @@ def parse_bus(s: Section) -> BusParams | None:
                      options=tuple(options))
 
 
+def parse_buses(s: Section) -> tuple[list[tuple[str, BusParams]], str | None]:
+    """The ``bus:`` mapping of several buses (``s``): ``buses:`` {NAME: a bus as
+    :func:`parse_bus` reads it}, by the profile's bus names, and ``estimates:`` the name of
+    the bus the estimate frames go out on."""
+    out: list[tuple[str, BusParams]] = []
+    sub = s.section("buses")
+    if sub is not None:
+        for name in list(sub.data):
+            one = sub.section(str(name))
+            if one is not None:
+                params = parse_bus(one)
+                if params is not None:
+                    out.append((str(name), params))
+        sub.finish()
+    estimates = s.text("estimates") if s.has("estimates") else None
+    if s.has("estimates") and sub is not None and estimates not in sub.data:
+        s.problem("estimates", estimates, "must be one of bus.buses: "
+                  + ", ".join(map(str, sub.data)) + " (the bus the estimates are sent on)")
+    elif not s.has("estimates") and sub is not None and len(sub.data) > 1:
+        s.problem("estimates", "missing", "give the bus the estimate frames are sent on, "
+                  "one of bus.buses: " + ", ".join(map(str, sub.data)))
+    elif not s.has("estimates") and len(out) == 1:
+        estimates = out[0][0]
+    s.finish()
+    return out, estimates
+
+
 # --------------------------------------------------------------------------------------
 # Top-level file and entry points
 # --------------------------------------------------------------------------------------
@@ -1003,9 +1030,13 @@ def load_config(path: Path) -> TireforceConfig:
             continue
         paths[key] = target
     bus: BusParams | None = None
+    buses: list[tuple[str, BusParams]] = []
+    estimates_bus: str | None = None
     if s.has("bus"):
         bus_section = s.section("bus", required=False)
-        if bus_section is not None:
+        if bus_section is not None and bus_section.has("buses"):
+            buses, estimates_bus = parse_buses(bus_section)
+        elif bus_section is not None:
             bus = parse_bus(bus_section)
     s.finish()
     loaded: dict[str, Any] = {}
@@ -1027,7 +1058,8 @@ def load_config(path: Path) -> TireforceConfig:
     config = TireforceConfig(path=path, vehicle_path=paths["vehicle"],
                              tuning_path=paths["tuning"], vehicle=loaded["vehicle"],
                              tuning=loaded["tuning"], profile_path=paths.get("profile"),
-                             estimates_dbc_path=paths.get("estimates_dbc"), bus=bus)
+                             estimates_dbc_path=paths.get("estimates_dbc"), bus=bus,
+                             buses=tuple(buses), estimates_bus=estimates_bus)
     check_combination(config)
     return config
 

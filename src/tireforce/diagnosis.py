@@ -92,6 +92,8 @@ def nothing_estimated(decoder: InputDecoder, steps: int, valid_steps: Mapping[st
     lines: list[str] = []
     if total == 0:
         others = decoder.other_channels
+        if decoder.wrong_bus and decoder.buses:
+            return _wrong_buses(decoder, what, channel_option)
         if others:
             wanted = decoder.channel
             channels = ", ".join(f"{c or '(none)'!r} ({n} frames)" for c, n in
@@ -149,6 +151,33 @@ def nothing_estimated(decoder: InputDecoder, steps: int, valid_steps: Mapping[st
         lines.append("  the physical cross-checks failed on every step: the values are not "
                      "this car's (another car's frames on the profile's IDs, or a wrong "
                      "sign, unit or signal)")
+    return lines
+
+
+def _wrong_buses(decoder: InputDecoder, what: str, channel_option: str) -> list[str]:
+    """Every frame of a multi-bus profile's messages came on another bus's channel."""
+    buses = decoder.buses or {}
+    profile = decoder.profile
+    mapping = ", ".join(f"{bus}: {channel}" for bus, channel in buses.items())
+    lines = [f"nothing estimated: no frame of the profile's messages on its bus's channel "
+             f"in {what} (the profile's buses: {{{mapping}}})"]
+    seen_on: dict[str, Counter[str]] = {}
+    for (message, channel), n in decoder.wrong_bus.items():
+        seen_on.setdefault(decoder.bus_of(message), Counter())[channel] += n
+        bus = decoder.bus_of(message)
+        lines.append(f"  {message} (bus {bus}, channel {buses.get(bus)!r}) came on channel "
+                     f"{channel or '(none)'!r} ({n} frames)")
+    fix = []
+    for bus, counts in seen_on.items():
+        channel = max(counts, key=lambda c: counts[c])
+        fix.append((bus, channel))
+    lines.append("  the buses' channels are swapped or others in this "
+                 + ("log" if what == "the log" else "run") + ": "
+                 + (f"replay with {' '.join(f'{channel_option} {b}={c}' for b, c in fix)}, or "
+                    if channel_option else "")
+                 + "set buses: {" + ", ".join(f"{b}: {c}" for b, c in
+                                              {**buses, **dict(fix)}.items())
+                 + f"}} in {profile.path} (a message is taken only from its bus's channel)")
     return lines
 
 

@@ -401,7 +401,12 @@ class TireforceConfig:
     estimates_dbc_path: Path | None = None
     """The DBC of the estimate frames tireforce sends, when the file names one."""
     bus: BusParams | None = None
-    """The bus of ``tireforce run``, when the file has a ``bus:`` section."""
+    """The bus of ``tireforce run``, when the file has a ``bus:`` section (of one bus)."""
+    buses: tuple[tuple[str, BusParams], ...] = ()
+    """The buses of ``tireforce run`` by the profile's bus names (``bus: buses:``), for a
+    profile with ``buses:``."""
+    estimates_bus: str | None = None
+    """The bus of :attr:`buses` the estimate frames are sent on (``bus: estimates:``)."""
 
 
 BusOption = str | int | float | bool

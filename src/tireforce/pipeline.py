@@ -73,14 +73,17 @@ class Pipeline:
         return self.decoder.feed(t_s, arbitration_id, flags, data, channel)
 
     def step(self, t_s: float, encode: bool = True, bus_fault: bool = False,
-             other_sender: bool = False) -> list[tuple[int, bytearray]]:
+             other_sender: bool = False, one_bus_fault: bool = False
+             ) -> list[tuple[int, bytearray]]:
         """One estimator step at ``t_s`` on the latest inputs; with ``encode`` the estimate
         frames (the same buffers every step), else no frames (nobody to send them to).
         ``bus_fault`` (the live daemon: the bus had a fault since the previous step) sets
         HEALTH_BUS_FAULT and flags every output of this step invalid; the estimator runs on
         as usual (its inputs time out by themselves if frames stop). ``other_sender`` (the
         daemon: frames of the estimate IDs it did not send were on the bus) sets
-        HEALTH_OTHER_SENDER."""
+        HEALTH_OTHER_SENDER. ``one_bus_fault`` (several buses: one had a fault, its inputs
+        flagged by :meth:`InputDecoder.invalidate_bus`) sets HEALTH_BUS_FAULT alone: the
+        outputs that do not need that bus's inputs stay valid."""
         rejected = self.decoder.fill(t_s, self.inputs)
         out = self.outputs
         self.estimator.step(t_s, self.inputs, out)
@@ -91,6 +94,8 @@ class Pipeline:
             out.valid = 0
         if other_sender:
             out.input_health |= HEALTH_OTHER_SENDER
+        if one_bus_fault:
+            out.input_health |= HEALTH_BUS_FAULT
         self.steps_f += 1.0
         valid = out.valid
         if valid & VALID_ALL != VALID_ALL:

@@ -138,18 +138,50 @@ def load_replay_profile(config: TireforceConfig) -> Profile:
     return load_profile(config.profile_path, config.vehicle)
 
 
+def replay_channels(values: list[str] | None,
+                    profile: Profile) -> str | dict[str, str] | None:
+    """``--channel`` (repeatable) -> :func:`replay_log`'s ``channel``: none given, the
+    profile's; ``all``, every channel; a one-bus profile takes one NAME, a profile with
+    ``buses:`` ``BUS=CHANNEL`` for the buses whose channel differs in this log.
+
+    :raises ConfigError: one line, what to write."""
+    if not values:
+        return "profile"
+    if values == ["all"]:
+        return None
+    where = "tireforce replay"
+    if not profile.buses:
+        if len(values) > 1 or "=" in values[0]:
+            raise ConfigError([ConfigProblem(where, "--channel", " ".join(values), (
+                f"the profile {profile.path} has one bus: give one channel name (can0, 0, "
+                "...) or all"))])
+        return values[0]
+    out: dict[str, str] = {}
+    for value in values:
+        bus, sep, channel = value.partition("=")
+        if not sep or bus not in profile.buses or not channel:
+            raise ConfigError([ConfigProblem(where, "--channel", value, (
+                f"the profile {profile.path} has buses ({', '.join(profile.buses)}): give "
+                "BUS=CHANNEL for each bus whose channel in the log is not the profile's "
+                f"(e.g. --channel {next(iter(profile.buses))}=can2), or all"))])
+        out[bus] = channel
+    return out
+
+
 def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, path: Path,
                csv_out: TextIO | Path | None = None, out_log: Path | None = None,
                realtime: bool = False, progress: bool = False,
                frames: Iterator[LogFrame] | None = None,
                on_step: Callable[[EstimatorOutputs], None] | None = None,
-               channel: str | None = "profile",
+               channel: str | dict[str, str] | None = "profile",
                steps: tuple[list[float], list[bool]] | None = None) -> ReplayResult:
     """Replay one log with a fresh estimator; returns counts and timing.
 
     ``csv_out`` (a path is opened only once the log has been found readable) and
     ``out_log`` receive the steps. ``channel``: frames of other channels are dropped;
-    "profile" = the profile's ``log_channel``, None = all channels. A log that breaks off
+    "profile" = the profile's ``log_channel`` (or its ``buses:``: each message from its
+    bus's channel), None = all channels for every message, a mapping = the profile's buses
+    with these channels instead (:func:`replay_channels`). A log that breaks off
     (a truncated gzip or BLF) keeps everything before the break: the steps up to there run,
     the outputs are complete up to there, and ``result.error`` says what broke. ``steps``
     (times and bus-fault flags, :func:`read_step_times`) replaces the fixed step grid: a
@@ -157,7 +189,12 @@ def replay_log(config: TireforceConfig, profile: Profile, estimates_db: Any, pat
     result = ReplayResult(path=path)
     pipeline = Pipeline(config, profile, estimates_db)
     decoder = pipeline.decoder
-    if channel != "profile":
+    if isinstance(channel, dict):
+        decoder.buses = {**profile.buses, **channel}
+    elif channel is None:
+        decoder.buses = None
+        decoder.channel = None
+    elif channel != "profile":
         decoder.channel = channel
 
     def on_bad_line(bad: BadLine) -> None:
@@ -193,7 +230,8 @@ def _run(pipeline: Pipeline, result: ReplayResult, source: Iterator[LogFrame],
     csv_path = csv_out if isinstance(csv_out, Path) else None
     write_csv = None if csv_out is None or isinstance(csv_out, Path) else csv_out.write
     try:
-        logs = (StepLogs(csv_path, out_log, profile.log_channel or "can0",
+        logs = (StepLogs(csv_path, out_log, profile.log_channel
+                         or next(iter(profile.buses.values()), "can0"),
                          flush_every=FLUSH_STEPS)
                 if csv_path is not None or out_log is not None else None)
     except OSError as exc:  # the option and the file in the message

@@ -199,6 +199,45 @@ class InputDecoder:
         self.frame_ids = frozenset(k & ~EXTENDED_KEY for k in self.handlers)
         """The bare IDs of the profile's messages (a log reader's pre-filter)."""
         self._fill = self._generate_fill()
+        self._accept: dict[Callable[..., str], frozenset[str]] | None = None
+        self._message_of = {self.handlers[key]: dec for key, dec in self.messages.items()}
+        self.wrong_bus: dict[tuple[str, str], int] = {}
+        """Frames of a message of a multi-bus profile on another channel than its bus's,
+        by (message, channel): dropped (that ID there is another message), counted."""
+        self._buses: dict[str, str] | None = None
+        if profile.buses:
+            self.buses = dict(profile.buses)
+
+    @property
+    def buses(self) -> dict[str, str] | None:
+        """Bus name -> the channel its messages are taken from (a profile's ``buses:``);
+        None: one channel (:attr:`channel`) or every channel for every message."""
+        return self._buses
+
+    @buses.setter
+    def buses(self, channels: dict[str, str] | None) -> None:
+        self._buses = channels
+        if channels is None:
+            self._accept = None
+            return
+        self.channel = None
+        bus_of = self.profile.message_bus
+        self._accept = {handler: channel_aliases(channels[bus_of[dec.name]])
+                        for handler, dec in self._message_of.items()}
+
+    def bus_of(self, message: str) -> str:
+        """The bus of a message of the profile ("" for a one-bus profile)."""
+        return self.profile.message_bus.get(message, "")
+
+    def invalidate_bus(self, bus: str) -> None:
+        """The inputs of ``bus``'s messages are not valid until their next frames (that bus
+        had a fault: lost, an error frame, bus-off, frames dropped), as many good frames
+        in a row as after a rejected one."""
+        for dec in self.messages.values():
+            if self.profile.message_bus.get(dec.name) == bus:
+                dec.good = 0
+                for slot in dec.slots:
+                    slot.ok = False
 
     def feed(self, t_s: float, arbitration_id: int, flags: int, data: bytes | bytearray,
              channel: str = "") -> str:
@@ -225,6 +264,9 @@ class InputDecoder:
             others = self.other_channels
             others[channel] = others.get(channel, 0) + 1
             return OTHER_CHANNEL
+        accept = self._accept
+        if accept is not None and channel not in accept[handler]:
+            return self._on_wrong_bus(handler, channel)
         result: str = handler(t_s, arbitration_id, flags, data)
         return result
 
@@ -238,6 +280,14 @@ class InputDecoder:
     def channel(self, name: str | None) -> None:
         self._channel = name
         self._channels = None if name is None else channel_aliases(name)
+
+    def _on_wrong_bus(self, handler: Callable[..., str], channel: str) -> str:
+        key = (self._message_of[handler].name, channel)
+        self.wrong_bus[key] = self.wrong_bus.get(key, 0) + 1
+        self.other_channel += 1
+        others = self.other_channels
+        others[channel] = others.get(channel, 0) + 1
+        return OTHER_CHANNEL
 
     def _reject(self, dec: _Message, cause: str) -> str:
         dec.good = 0  # the next frames must pass again, dec.need in a row

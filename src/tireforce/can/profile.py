@@ -5,6 +5,8 @@ A profile (YAML, under ``config/profiles/``) makes a new vehicle a matter of con
     dbc: ../../dbc/tireforce_inputs.dbc     # relative to the profile
     dbc_strict: true                        # cantools' strict loading
     log_channel: can0                       # optional: replay only frames of this channel
+    # or, for inputs spread over several buses (instead of log_channel):
+    # buses: {chassis: can0, vehicle: can1}  # each message's bus: below, its log channel
     messages:                               # optional per-message frame checks
       IMU_DATA: {counter: COUNTER, checksum: {signal: CHECKSUM, algorithm: crc8_sae_j1850}}
     inputs:
@@ -49,7 +51,7 @@ import difflib
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -213,8 +215,15 @@ TOP_KEYS = _table(
         "or BLF channel number: 0 and can0 are the same channel); default every channel",
         "must be a channel name (can0) or an ASC or BLF channel number (0, 1, ...; can0 and 0 "
         "are the same channel)"),
-    Key("messages", "mapping", "per message (by its DBC name): its frame checks, the keys of "
-        "a message below"),
+    Key("buses", "mapping NAME: channel", "inputs spread over several buses (e.g. chassis: "
+        "can0, vehicle: can1): each bus's log channel (a name or an ASC or BLF number); every "
+        "message an input comes from then names its bus (messages: NAME: {bus: chassis}), is "
+        "taken from that channel only (the same ID on another channel is another message), and "
+        "the daemon opens one bus each (the top-level file's bus.buses or --bus); instead of "
+        "log_channel", "a mapping of bus names to distinct channels (can0, or 0, 1 in an ASC or "
+        "BLF log), not with log_channel"),
+    Key("messages", "mapping", "per message (by its DBC name): its bus and its frame checks, "
+        "the keys of a message below"),
     Key("inputs", "mapping", "per input (the names below): its signal and conversion, the "
         "keys of an input below", required=True),
 )
@@ -267,6 +276,9 @@ INPUT_KEYS = _table(
 )
 
 MESSAGE_RULES = _table(
+    Key("bus", "bus name", "the bus the message comes on: one of the profile's buses: (required "
+        "for every message an input comes from when there are buses:)",
+        "one of the profile's buses: names"),
     Key("counter", "SIGNAL", "a rolling counter of the message (any width): a repeated value "
         "drops the frame, a jump is counted", "must be a signal of the message"),
     Key("checksum", "mapping", "the message's checksum, the keys of a checksum below"),
@@ -343,6 +355,16 @@ class Profile:
     """By message name."""
     warnings: tuple[ConfigProblem, ...] = ()
     """What loads but is likely wrong (logged at loading: ``check-config`` shows it)."""
+    buses: dict[str, str] = field(default_factory=dict)
+    """Bus name -> its log channel (the profile's ``buses:``); empty: one bus, the
+    ``log_channel``'s (or every channel)."""
+    message_bus: dict[str, str] = field(default_factory=dict)
+    """Message name -> its bus (with :attr:`buses`: every message an input comes from)."""
+
+    def bus_messages(self, bus: str) -> list[str]:
+        """The messages an input comes from on ``bus``."""
+        used = {m.layout.message for m in self.inputs.values()}
+        return sorted(n for n in used if self.message_bus.get(n) == bus)
 
     @property
     def has_torque(self) -> bool:
@@ -366,14 +388,9 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
         strict = True
     channel = None
     if s.has("log_channel"):
-        raw_channel = s.get("log_channel")
-        if isinstance(raw_channel, int) and not isinstance(raw_channel, bool) \
-                and 0 <= raw_channel < 1000:
-            channel = str(raw_channel)  # an ASC or BLF channel number (0-based)
-        elif isinstance(raw_channel, str) and raw_channel:
-            channel = raw_channel
-        else:
-            s.problem("log_channel", raw_channel, TOP_KEYS["log_channel"].rule)
+        channel = _channel_name(s, "log_channel", s.get("log_channel"),
+                                TOP_KEYS["log_channel"].rule)
+    buses = _buses(s)
     database = None
     dbc_path = (path.parent / dbc_name).resolve() if dbc_name else path
     if dbc_name:
@@ -386,6 +403,7 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
                 s.problem("dbc", dbc_name, f"cantools cannot load it (strict={strict}): {exc}")
     inputs: dict[str, InputMapping] = {}
     checks: dict[str, MessageChecks] = {}
+    message_bus: dict[str, str] = {}
     msec = s.section("messages", required=False)
     isec = s.section("inputs")
     if database is not None:
@@ -398,6 +416,17 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
                                  f"{_close(str(name), names)}")
                     continue
                 sub = msec.section(name)
+                if sub is not None and sub.has("bus"):
+                    bus = sub.get("bus")
+                    sub.used.add("bus")
+                    if not buses:
+                        sub.problem("bus", bus, "the profile has no buses: (give buses: {NAME: "
+                                    "CHANNEL, ...} at its top level, or remove bus:)")
+                    elif not isinstance(bus, str) or bus not in buses:
+                        sub.problem("bus", bus, "must be one of the profile's buses: "
+                                    + ", ".join(buses) + _close(str(bus), list(buses)))
+                    else:
+                        message_bus[name] = bus
                 if sub is not None:
                     mc = _message_checks(sub, name, database)
                     if mc is not None:
@@ -434,12 +463,67 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
     for name in checks:
         if name not in used_messages and msec is not None:
             msec.problem(name, msec.data[name], "no mapped input comes from this message")
+    if buses and database is not None:
+        for name in sorted(used_messages):
+            if name not in message_bus and not (msec is not None and isinstance(
+                    msec.data.get(name), dict) and "bus" in msec.data[name]):
+                problems.append(ConfigProblem(file, f"messages.{name}.bus", "missing", (
+                    f"the profile has buses: ({', '.join(buses)}): say which bus {name} comes "
+                    f"on, messages: {{{name}: {{bus: {next(iter(buses))}}}}}")))
     if problems or database is None:
         raise ConfigError(problems)
     for warning in warnings:
         log.warning("%s", warning)
     return Profile(path=path, dbc_path=dbc_path, database=database, log_channel=channel,
-                   inputs=inputs, checks=checks, warnings=tuple(warnings))
+                   inputs=inputs, checks=checks, warnings=tuple(warnings), buses=buses,
+                   message_bus=message_bus)
+
+
+def _channel_name(s: Section, key: str, raw: Any, rule: str) -> str | None:
+    """A log channel: a name (can0) or an ASC or BLF channel number (0-based) as text."""
+    if isinstance(raw, int) and not isinstance(raw, bool) and 0 <= raw < 1000:
+        return str(raw)
+    if isinstance(raw, str) and raw:
+        return raw
+    s.problem(key, raw, rule)
+    return None
+
+
+def _buses(s: Section) -> dict[str, str]:
+    """The ``buses:`` mapping, bus name -> log channel (its problems in ``s``)."""
+    from tireforce.can.input_frames import channel_aliases  # noqa: PLC0415 - imports this
+
+    if not s.has("buses"):
+        return {}
+    rule = TOP_KEYS["buses"].rule
+    if s.has("log_channel"):
+        s.problem("buses", s.data["buses"], "give either buses: (several buses, each message's "
+                  "bus: in messages:) or log_channel (one), not both")
+        s.used.add("buses")
+        return {}
+    sec = s.section("buses")
+    if sec is None:
+        return {}
+    sec.used.update(sec.data)
+    out: dict[str, str] = {}
+    seen: dict[str, str] = {}
+    for name, raw in sec.data.items():
+        if not isinstance(name, str) or not name.isidentifier():
+            sec.problem(str(name), raw, "a bus name must be a word (chassis, vehicle, ...)")
+            continue
+        channel = _channel_name(sec, name, raw, rule)
+        if channel is None:
+            continue
+        other = next((seen[a] for a in channel_aliases(channel) if a in seen), None)
+        if other is not None:
+            sec.problem(name, raw, f"the same channel as bus {other}: each bus has its own "
+                        "channel")
+            continue
+        seen.update(dict.fromkeys(channel_aliases(channel), name))
+        out[name] = channel
+    if not out and not sec.data:
+        s.problem("buses", sec.data, "give at least one bus, NAME: CHANNEL")
+    return out
 
 
 def _layout(sec: Section, key: str, ref: Any, database: Any,

@@ -38,6 +38,90 @@ class RunOptions:
     stats_interval_s: float = STATS_INTERVAL_S
     send_timeout_s: float = SEND_TIMEOUT_S
     queue_size: int = QUEUE_SIZE
+    buses: tuple[tuple[str, BusParams], ...] = ()
+    """A profile with ``buses:``: each of its buses by name (one reader each); ``bus`` is
+    then the one of :attr:`estimates_bus`. Empty: the one bus ``bus``."""
+    estimates_bus: str = ""
+    """The bus of :attr:`buses` the estimate frames are sent on."""
+
+
+def resolve_buses(config: TireforceConfig, profile: Profile, given: Sequence[str],
+                  estimates_bus: str | None, one_bus: bool
+                  ) -> tuple[tuple[tuple[str, BusParams], ...], str]:
+    """The buses of a profile with ``buses:``: the top-level file's ``bus: buses:`` with
+    each ``--bus NAME=INTERFACE:CHANNEL`` replacing that bus's entry (its bitrate and
+    options too: those of another interface), and the estimates' bus (``--estimates-bus``
+    over ``bus: estimates:``). Every bus of the profile needs one, explicitly; ``one_bus``:
+    --interface, --channel, --bitrate or --bus-option was given (for one bus only).
+
+    :raises ConfigError: one line per problem, what to write."""
+    problems: list[ConfigProblem] = []
+    names = list(profile.buses)
+    if not names:
+        if given or estimates_bus is not None or config.buses:
+            what = ("--bus" if given else "--estimates-bus" if estimates_bus is not None
+                    else f"bus.buses of {config.path}")
+            problems.append(ConfigProblem(WHERE, what, "", (
+                f"the profile {profile.path} has one bus (no buses:): give --interface and "
+                "--channel, or a bus: section with interface and channel")))
+        if problems:
+            raise ConfigError(problems)
+        return (), ""
+    if one_bus:
+        problems.append(ConfigProblem(WHERE, "--interface/--channel", "", (
+            f"the profile {profile.path} has buses ({', '.join(names)}): give --bus "
+            f"NAME=INTERFACE:CHANNEL for each (e.g. --bus {names[0]}=socketcan:can0), or "
+            "bus: buses: in the top-level file")))
+    buses = dict(config.buses)
+    for item in given:
+        name, sep, rest = item.partition("=")
+        interface, sep2, channel = rest.partition(":")
+        if not sep or not sep2 or not interface or not channel:
+            problems.append(ConfigProblem(WHERE, "--bus", repr(item),
+                                          "must be NAME=INTERFACE:CHANNEL, e.g. "
+                                          f"{names[0]}=socketcan:can0"))
+            continue
+        buses[name] = BusParams(interface=interface, channel=channel)
+    for name in buses:
+        if name not in names:
+            problems.append(ConfigProblem(WHERE, f"--bus {name} (or bus.buses.{name})", "",
+                                          f"not a bus of the profile {profile.path} (its "
+                                          f"buses: {', '.join(names)})"))
+    for name in names:
+        if name not in buses:
+            problems.append(ConfigProblem(WHERE, f"bus {name}", "missing", (
+                f"give --bus {name}=INTERFACE:CHANNEL or bus: buses: {name}: {{interface, "
+                f"channel}} in {config.path}")))
+    chosen = estimates_bus if estimates_bus is not None else config.estimates_bus
+    if chosen is None and len(names) == 1:
+        chosen = names[0]
+    if chosen is None:
+        problems.append(ConfigProblem(WHERE, "--estimates-bus", "missing", (
+            f"give the bus the estimate frames are sent on: --estimates-bus NAME or bus: "
+            f"estimates: NAME in {config.path} (one of {', '.join(names)})")))
+    elif chosen not in names:
+        problems.append(ConfigProblem(WHERE, "--estimates-bus", repr(chosen),
+                                      f"must be one of the profile's buses: {', '.join(names)}"))
+    seen: dict[tuple[str, str], str] = {}
+    for name in names:
+        p = buses.get(name)
+        if p is None:
+            continue
+        key = (p.interface, p.channel)
+        if key in seen:
+            problems.append(ConfigProblem(WHERE, f"bus {name}", f"{p.interface}:{p.channel}",
+                                          f"the same bus as {seen[key]}: each bus has its own"))
+        seen[key] = name
+        valid = valid_bus_options(p.interface) if p.options else None
+        for key_name, _ in p.options:
+            if valid is not None and key_name not in valid:
+                problems.append(ConfigProblem(str(config.path), f"bus.buses.{name}.options."
+                                              f"{key_name}", "", f"not an option of "
+                                              f"python-can's {p.interface} interface"))
+    if problems:
+        raise ConfigError(problems)
+    assert chosen is not None  # noqa: S101 -- checked
+    return tuple((name, buses[name]) for name in names), chosen
 
 
 def resolve_bus(config: TireforceConfig, interface: str | None, channel: str | None,

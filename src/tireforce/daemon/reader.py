@@ -158,12 +158,16 @@ class FrameReader:
                  poll_interval_s: float = POLL_INTERVAL_S,
                  backoff_min_s: float = BACKOFF_MIN_S,
                  backoff_max_s: float = BACKOFF_MAX_S,
-                 clock_us: Callable[[], int] = monotonic_us, name: str = "") -> None:
+                 clock_us: Callable[[], int] = monotonic_us, name: str = "",
+                 channel: str = "") -> None:
         if queue_size <= 0:
             raise ValueError(f"queue_size must be > 0, not {queue_size}")
         self.opener = opener
         self.name = name
         """How the log lines name the bus (its ``channel_info`` if empty)."""
+        self.channel = channel
+        """The channel every frame read is tagged with (a profile's log channel of this
+        bus, with several buses; "" with one)."""
         self.queue_size = queue_size
         self.recv_timeout_s = recv_timeout_s
         self.poll_interval_s = poll_interval_s
@@ -384,7 +388,7 @@ class FrameReader:
             else:
                 self._last_us = t_us
             flags = message_flags(msg)
-            frame = (t_us / 1e6, msg.arbitration_id, flags, bytes(msg.data), "")
+            frame = (t_us / 1e6, msg.arbitration_id, flags, bytes(msg.data), self.channel)
             if frame[1] in self.watch and not flags & FLAG_EXTENDED:
                 with self.lock:  # an estimate frame's ID: not an input
                     self.watched.append(frame)
@@ -407,6 +411,7 @@ class FrameReader:
         lock = self.lock
         clock = self.clock_us
         maxlen = self.queue_size
+        channel = self.channel
         got = False
         while not stop.is_set() and self._fault is None:
             msg = recv(timeout)
@@ -418,13 +423,13 @@ class FrameReader:
             data = bytes(msg.data)
             if arbitration_id in self.watch and not flags & FLAG_EXTENDED:
                 with lock:  # an estimate frame's ID: not an input
-                    self.watched.append((clock() / 1e6, arbitration_id, flags, data, ""))
+                    self.watched.append((clock() / 1e6, arbitration_id, flags, data, channel))
                 continue
             with lock:
                 t_s = clock() / 1e6  # stamped under the lock: see FrameReader.lock
                 if len(queue) == maxlen:
                     self.dropped += 1  # the append drops the oldest
-                queue.append((t_s, arbitration_id, flags, data, ""))
+                queue.append((t_s, arbitration_id, flags, data, channel))
             self.received += 1
         return got
 

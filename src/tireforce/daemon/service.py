@@ -58,7 +58,7 @@ from tireforce.daemon.steplogs import StepLogs
 from tireforce.diagnosis import nothing_estimated
 from tireforce.estimator.outputs import EstimatorOutputs
 from tireforce.logs.frames import FLAG_ERROR, LogFrame
-from tireforce.params import TireforceConfig
+from tireforce.params import BusParams, TireforceConfig
 from tireforce.pipeline import Pipeline
 
 log = logging.getLogger(__name__)
@@ -97,9 +97,14 @@ class Daemon:
                  clock_us: Callable[[], int] = monotonic_us,
                  sleep_s: Callable[[float], None] = time.sleep,
                  reader_thread: bool = True) -> None:
-        options = dataclasses.replace(options, bus=with_fd(config, profile, estimates_db,
-                                                           options.bus))
-        self.dt_us = check_runnable(config, profile, estimates_db, options.bus)
+        options = dataclasses.replace(
+            options, bus=with_fd(config, profile, estimates_db, options.bus),
+            buses=tuple((name, with_fd(config, profile, estimates_db, p))
+                        for name, p in options.buses))
+        for _, params in options.buses:
+            check_runnable(config, profile, estimates_db, params)
+        self.dt_us = check_runnable(config, profile, estimates_db,
+                                    dict(options.buses).get(options.estimates_bus, options.bus))
         self.clock_us = clock_us
         self.reader_thread = reader_thread
         self.config = config
@@ -107,16 +112,37 @@ class Daemon:
         self.options = options
         self.notifier = notifier
         self.pipeline = Pipeline(config, profile, estimates_db)
-        self.pipeline.decoder.channel = None  # a bus is one channel
+        decoder = self.pipeline.decoder
+        decoder.channel = None  # a bus is one channel
         # The estimate frames' IDs are read too, apart from the inputs: another sender of
         # them on the bus is counted and flagged (the daemon's own, echoed, are not).
         own = sorted({int(m.frame_id) for m in estimates_db.messages
                       if not m.is_extended_frame})
-        self.filters = receive_filters(self.pipeline.decoder) + [
-            {"can_id": i, "can_mask": 0x7FF, "extended": False} for i in own]
-        self.reader = FrameReader(opener or self._open_bus, queue_size=options.queue_size,
-                                  clock_us=clock_us,
-                                  name=f"{options.bus.interface}:{options.bus.channel}")
+        own_filters: list[Any] = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
+                                  for i in own]
+        self.filters = receive_filters(decoder) + own_filters
+        self.bus_names: list[str] = [name for name, _ in options.buses]
+        """The profile's buses, one reader each (empty: one bus, :attr:`reader`)."""
+        self.readers: list[FrameReader] = []
+        if not options.buses:
+            self.reader = FrameReader(opener or self._opener(options.bus, self.filters),
+                                      queue_size=options.queue_size, clock_us=clock_us,
+                                      name=f"{options.bus.interface}:{options.bus.channel}")
+            self.readers.append(self.reader)
+        else:
+            # Several buses, one clock: each reader tags its frames with its bus's log
+            # channel, which the decoder checks (profile.buses) and --in-log records.
+            decoder.buses = dict(profile.buses)
+            for name, params in options.buses:
+                filters = receive_filters(decoder, name) + (
+                    own_filters if name == options.estimates_bus else [])
+                reader = FrameReader(self._opener(params, filters),
+                                     queue_size=options.queue_size, clock_us=clock_us,
+                                     name=f"{name} {params.interface}:{params.channel}",
+                                     channel=profile.buses[name])
+                self.readers.append(reader)
+                if name == options.estimates_bus:
+                    self.reader = reader
         self.reader.watch = frozenset(own)
         self._sent: dict[int, deque[bytes]] = {i: deque(maxlen=SENT_KEPT) for i in own}
         """The data of the estimate frames sent in the last SENT_KEPT steps, by ID: a
@@ -144,15 +170,20 @@ class Daemon:
 
     # -- bus ----------------------------------------------------------------------------
 
-    def _open_bus(self) -> can.BusABC:
-        p = self.options.bus
-        bus = open_bus(p.interface, p.channel, bitrate=p.bitrate_bps,
-                       receive_own_messages=False, filters=self.filters,
-                       where=WHERE, **dict(p.options))
-        size = set_receive_buffer(bus, RECEIVE_BUFFER_BYTES)
-        if size is not None:
-            log.info("receive buffer of %s: %d bytes", bus.channel_info, size)
-        return bus
+    def _opener(self, p: BusParams, filters: list[Any]) -> Callable[[], can.BusABC]:
+        def open_it() -> can.BusABC:
+            bus = open_bus(p.interface, p.channel, bitrate=p.bitrate_bps,
+                           receive_own_messages=False, filters=filters,
+                           where=WHERE, **dict(p.options))
+            size = set_receive_buffer(bus, RECEIVE_BUFFER_BYTES)
+            if size is not None:
+                log.info("receive buffer of %s: %d bytes", bus.channel_info, size)
+            return bus
+
+        return open_it
+
+    def _buses_text(self) -> str:
+        return ", ".join(r.name for r in self.readers)
 
     # -- control ------------------------------------------------------------------------
 
@@ -168,12 +199,16 @@ class Daemon:
         :raises OSError: an output file cannot be opened.
         :raises BusError: the bus cannot be opened at start (later losses are reopened)."""
         opts = self.options
-        logs = StepLogs(opts.csv_path, opts.out_log_path, self.profile.log_channel or "can0",
+        logs = StepLogs(opts.csv_path, opts.out_log_path, self.profile.log_channel
+                        or self.profile.buses.get(opts.estimates_bus, "can0"),
                         flush_every=max(1, round(FLUSH_INTERVAL_S * 1e6 / self.dt_us)),
                         in_log_path=opts.in_log_path)
         try:
-            self.reader.open()
+            for reader in self.readers:
+                reader.open()
         except BaseException:
+            for reader in self.readers:
+                reader.close()
             logs.close()
             raise
         switch = sys.getswitchinterval()
@@ -183,11 +218,13 @@ class Daemon:
         started_us = self.clock_us()
         try:
             if self.reader_thread:
-                self.reader.start()
+                for reader in self.readers:
+                    reader.start()
             self._loop(logs, started_us)
         finally:
             self.notifier.stopping()
-            self.reader.close()
+            for reader in self.readers:
+                reader.close()
             logs.close()
             gc.unfreeze()
             sys.setswitchinterval(switch)
@@ -207,6 +244,11 @@ class Daemon:
         out = pipeline.outputs
         feed = pipeline.decoder.feed
         reader = self.reader
+        decoder = pipeline.decoder
+        states = [_BusState(r, name) for r, name in
+                  zip(self.readers, self.bus_names or [""], strict=True)]
+        by_channel = {st.reader.channel: st for st in states}
+        several = len(states) > 1 or bool(self.bus_names)
         schedule = self.schedule
         counters = self.counters
         notifier = self.notifier
@@ -219,25 +261,26 @@ class Daemon:
         clock_us = self.clock_us
         t0_us = clock_us()
         schedule.start(t0_us)
-        reader.align(t0_us, self.dt_us)
+        for st in states:
+            st.reader.align(t0_us, self.dt_us)
         set_timer_slack()
         log.info("stepping every %g ms on CLOCK_MONOTONIC from t = %.6f s (wall clock %s, "
                  "%.6f s ahead of CLOCK_MONOTONIC); bus %s", self.dt_us / 1000, t0_us / 1e6,
                  time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                 (time.time_ns() - time.monotonic_ns()) / 1e9,
-                 self.options.bus.interface + ":" + self.options.bus.channel)
+                 (time.time_ns() - time.monotonic_ns()) / 1e9, self._buses_text())
         next_stats_us = t0_us + stats_every_us
         stats_from_us = t0_us
         before = counters.copy()
-        lost = reader.lost
-        dropped = reader.dropped
         bus_off = False
         first = True
         prev_t_s = -math.inf
         while True:
             deadline_us = schedule.wait()
             t_s = deadline_us / 1e6
-            reader.collect(t_s, pending)
+            for st in states:
+                st.reader.collect(t_s, pending)
+            if several and pending:
+                pending.sort()  # one clock: the buses' frames in time order
             fault = False
             if pending:
                 if pending[0][0] <= prev_t_s:  # some missed their step (read too late)
@@ -246,10 +289,15 @@ class Daemon:
                 for frame in pending:
                     flags = frame[2]
                     if flags & FLAG_ERROR:
-                        fault = True
-                        bus_off = self._error_frame(frame[1], deadline_us, bus_off)
+                        st = by_channel[frame[4]]
+                        st.fault = True
+                        st.bus_off = self._error_frame(frame[1], deadline_us, st.bus_off)
+                        bus_off = bus_off or st.bus_off
                     elif bus_off:
-                        bus_off = False  # frames again: the controller is back
+                        st = by_channel[frame[4]]
+                        if st.bus_off:
+                            st.bus_off = False  # frames again: the controller is back
+                            bus_off = any(b.bus_off for b in states)
                     feed(*frame)
                     if on_frame is not None:
                         on_frame(frame)
@@ -262,17 +310,25 @@ class Daemon:
                 pending.clear()
             else:
                 newest_us = -1
-            if reader.lost != lost or reader.dropped != dropped:
-                lost = reader.lost
-                dropped = reader.dropped
-                fault = True
-            if bus_off or reader.bus is None:
-                fault = True
+            for st in states:
+                r = st.reader
+                if r.lost != st.lost or r.dropped != st.dropped:
+                    st.lost = r.lost
+                    st.dropped = r.dropped
+                    st.fault = True
+                if st.bus_off or r.bus is None:
+                    st.fault = True
+                if st.fault:
+                    st.fault = False
+                    fault = True
+                    if several:  # that bus's inputs only
+                        decoder.invalidate_bus(st.name)
             if fault:
                 counters.fault_steps += 1
             reader.take_watched(self._watched)
             other = bool(self._watched) and self._other_sender(deadline_us)
-            frames = pipeline.step(t_s, True, fault, other)
+            frames = pipeline.step(t_s, True, fault and not several, other,
+                                   fault and several)
             prev_t_s = t_s
             self._send(frames, deadline_us)
             self._remember_sent(frames)
@@ -285,15 +341,15 @@ class Daemon:
                 on_step(out)
             if first:
                 first = False
-                notifier.ready(status=f"running: {self.options.bus.interface}:"
-                                      f"{self.options.bus.channel}, first step done")
+                notifier.ready(status=f"running: {self._buses_text()}, first step done")
                 log.info("ready: the bus is open and the first step ran")
             notifier.watchdog_if_due(sent_us / 1e6)
             if deadline_us >= next_stats_us:
                 self._refresh(logs)
                 line = format_stats((deadline_us - stats_from_us) / 1e6, counters, before,
                                     lag_samples, latency_samples, out.mode, out.valid,
-                                    out.input_health, bus_open=reader.bus is not None)
+                                    out.input_health,
+                                    bus_open=all(r.bus is not None for r in self.readers))
                 log.info("stats %s", line)
                 notifier.status(line)
                 before = counters.copy()
@@ -309,7 +365,7 @@ class Daemon:
             log.info("stats %s", format_stats(
                 (deadline_us - stats_from_us) / 1e6, counters, before, lag_samples,
                 latency_samples, out.mode, out.valid, out.input_health,
-                bus_open=self.reader.bus is not None))
+                bus_open=all(r.bus is not None for r in self.readers)))
 
     def _remember_sent(self, frames: list[tuple[int, bytearray]]) -> None:
         sent = self._sent
@@ -401,17 +457,17 @@ class Daemon:
     def _refresh(self, logs: StepLogs) -> None:
         c = self.counters
         s = self.schedule.stats
-        r = self.reader
+        readers = self.readers
         c.steps = s.steps
         c.late_steps = s.late
         c.skipped_steps = s.skipped
         c.invalid_steps = self.pipeline.invalid_steps
-        c.frames_received = r.received
-        c.queue_dropped = r.dropped
-        c.restamped = r.restamped
-        c.reordered = r.reordered
-        c.bus_lost = r.lost
-        c.bus_reopened = r.reopened
+        c.frames_received = sum(r.received for r in readers)
+        c.queue_dropped = sum(r.dropped for r in readers)
+        c.restamped = sum(r.restamped for r in readers)
+        c.reordered = sum(r.reordered for r in readers)
+        c.bus_lost = sum(r.lost for r in readers)
+        c.bus_reopened = sum(r.reopened for r in readers)
         c.write_errors = logs.write_errors
         rejected = 0
         for dec in self.pipeline.decoder.messages.values():
@@ -431,6 +487,20 @@ class Daemon:
                 f"{c.error_frames} (bus-off {c.bus_off}), bus lost {c.bus_lost}, reopened "
                 f"{c.bus_reopened}; write errors {c.write_errors}; fed late {c.fed_late}; "
                 f"other sender {c.other_sender}")
+
+
+class _BusState:
+    """One bus of the step loop: its reader and what the loop last saw of it."""
+
+    __slots__ = ("bus_off", "dropped", "fault", "lost", "name", "reader")
+
+    def __init__(self, reader: FrameReader, name: str) -> None:
+        self.reader = reader
+        self.name = name
+        self.lost = reader.lost
+        self.dropped = reader.dropped
+        self.bus_off = False
+        self.fault = False
 
 
 class EarlyStop:

@@ -30,10 +30,13 @@ class CandumpWriter:
 
     def write_frames(self, frames: Iterable[LogFrame]) -> None:
         """Frames as they were received, each at its own time, with its flags (error,
-        remote and CAN FD frames as candump writes them); the log channel is the writer's."""
+        remote and CAN FD frames as candump writes them); each on its own channel, or the
+        writer's where it has none."""
         on_message = self.writer.on_message_received
-        for t_s, arbitration_id, flags, data, _ in frames:
-            on_message(frame_to_message((t_s, arbitration_id, flags, data, self.channel)))
+        default = self.channel
+        for t_s, arbitration_id, flags, data, channel in frames:
+            on_message(frame_to_message((t_s, arbitration_id, flags, data,
+                                         channel or default)))
 
     def flush(self) -> None:
         """Hand what was written to the operating system (it survives the process)."""
