@@ -61,6 +61,18 @@ def test_estimator_core_imports_only_numpy_and_the_standard_library() -> None:
     assert proc.stdout.strip() == ""
 
 
+def test_the_core_import_path_does_not_import_the_fleet_extra() -> None:
+    """`tireforce replay` and the rest need no dask, distributed or pyarrow: only `batch`
+    imports them (tireforce[fleet]); the manifest and the hashes neither."""
+    code = ("import sys, tireforce.cli, tireforce.replay, tireforce.fleet, "
+            "tireforce.fleet.manifest, tireforce.fleet.fingerprint;"
+            "print(','.join(sorted({m.split('.')[0] for m in sys.modules} & "
+            "{'dask', 'distributed', 'pyarrow', 'duckdb', 'tornado', 'cloudpickle'})))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert proc.stdout.strip() == ""
+
+
 def test_console_script_runs() -> None:
     proc = subprocess.run([sys.executable, "-m", "tireforce.cli", "--version"],
                           capture_output=True, text=True, check=False)

@@ -294,6 +294,41 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument("--jobs", type=_jobs, default=1, metavar="N",
                      help="processes the matrix runs in (default: 1; the machine's cores at "
                           "most are useful)")
+    batch = sub.add_parser(
+        "batch", help="replay many logs as Dask tasks into a Parquet dataset (tireforce[fleet])",
+        description="Replay every log of a manifest (CSV or YAML: log path or glob, the car's "
+                    "configuration, optional vehicle, drive and metadata) or of a directory "
+                    "(--map SUBDIR=CONFIG) exactly as `tireforce replay` does, one Dask task "
+                    "per log, on a LocalCluster of this machine (workers = cores) or on "
+                    "--scheduler. Writes OUT/estimates/vehicle=V/drive=D/part-0.parquet "
+                    "(one row per step, the CSV's columns) and OUT/summary.parquet (one row "
+                    "per log). A log already done with the same content, configuration and "
+                    "tireforce is not run again. Exit: 0 every log ok or up to date, 3 some "
+                    "failed or damaged (see the summary) or the batch was stopped, 2 a bad "
+                    "manifest, configuration or argument (nothing run), 1 any other failure.")
+    batch.add_argument("source", type=Path, metavar="MANIFEST|DIR",
+                       help="a manifest (.csv, .yaml) or a directory of sub-directories of "
+                            "logs (with --map)")
+    batch.add_argument("--out", type=Path, required=True, metavar="DIR",
+                       help="the dataset's directory (new, empty, or an earlier batch's)")
+    batch.add_argument("--map", action="append", metavar="SUBDIR=CONFIG",
+                       help="with a directory: the configuration of the sub-directories "
+                            "named SUBDIR (a name or an fnmatch pattern; repeatable, the "
+                            "first match wins)")
+    batch.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler (tcp://HOST:PORT); default: a "
+                            "LocalCluster on 127.0.0.1")
+    batch.add_argument("--workers", type=_jobs, metavar="N",
+                       help="LocalCluster worker processes (default: the cores)")
+    batch.add_argument("--memory-limit", metavar="SIZE",
+                       help="LocalCluster memory per worker, e.g. 2GiB (default: Dask's, "
+                            "the memory divided among the workers)")
+    batch.add_argument("--force", action="store_true",
+                       help="replay every log again, even those up to date")
+    batch.add_argument("--dry-run", action="store_true",
+                       help="validate the manifest and every configuration, list the work "
+                            "and what would run, run nothing")
+
     for name, command in sub.choices.items():  # every command takes it after its name too
         command.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
                              help="as before the command (default: "
@@ -584,6 +619,73 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+EXIT_SOME_FAILED = 3
+"""``batch``: the batch ran, but some logs failed or were damaged, or it was stopped."""
+
+
+def _cmd_batch(args: argparse.Namespace) -> int:
+    try:
+        from tireforce.fleet import batch  # noqa: PLC0415 - the optional extra
+        from tireforce.fleet.manifest import (  # noqa: PLC0415
+            directory_jobs,
+            load_manifest,
+            parse_map_option,
+        )
+    except ImportError as exc:
+        print(f"tireforce batch: needs the fleet extra (pip install 'tireforce[fleet]'): "
+              f"{exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    if args.source.is_dir():
+        if not args.map:
+            raise ConfigError([ConfigProblem("tireforce batch", "--map", str(args.source),
+                                             "a directory needs --map SUBDIR=CONFIG")])
+        try:
+            mapping = [parse_map_option(text) for text in args.map]
+        except ValueError as exc:
+            raise ConfigError([ConfigProblem("tireforce batch", "--map", "", str(exc))]) from None
+        jobs = directory_jobs(args.source, mapping, "tireforce batch")
+    else:
+        if args.map:
+            raise ConfigError([ConfigProblem("tireforce batch", "--map", str(args.source),
+                                             "only with a directory (a manifest names the "
+                                             "configurations)")])
+        jobs = load_manifest(args.source)
+    the_plan = batch.plan(jobs, args.out, force=args.force)
+    if args.dry_run:
+        for line in batch.plan_lines(the_plan):
+            print(line)
+        return EXIT_OK
+    stop_signals = (signal.SIGTERM, signal.SIGHUP)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in stop_signals}
+    result: Any = None
+    try:
+        with batch.open_output(args.out):
+            bar = batch.progress_bar(len(the_plan.to_run))
+            if not the_plan.to_run:
+                result = batch.run_plan(the_plan, None, args.out)
+            else:
+                with batch.open_client(args.scheduler, args.workers,
+                                       args.memory_limit) as client:
+                    result = batch.run_plan(the_plan, client, args.out, on_result=bar)
+    except KeyboardInterrupt as exc:
+        print(f"tireforce batch: stopped by {exc or 'SIGINT'}; the summary holds every log "
+              "finished, the rest run on the next batch", file=sys.stderr)
+        return EXIT_SOME_FAILED
+    except OSError as exc:  # the output, its lock, the scheduler (unreachable: OSError)
+        print(f"tireforce batch: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    for line in batch.result_lines(result, args.out):
+        print(line)
+    return EXIT_SOME_FAILED if result.failed else EXIT_OK
+
+
 def _cmd_check_config(args: argparse.Namespace) -> int:
     status = EXIT_OK
     for path in args.files:
@@ -702,6 +804,8 @@ def _main(argv: list[str] | None) -> int:
             return _cmd_simulate(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "batch":
+            return _cmd_batch(args)
         return _cmd_check_config(args)
     except ConfigError as exc:
         for problem in exc.problems:

@@ -20,6 +20,7 @@ __all__ = [
     "GZIP_MAX_RATIO",
     "GZIP_RATIO_AFTER_BYTES",
     "LINE_MAX_BYTES",
+    "MANIFEST_MAX_BYTES",
     "STEPS_MAX_BYTES",
     "TEXT_MAX",
     "YAML_MAX_DEPTH",
@@ -38,6 +39,10 @@ DBC_MAX_BYTES = 16 << 20
 """A DBC file: 16 MiB (a whole car's DBC has about 1 MB)."""
 STEPS_MAX_BYTES = 1 << 30
 """A ``--steps-from`` CSV: 1 GiB (about 3 days of 100 Hz steps)."""
+MANIFEST_MAX_BYTES = 64 << 20
+"""A ``tireforce batch`` manifest (CSV or YAML): 64 MiB (a row has about 100-200 bytes: some
+300,000 logs; a glob names many logs in one row). A YAML manifest also has the YAML limits
+below."""
 YAML_MAX_NODES = 100_000
 """YAML nodes of a configuration file, aliases counted with everything they stand for
 (the alias bomb's defence): the shipped files have a few hundred."""

@@ -50,6 +50,9 @@ _ROW_ATTRS = ("t_s", *(f"{c}_n" for c in CSV_COLUMNS[1:12]), "mode", "valid", "i
               "rolling_radius_rear_m", "std_rolling_radius_front_m", "std_rolling_radius_rear_m",
               "adapt")
 _ROW_VALUES = operator.attrgetter(*_ROW_ATTRS)
+row_values: Callable[[EstimatorOutputs], tuple[float, ...]] = _ROW_VALUES
+"""The values of one step in :data:`CSV_COLUMNS` order (the CSV's numbers before they are
+formatted; ``tireforce batch`` stores them in Parquet)."""
 _ROW_FORMAT = ("%.6f," + "%.3f," * 11 + "%d,%d,%d," + "%.3f," * 5 + "%.2f,%.2f,"
                + "%.5f," * 2 + "%.6f," * 4 + "%d\n")
 CSV_HEADER = ",".join(CSV_COLUMNS) + "\n"
