@@ -352,3 +352,20 @@ def test_the_output_must_be_a_dataset_or_empty_and_one_batch_at_a_time(
         pass
     assert main(["batch", str(fleet), "--out", str(out)]) == 2  # a directory needs --map
     assert "--map" in capsys.readouterr().err
+
+
+def test_a_stopped_batch_keeps_what_finished_and_runs_the_rest_next_time(
+        fleet: Path, client: Client, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    jobs = load_manifest(fleet_manifest(fleet))
+
+    def stop_after_one(row: dict[str, object], result: batch.BatchResult) -> None:
+        raise KeyboardInterrupt("SIGTERM")
+
+    the_plan = batch.plan(jobs, out)
+    with batch.open_output(out), pytest.raises(KeyboardInterrupt):
+        batch.run_plan(the_plan, client, out, on_result=stop_after_one)
+    done = read_summary(out)
+    assert len(done) == 1
+    again = batch.plan(jobs, out)
+    assert sum(1 for p in again.items if p.decision.reason == "new") == 3
