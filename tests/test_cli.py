@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from conftest import CONFIG
-from tireforce.cli import main
+from conftest import CONFIG, REPO
+from tireforce.cli import COMMANDS, _command_of, _parser, main
 from tireforce.synthetic import MANOEUVRES
 
 
@@ -78,3 +80,52 @@ def test_console_script_runs() -> None:
                           capture_output=True, text=True, check=False)
     assert proc.returncode == 0
     assert proc.stdout.startswith("tireforce ")
+
+
+def _command_parsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_a_command_alone_parses_as_the_whole_parser_does(command: str) -> None:
+    """`_parser(command)`, what `main` uses (the other commands' arguments and imports left
+    out), has that command's whole parser: the same help, every option."""
+    alone = _command_parsers(_parser(command))
+    whole = _command_parsers(_parser())
+    assert list(alone) == list(whole) == list(COMMANDS)
+    assert alone[command].format_help() == whole[command].format_help()
+    others = [c for c in COMMANDS if c != command]
+    assert all(len(alone[c]._actions) == 2 for c in others)  # -h, --log-level only
+
+
+@pytest.mark.parametrize(("argv", "command"), [
+    (["replay", "x.log", "--config", "c.yaml"], "replay"),
+    (["--log-level", "INFO", "batch", "m.csv"], "batch"),
+    (["--log-level=DEBUG", "check-config", "a.yaml"], "check-config"),
+    (["--version"], ""), (["--help"], ""), ([], ""), (["replya", "x"], ""),
+    (["--log-level", "replay"], ""),  # a bad level (argparse says so), not the command
+])
+def test_the_command_is_found_before_parsing(argv: list[str], command: str) -> None:
+    assert _command_of(argv) == command
+
+
+def test_replay_imports_none_of_the_other_commands(tmp_path: Path) -> None:
+    """The whole-process start-up of `tireforce replay` (issue 15): no simulator, numpy,
+    daemon service, validation, plots or fleet extra."""
+    log = tmp_path / "short.log"
+    rav4 = REPO / "tests" / "data" / "toyota_rav4" / "toyota_rav4_2017_comma2k19_seg40.log"
+    with rav4.open() as f:
+        log.write_text("".join(next(f) for _ in range(2000)))
+    code = ("import sys; from tireforce.cli import main;"
+            f"status = main(['replay', {str(log)!r}, '--config', "
+            f"{str(REPO / 'config' / 'toyota_rav4.yaml')!r}]);"
+            "mods = {m for m in sys.modules if m.startswith(('tireforce.sim', "
+            "'tireforce.validation', 'tireforce.daemon.service', 'tireforce.demo', "
+            "'tireforce.live_demo', 'tireforce.synthetic', 'tireforce.fleet'))};"
+            "mods |= {m.split('.')[0] for m in sys.modules} & {'numpy', 'matplotlib', "
+            "'dask', 'distributed', 'pyarrow'};"
+            "print(status, ','.join(sorted(mods)))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert proc.stdout.splitlines()[-1] == "0 "

@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tireforce import __version__
 from tireforce.config import (
@@ -32,56 +32,13 @@ from tireforce.config import (
     check_frame_ids,
     load_config,
 )
-from tireforce.daemon.journal import configure_logging
-from tireforce.daemon.lock import RunLocks, lock_dir
-from tireforce.daemon.notify import Notifier
-from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus
-from tireforce.daemon.service import run_daemon
-from tireforce.demo import FORCES, run_demo
-from tireforce.estimator.outputs import VALID_ALL
 from tireforce.limits import file_id
-from tireforce.live_demo import (
-    DEFAULT_SCENARIO,
-    DEFAULT_SPEEDUP,
-    ROW_INTERVAL_S,
-    format_row,
-    run_live_demo,
-    summary_lines,
-    table_header,
-    write_plot,
-)
-from tireforce.logs.frames import LogError
-from tireforce.logs.source import clear_interrupt, interrupt_blocked_read
-from tireforce.params import METHODS, TireforceConfig
-from tireforce.replay import (
-    STOP,
-    format_summary,
-    load_estimates_db,
-    load_replay_profile,
-    read_step_times,
-    replay_log,
-)
-from tireforce.sim import (
-    DEFAULT_NOISE,
-    DEFAULT_TIRE,
-    NOISE_PRESETS,
-    SCENARIOS,
-    TIRES,
-    simulate,
-    write_log,
-    write_truth_csv,
-)
-from tireforce.synthetic import MANOEUVRES
-from tireforce.validation.perturb import (
-    ALL_SENSITIVITY,
-    SENSITIVITY_CASES,
-    config_case,
-    perturbation_case,
-    sensitivity_cases,
-)
-from tireforce.validation.plots import PlotsUnavailableError
-from tireforce.validation.report import summary_lines as validation_summary_lines
-from tireforce.validation.run import ValidationError, validate
+
+if TYPE_CHECKING:
+    from tireforce.params import TireforceConfig
+
+# Each command imports what it needs when it runs (the simulator, numpy, the daemon, the
+# validation, the fleet extra): `tireforce replay` starts without the others (_parser).
 
 log = logging.getLogger("tireforce")
 
@@ -132,7 +89,30 @@ def _jobs(text: str) -> int:
     return value
 
 
-def _parser() -> argparse.ArgumentParser:
+COMMANDS = ("demo", "replay", "run", "check-config", "simulate", "validate", "batch")
+
+
+def _command_of(argv: list[str]) -> str:
+    """The command named on a command line (the first word that is one, after the options
+    before it: ``--log-level`` takes a value), or "" (none: ``--help``, ``--version``, a
+    mistake that argparse reports)."""
+    after_option = False
+    for word in argv:
+        if after_option:
+            after_option = False
+        elif word == "--log-level":
+            after_option = True
+        elif word in COMMANDS:
+            return word
+        elif not word.startswith("-"):
+            return ""
+    return ""
+
+
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; of the commands, only ``command``'s arguments are added (every command's
+    with None, none with ""): each command's imports (the simulator, numpy, the daemon,
+    ...) are made only for it; the others' names and one-line helps are there for --help."""
     parser = argparse.ArgumentParser(
         prog="tireforce",
         description="Real-time tire force estimation from CAN-bus signals (RLS, AVEC 2014).",
@@ -150,6 +130,77 @@ def _parser() -> argparse.ArgumentParser:
                     "as a replay: a live table of estimates and truth, then the accuracy "
                     "and a plot. --synthetic runs the estimator on a synthetic manoeuvre's "
                     "signals instead (no frames, no bus).")
+    if command in (None, "demo"):
+        _args_demo(demo)
+
+    replay = sub.add_parser(
+        "replay", help="replay candump/ASC/BLF logs through the estimator",
+        description="Replay logs of a drive: frames -> estimator -> estimate frames and a CSV. "
+                    "Several logs are processed one after the other, each with a fresh "
+                    "estimator.")
+    if command in (None, "replay"):
+        _args_replay(replay)
+
+    run = sub.add_parser(
+        "run", help="the live daemon: estimate from a CAN bus, send the estimates on it",
+        description="Read the profile's frames from a CAN bus (python-can, opened with "
+                    "exactly these arguments: no can.conf, no environment), step the "
+                    "estimator at the tuning's rate on the monotonic clock and send the "
+                    "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
+                    "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
+                    "when $NOTIFY_SOCKET is set.")
+    if command in (None, "run"):
+        _args_run(run)
+
+    check = sub.add_parser(
+        "check-config", help="validate configuration files (top-level, vehicle or tuning)",
+        description="Validate files without running anything; a top-level file is checked "
+                    "with every file it names (vehicle, tuning, signal profile and its DBC).")
+    if command in (None, "check-config"):
+        _args_check_config(check)
+
+    sim = sub.add_parser(
+        "simulate", help="simulate a scenario: the car's CAN log and the true forces")
+    if command in (None, "simulate"):
+        _args_simulate(sim)
+
+    val = sub.add_parser(
+        "validate", help="compare the estimator with the simulator's truth: a report",
+        description="Simulate each scenario per car (--config), tyre, noise preset and seed "
+                    "and replay its frames through the pipeline per method with the nominal "
+                    "estimator and with each perturbed one; write DIR/report.md (the methods "
+                    "side by side), DIR/metrics.json and a PNG per scenario, car, tyre, noise "
+                    "preset and case.")
+    if command in (None, "validate"):
+        _args_validate(val)
+
+    batch = sub.add_parser(
+        "batch", help="replay many logs as Dask tasks into a Parquet dataset (tireforce[fleet])",
+        description="Replay every log of a manifest (CSV or YAML: log path or glob, the car's "
+                    "configuration, optional vehicle, drive and metadata) or of a directory "
+                    "(--map SUBDIR=CONFIG) exactly as `tireforce replay` does, one Dask task "
+                    "per log, on a LocalCluster of this machine (workers = cores) or on "
+                    "--scheduler. Writes OUT/estimates/vehicle=V/drive=D/part-0.parquet "
+                    "(one row per step, the CSV's columns) and OUT/summary.parquet (one row "
+                    "per log). A log already done with the same content, configuration and "
+                    "tireforce is not run again. Exit: 0 every log ok or up to date, 3 some "
+                    "failed or damaged (see the summary) or the batch was stopped, 2 a bad "
+                    "manifest, configuration or argument (nothing run), 1 any other failure.")
+    if command in (None, "batch"):
+        _args_batch(batch)
+
+    for name, each in sub.choices.items():  # every command takes it after its name too
+        each.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
+                             help="as before the command (default: "
+                                  + ("INFO" if name == "run" else "WARNING") + ")")
+    return parser
+
+
+def _args_demo(demo: argparse.ArgumentParser) -> None:
+    from tireforce.live_demo import DEFAULT_SCENARIO, DEFAULT_SPEEDUP, ROW_INTERVAL_S
+    from tireforce.sim import SCENARIOS
+    from tireforce.synthetic import MANOEUVRES
+
     demo.add_argument("--config", type=Path, required=True, help="top-level configuration file")
     source = demo.add_mutually_exclusive_group()
     source.add_argument("--scenario", choices=sorted(SCENARIOS), metavar="NAME",
@@ -169,11 +220,8 @@ def _parser() -> argparse.ArgumentParser:
                       help=f"print a row every S seconds of the drive (default: "
                            f"{ROW_INTERVAL_S:g}, with --synthetic 1)")
 
-    replay = sub.add_parser(
-        "replay", help="replay candump/ASC/BLF logs through the estimator",
-        description="Replay logs of a drive: frames -> estimator -> estimate frames and a CSV. "
-                    "Several logs are processed one after the other, each with a fresh "
-                    "estimator.")
+
+def _args_replay(replay: argparse.ArgumentParser) -> None:
     replay.add_argument("logs", type=Path, nargs="+", metavar="LOG",
                         help="candump -L text (.log, .log.gz), .asc or .blf")
     replay.add_argument("--config", type=Path, required=True, help="top-level configuration")
@@ -192,14 +240,10 @@ def _parser() -> argparse.ArgumentParser:
                              "log_channel; 'all' for every channel). ASC and BLF logs number "
                              "their channels ('0', '1', ...)")
 
-    run = sub.add_parser(
-        "run", help="the live daemon: estimate from a CAN bus, send the estimates on it",
-        description="Read the profile's frames from a CAN bus (python-can, opened with "
-                    "exactly these arguments: no can.conf, no environment), step the "
-                    "estimator at the tuning's rate on the monotonic clock and send the "
-                    "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
-                    "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
-                    "when $NOTIFY_SOCKET is set.")
+
+def _args_run(run: argparse.ArgumentParser) -> None:
+    from tireforce.daemon.options import STATS_INTERVAL_S
+
     run.add_argument("--config", type=Path, required=True, help="top-level configuration")
     run.add_argument("--interface", metavar="NAME",
                      help="python-can interface: socketcan, virtual, udp_multicast, ... "
@@ -226,19 +270,20 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
                      help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
 
-    check = sub.add_parser(
-        "check-config", help="validate configuration files (top-level, vehicle or tuning)",
-        description="Validate files without running anything; a top-level file is checked "
-                    "with every file it names (vehicle, tuning, signal profile and its DBC).")
+
+def _args_check_config(check: argparse.ArgumentParser) -> None:
     check.add_argument("files", type=Path, nargs="+", metavar="FILE",
                        help="a top-level, vehicle or tuning YAML file (told apart by keys)")
 
-    sim = sub.add_parser(
-        "simulate", help="simulate a scenario: the car's CAN log and the true forces",
-        description="Simulate SCENARIO with the configuration's vehicle; write DIR/SCENARIO.log "
-                    "(candump -L, the frames of the profile's DBC as the car sends them) and "
-                    "DIR/SCENARIO.truth.csv (the replay CSV's columns, true values). "
-                    "Deterministic for a seed. Scenarios: " + ", ".join(SCENARIOS))
+
+def _args_simulate(sim: argparse.ArgumentParser) -> None:
+    from tireforce.sim import DEFAULT_NOISE, DEFAULT_TIRE, NOISE_PRESETS, SCENARIOS, TIRES
+
+    sim.description = ("Simulate SCENARIO with the configuration's vehicle; write "
+                       "DIR/SCENARIO.log (candump -L, the frames of the profile's DBC as the "
+                       "car sends them) and DIR/SCENARIO.truth.csv (the replay CSV's columns, "
+                       "true values). Deterministic for a seed. Scenarios: "
+                       + ", ".join(SCENARIOS))
     sim.add_argument("scenario", metavar="SCENARIO", help="one of " + ", ".join(SCENARIOS))
     sim.add_argument("--config", type=Path, required=True, help="top-level configuration")
     sim.add_argument("--out", type=Path, required=True, metavar="DIR",
@@ -251,13 +296,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--tire", choices=list(TIRES), default=DEFAULT_TIRE, metavar="NAME",
                      help="the tyre set: " + ", ".join(TIRES) + f" (default: {DEFAULT_TIRE})")
 
-    val = sub.add_parser(
-        "validate", help="compare the estimator with the simulator's truth: a report",
-        description="Simulate each scenario per car (--config), tyre, noise preset and seed "
-                    "and replay its frames through the pipeline per method with the nominal "
-                    "estimator and with each perturbed one; write DIR/report.md (the methods "
-                    "side by side), DIR/metrics.json and a PNG per scenario, car, tyre, noise "
-                    "preset and case.")
+
+def _args_validate(val: argparse.ArgumentParser) -> None:
+    from tireforce.params import METHODS
+    from tireforce.sim import DEFAULT_NOISE, DEFAULT_TIRE, NOISE_PRESETS, SCENARIOS, TIRES
+    from tireforce.validation.perturb import ALL_SENSITIVITY, SENSITIVITY_CASES
+
     val.add_argument("--config", type=Path, required=True, action="append", metavar="CFG",
                      help="top-level configuration: a car, simulated as it is and estimated "
                           "with it (repeatable: each car in turn)")
@@ -294,18 +338,9 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument("--jobs", type=_jobs, default=1, metavar="N",
                      help="processes the matrix runs in (default: 1; the machine's cores at "
                           "most are useful)")
-    batch = sub.add_parser(
-        "batch", help="replay many logs as Dask tasks into a Parquet dataset (tireforce[fleet])",
-        description="Replay every log of a manifest (CSV or YAML: log path or glob, the car's "
-                    "configuration, optional vehicle, drive and metadata) or of a directory "
-                    "(--map SUBDIR=CONFIG) exactly as `tireforce replay` does, one Dask task "
-                    "per log, on a LocalCluster of this machine (workers = cores) or on "
-                    "--scheduler. Writes OUT/estimates/vehicle=V/drive=D/part-0.parquet "
-                    "(one row per step, the CSV's columns) and OUT/summary.parquet (one row "
-                    "per log). A log already done with the same content, configuration and "
-                    "tireforce is not run again. Exit: 0 every log ok or up to date, 3 some "
-                    "failed or damaged (see the summary) or the batch was stopped, 2 a bad "
-                    "manifest, configuration or argument (nothing run), 1 any other failure.")
+
+
+def _args_batch(batch: argparse.ArgumentParser) -> None:
     batch.add_argument("source", type=Path, metavar="MANIFEST|DIR",
                        help="a manifest (.csv, .yaml) or a directory of sub-directories of "
                             "logs (with --map)")
@@ -329,14 +364,12 @@ def _parser() -> argparse.ArgumentParser:
                        help="validate the manifest and every configuration, list the work "
                             "and what would run, run nothing")
 
-    for name, command in sub.choices.items():  # every command takes it after its name too
-        command.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
-                             help="as before the command (default: "
-                                  + ("INFO" if name == "run" else "WARNING") + ")")
-    return parser
-
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from tireforce.demo import FORCES, run_demo
+    from tireforce.estimator.outputs import VALID_ALL
+    from tireforce.synthetic import MANOEUVRES
+
     if args.every is not None and not args.every > 0:
         print(f"tireforce demo: --every: {args.every}: must be > 0", file=sys.stderr)
         return EXIT_CONFIG
@@ -380,6 +413,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _demo_over_bus(args: argparse.Namespace) -> int:
+    from tireforce.live_demo import (
+        DEFAULT_SCENARIO,
+        DEFAULT_SPEEDUP,
+        ROW_INTERVAL_S,
+        format_row,
+        run_live_demo,
+        summary_lines,
+        table_header,
+        write_plot,
+    )
+    from tireforce.sim import SCENARIOS
+    from tireforce.validation.plots import PlotsUnavailableError
+
     speedup = DEFAULT_SPEEDUP if args.speedup is None else args.speedup
     if not speedup > 0:
         print(f"tireforce demo: --speedup: {speedup}: must be > 0", file=sys.stderr)
@@ -452,6 +498,9 @@ def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
     default action back for Python handlers, and a SIGTERM then would end the process with
     -15 after it had done everything); called by another program (``main(argv)``, the
     tests) the previous handlers are put back."""
+    from tireforce.logs.source import clear_interrupt, interrupt_blocked_read
+    from tireforce.replay import STOP
+
     STOP.signum = 0
     clear_interrupt()
 
@@ -473,6 +522,16 @@ def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
 
 def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
     """The exit status; whether a signal cut the replay short (a log not replayed whole)."""
+    from tireforce.logs.frames import LogError
+    from tireforce.replay import (
+        STOP,
+        format_summary,
+        load_estimates_db,
+        load_replay_profile,
+        read_step_times,
+        replay_log,
+    )
+
     config = load_config(args.config)
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
@@ -578,6 +637,13 @@ def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from tireforce.daemon.journal import configure_logging
+    from tireforce.daemon.lock import RunLocks, lock_dir
+    from tireforce.daemon.notify import Notifier
+    from tireforce.daemon.options import RunOptions, resolve_bus
+    from tireforce.daemon.service import run_daemon
+    from tireforce.replay import load_estimates_db, load_replay_profile
+
     configure_logging(args.log_level, os.environ, sys.stderr)
     if not args.stats_interval > 0:
         print(f"tireforce run: --stats-interval: {args.stats_interval}: must be > 0",
@@ -625,8 +691,8 @@ EXIT_SOME_FAILED = 3
 
 def _cmd_batch(args: argparse.Namespace) -> int:
     try:
-        from tireforce.fleet import batch  # noqa: PLC0415 - the optional extra
-        from tireforce.fleet.manifest import (  # noqa: PLC0415
+        from tireforce.fleet import batch  # the optional extra
+        from tireforce.fleet.manifest import (
             directory_jobs,
             load_manifest,
             parse_map_option,
@@ -701,6 +767,8 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from tireforce.sim import SCENARIOS, simulate, write_log, write_truth_csv
+
     if args.scenario not in SCENARIOS:
         print(f"tireforce simulate: {args.scenario!r}: unknown scenario (one of "
               + ", ".join(SCENARIOS) + ")", file=sys.stderr)
@@ -729,6 +797,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from tireforce.params import METHODS
+    from tireforce.sim import DEFAULT_NOISE, DEFAULT_TIRE, SCENARIOS
+    from tireforce.validation.perturb import config_case, perturbation_case, sensitivity_cases
+    from tireforce.validation.plots import PlotsUnavailableError
+    from tireforce.validation.report import summary_lines as validation_summary_lines
+    from tireforce.validation.run import ValidationError, validate
+
     scenarios = list(dict.fromkeys(args.scenario or SCENARIOS))
     for name in scenarios:
         if name not in SCENARIOS:
@@ -785,7 +860,7 @@ def _quiet_stdout() -> None:
 
 
 def _main(argv: list[str] | None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser(_command_of(sys.argv[1:] if argv is None else argv)).parse_args(argv)
     if args.log_level is None:
         args.log_level = "INFO" if args.command == "run" else "WARNING"
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
