@@ -60,7 +60,7 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
     procs: list[subprocess.Popen[bytes]] = []
     try:
-        procs.append(subprocess.Popen(  # noqa: S603 - the venv's dask
+        procs.append(subprocess.Popen(
             [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", "0",
              "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(file),
              "--idle-timeout", "600"],
@@ -72,7 +72,7 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             time.sleep(0.2)
         address = json.loads(file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        procs.append(subprocess.Popen(  # noqa: S603
+        procs.append(subprocess.Popen(
             [str(DASK), "worker", "--scheduler-file", str(file), "--host", "127.0.0.1",
              "--nworkers", "1", "--nthreads", "1", "--dashboard-address", "127.0.0.1:0",
              "--death-timeout", "60"],
@@ -133,7 +133,7 @@ def test_batch_on_the_default_local_cluster_as_a_process(logs: Path, tmp_path: P
     out = tmp_path / "out"
     manifest = tmp_path / "ok.csv"
     manifest.write_text(f"log,config\n{logs.parent}/[ab].log,{RAV4_CONFIG}\n")
-    with subprocess.Popen(  # noqa: S603
+    with subprocess.Popen(
             [sys.executable, "-m", "tireforce.cli", "batch", str(manifest), "--out", str(out),
              "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True) as proc:
