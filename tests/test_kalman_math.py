@@ -5,6 +5,7 @@ filters and the axle-force algebra by hand."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -177,3 +178,28 @@ def test_chain_gain_shape() -> None:
     k, stds = chain_gain(3, 0.01, 40.0, 0.00175)
     assert len(k) == 3 and len(stds) == 3
     assert 0.0 < k[0] < 1.0 and all(s > 0.0 for s in stds)
+
+
+def test_the_steady_state_gain_is_solved_once_per_process(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The estimators of a batch (issue 15) share their filters' solutions: the same floats,
+    as new lists (a caller may change its own), solved once."""
+    from tireforce.estimator import statespace
+
+    calls = []
+    solve = statespace._solve_gain
+
+    def counted(*args: Any) -> Any:
+        calls.append(args)
+        return solve(*args)
+
+    monkeypatch.setattr(statespace, "_GAINS", {})
+    monkeypatch.setattr(statespace, "_solve_gain", counted)
+    f, h, q, r = [[1.0, 0.01], [0.0, 1.0]], [[1.0, 0.0]], [[1e-6, 0.0], [0.0, 1e-4]], [[0.01]]
+    k1, p1 = steady_state_gain(f, h, q, r)
+    k1[0][0] = -1.0
+    k2, p2 = steady_state_gain(f, h, q, r)
+    assert len(calls) == 1
+    assert k2 == solve(f, h, q, r, 200_000)[0] and p2 == p1 and k2[0][0] != -1.0
+    steady_state_gain(f, h, q, [[0.02]])
+    assert len(calls) == 2

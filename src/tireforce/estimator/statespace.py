@@ -100,15 +100,38 @@ def integrated_noise(n: int, dt_s: float, psd: float) -> Matrix:
     return q
 
 
+_GAINS: dict[tuple[object, ...], tuple[Matrix, Matrix]] = {}
+GAINS_CACHED = 256
+"""Solutions kept per process: an estimator needs 8, the same for every estimator of one
+tuning and sample time, so the many estimators of a batch, of several logs or of a
+validation solve them once (a few tenths of a second each time otherwise)."""
+
+
+def _key(m: Matrix) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(row) for row in m)
+
+
 def steady_state_gain(f: Matrix, h: Matrix, q: Matrix, r: Matrix,
                       max_iterations: int = 200_000) -> tuple[Matrix, Matrix]:
     """(K, P) of the time-invariant Kalman filter x_{k+1} = f x_k + w (cov q), z = h x + v
     (cov r) at convergence: P the a-posteriori covariance, K the gain of the update
     x <- x + K (z - h x) after the prediction x <- f x. Iterates the Riccati recursion
     P- = f P f' + q, K = P- h' (h P- h' + r)^-1, P = (I - K h) P- from a large prior until P
-    changes by less than 1e-12 of itself.
+    changes by less than 1e-12 of itself. Solved once per process for the same inputs
+    (:data:`GAINS_CACHED`): the same floats, as new lists each call.
 
     :raises ValueError: no convergence (an unobservable or unstable model)."""
+    key = (_key(f), _key(h), _key(q), _key(r), max_iterations)
+    if key not in _GAINS:
+        if len(_GAINS) >= GAINS_CACHED:
+            _GAINS.clear()
+        _GAINS[key] = _solve_gain(f, h, q, r, max_iterations)
+    k, p = _GAINS[key]
+    return [list(row) for row in k], [list(row) for row in p]
+
+
+def _solve_gain(f: Matrix, h: Matrix, q: Matrix, r: Matrix,
+                max_iterations: int) -> tuple[Matrix, Matrix]:
     n = len(f)
     p = scale(identity(n), 1e6)
     ft = transpose(f)
