@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from conftest import CONFIG, REPO
 from tireforce.can.checksums import crc8_sae_j1850, toyota
-from tireforce.can.estimate_frames import SOURCES, EstimateEncoder
+from tireforce.can.estimate_frames import SOURCES, EstimateEncoder, load_estimates_database
 from tireforce.can.input_frames import (
     CHECKSUM,
     COUNTER,
@@ -386,3 +386,18 @@ def test_unit_given_as_empty_string_maps_gear_and_brake(tmp_path: Path,
     (tmp_path / "p.yaml").write_text(text)
     profile = load_profile(tmp_path / "p.yaml", cfg.vehicle)
     assert "brake_active" in profile.inputs
+
+
+def test_the_generated_codecs_are_compiled_once_per_process(
+        reference: tuple[Any, Profile]) -> None:
+    """Each pipeline of a batch (issue 15) executes the same code objects again."""
+    from tireforce.can.codegen import compiled
+
+    config, profile = reference
+    InputDecoder(profile, config.vehicle)
+    EstimateEncoder(load_estimates_database(config.estimates_dbc_path))
+    before = compiled.cache_info()
+    InputDecoder(profile, config.vehicle)
+    EstimateEncoder(load_estimates_database(config.estimates_dbc_path))
+    after = compiled.cache_info()
+    assert after.misses == before.misses and after.hits > before.hits

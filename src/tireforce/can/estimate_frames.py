@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from tireforce.can.checksums import crc8_sae_j1850
+from tireforce.can.codegen import compiled
 from tireforce.can.dbcfile import DbcError, load_dbc
 from tireforce.can.signals import LayoutError
 from tireforce.config import ConfigError, ConfigProblem
@@ -209,7 +210,7 @@ class EstimateEncoder:
             lines.append(f"    saturated |= sat << {msg.saturated_bit}")
         lines.append("    return saturated")
         source = "\n".join(lines) + "\n"
-        exec(compile(source, "<tireforce estimate encoder>", "exec"), namespace)  # noqa: S102
+        exec(compiled(source, "<tireforce estimate encoder>", "exec"), namespace)  # noqa: S102
         self.source = source
         return namespace["encode"]
 

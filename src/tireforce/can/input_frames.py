@@ -20,6 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from tireforce.can.checksums import ALGORITHMS
+from tireforce.can.codegen import compiled
 from tireforce.can.profile import GROUPS, TORQUE_INPUTS, InputMapping, Profile
 from tireforce.can.signals import SignalLayout
 from tireforce.estimator.inputs import EstimatorInputs
@@ -272,7 +273,7 @@ class InputDecoder:
                      "        return USED"]
         code += ["    dec.used += 1", "    return USED"]
         source = "\n".join(code) + "\n"
-        exec(compile(source, f"<tireforce decoder {dec.name}>", "exec"), ns)  # noqa: S102
+        exec(compiled(source, f"<tireforce decoder {dec.name}>", "exec"), ns)  # noqa: S102
         dec.source = source
         handler: Callable[..., str] = ns["feed"]
         return handler
@@ -332,7 +333,7 @@ class InputDecoder:
                      for sl in slots]
             code.append(f"    inp.{flag} = {' and '.join(terms)}")
         source = "\n".join(code) + "\n"
-        exec(compile(source, "<tireforce input fill>", "exec"), ns)  # noqa: S102
+        exec(compiled(source, "<tireforce input fill>", "exec"), ns)  # noqa: S102
         self.fill_source = source
         fill: Callable[[float, EstimatorInputs], None] = ns["fill"]
         return fill
