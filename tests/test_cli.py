@@ -129,3 +129,33 @@ def test_replay_imports_none_of_the_other_commands(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert proc.stdout.splitlines()[-1] == "0 "
+
+
+def test_without_the_fleet_extra_batch_says_so_and_the_rest_works(tmp_path: Path) -> None:
+    """The core install (no tireforce[fleet]): dask, distributed and pyarrow made
+    unimportable; `batch` is one line and exit 1, `check-config` and `replay` work."""
+    code = ("import sys\n"
+            "for name in ('dask', 'distributed', 'pyarrow'): sys.modules[name] = None\n"
+            "from tireforce.cli import main\n"
+            "sys.exit(main(sys.argv[1:]))\n")
+    rav4 = REPO / "config" / "toyota_rav4.yaml"
+    batch = subprocess.run([sys.executable, "-c", code, "batch", str(tmp_path / "m.csv"),
+                            "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                           check=False)
+    assert batch.returncode == 1
+    assert batch.stderr.startswith("tireforce batch: needs the fleet extra (pip install "
+                                   "'tireforce[fleet]')")
+    assert len(batch.stderr.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+    check = subprocess.run([sys.executable, "-c", code, "check-config", str(rav4)],
+                           capture_output=True, text=True, check=False)
+    assert check.returncode == 0, check.stderr
+    log = tmp_path / "short.log"
+    with (REPO / "tests" / "data" / "toyota_rav4"
+          / "toyota_rav4_2017_comma2k19_seg40.log").open() as f:
+        log.write_text("".join(next(f) for _ in range(2000)))
+    replay = subprocess.run([sys.executable, "-c", code, "replay", str(log), "--config",
+                             str(rav4), "--csv", str(tmp_path / "out.csv")],
+                            capture_output=True, text=True, check=False)
+    assert replay.returncode == 0, replay.stderr
+    assert (tmp_path / "out.csv").read_text().startswith("t,")

@@ -6,10 +6,12 @@ processes."""
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +19,6 @@ import pytest
 pytest.importorskip("distributed", reason="the fleet extra (make installs it)")
 import duckdb
 import pyarrow as pa
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 from distributed import Client, LocalCluster
 
@@ -40,19 +41,18 @@ DECIMALS = {"t": 6, "mass": 2, "std_mass": 2, "lf": 5, "std_lf": 5, "re_front": 
             "re_rear": 6, "std_re_front": 6, "std_re_rear": 6}
 """Decimals of the CSV's columns that are not forces (forces: 3; the bit fields: 0)."""
 
-# The README's example query ("Fleet replay"): the friction use per car.
-FRICTION_SQL = """
-SELECT vehicle,
-       count(*) AS steps,
-       quantile_cont(abs(fy_front) / (fz_fl + fz_fr), 0.5) AS front_p50,
-       quantile_cont(abs(fy_front) / (fz_fl + fz_fr), 0.99) AS front_p99,
-       max(abs(fy_front) / (fz_fl + fz_fr)) AS front_max,
-       quantile_cont(abs(fy_rear) / (fz_rl + fz_rr), 0.99) AS rear_p99
-FROM read_parquet('OUT/estimates/*/*/*.parquet', hive_partitioning = true,
-                  hive_types = {'vehicle': VARCHAR, 'drive': VARCHAR})
-WHERE valid & 10 = 10            -- FyF, FyR (bit 1) and Fz1-4 (bit 3) valid
-GROUP BY vehicle ORDER BY vehicle
-"""
+FLEET_DOC = REPO / "docs" / "fleet.md"
+
+
+def doc_blocks(language: str) -> list[str]:
+    """The ``language`` code blocks of docs/fleet.md, in order (the tests run the docs'
+    queries as they are written there)."""
+    text = FLEET_DOC.read_text()
+    return [block.split("\n```", 1)[0] for block in text.split(f"```{language}\n")[1:]]
+
+
+FRICTION_SQL, PROBLEMS_SQL = doc_blocks("sql")
+(PYARROW_EXAMPLE,) = doc_blocks("python")
 
 
 @pytest.fixture(scope="module")
@@ -209,12 +209,18 @@ def test_the_example_query_runs_and_agrees_with_the_csv(
     assert got[1][2] == pytest.approx(float(np.quantile(mu, 0.5)), rel=1e-4)
     assert got[1][4] == pytest.approx(max(mu), rel=1e-4)
     assert 0.0 < got[0][3] < got[0][4] < 1.0  # the RAV4 on the highway: little friction used
-    # pyarrow, with the partitions as strings (the README's second example)
-    part = ds.partitioning(pa.schema([("vehicle", pa.string()), ("drive", pa.string())]),
-                           flavor="hive")
-    table = ds.dataset(out / "estimates", format="parquet", partitioning=part).to_table(
-        columns=["vehicle", "drive", "fy_front"], filter=ds.field("vehicle") == "tireforce")
-    assert table.num_rows == sum(1 for _ in rows)
+    # pyarrow: the docs' example, run as it is written there
+    assert 'OUT = "fleet"' in PYARROW_EXAMPLE
+    scope: dict[str, Any] = {}
+    exec(PYARROW_EXAMPLE.replace('OUT = "fleet"', f"OUT = {str(out)!r}"), scope)  # noqa: S102
+    friction = scope["friction"].to_pylist()
+    assert [r["vehicle"] for r in friction] == ["rav4", "tireforce"]
+    assert [r["mu_front_count"] for r in friction] == [r[1] for r in got]
+    assert friction[1]["mu_front_max"] == pytest.approx(max(mu), rel=1e-4)
+    # the summary query: the logs that need a look
+    problems = duckdb.sql(PROBLEMS_SQL.replace("OUT", str(out))).fetchall()
+    assert sorted((r[0], r[1], r[2]) for r in problems) == [
+        ("tireforce", "damaged", "damaged"), ("tireforce", "notalog", "failed")]
 
 
 def test_a_second_batch_runs_only_what_changed(fleet: Path, client: Client,
@@ -369,3 +375,62 @@ def test_a_stopped_batch_keeps_what_finished_and_runs_the_rest_next_time(
     assert len(done) == 1
     again = batch.plan(jobs, out)
     assert sum(1 for p in again.items if p.decision.reason == "new") == 3
+
+
+def test_an_output_may_not_be_an_input(fleet: Path, tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """As `tireforce replay` (issue 13): a log that is a steps file of the batch (here by a
+    symbolic link: the dataset's own file named as a log) is refused, nothing written."""
+    out = tmp_path / "out"
+    with batch.open_output(out):
+        pass
+    steps = out / "estimates" / "vehicle=rav4" / "drive=x" / "part-0.parquet"
+    steps.parent.mkdir(parents=True)
+    steps.symlink_to(fleet / "rav4" / "seg40_a.log")
+    source = manifest(tmp_path, [f"{fleet}/rav4/seg40_a.log,{RAV4_CONFIG},rav4,x,a"])
+    before = (fleet / "rav4" / "seg40_a.log").read_bytes()
+    assert main(["batch", str(source), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "steps of rav4/x" in err and "the same file as the input log" in err
+    assert (fleet / "rav4" / "seg40_a.log").read_bytes() == before
+    assert not (out / SUMMARY_FILE).exists()
+    # the manifest as the dataset's marker (a hard link): the batch would write over it
+    steps.unlink()
+    (out / batch.MARKER).unlink()
+    os.link(source, out / batch.MARKER)
+    assert main(["batch", str(source), "--out", str(out)]) == 2
+    assert "marker" in capsys.readouterr().err
+    assert source.read_text().startswith("log,config")
+
+
+def test_a_broken_summary_is_one_line_and_nothing_runs(
+        fleet: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    with batch.open_output(out):
+        pass
+    (out / SUMMARY_FILE).write_text("not parquet")
+    source = manifest(tmp_path, [f"{fleet}/rav4/seg40_a.log,{RAV4_CONFIG},rav4,x,a"])
+    assert main(["batch", str(source), "--out", str(out), "--dry-run"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "summary.parquet" in err and "unreadable" in err
+    assert (out / SUMMARY_FILE).read_text() == "not parquet"
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_the_progress_bar_shows_logs_done_failed_and_frames_per_second(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    assert batch.progress_bar(3) is None  # not a terminal (the tests' stderr): no bar
+    terminal = _Terminal()
+    monkeypatch.setattr("sys.stderr", terminal)
+    update = batch.progress_bar(3, mininterval_s=0.0)
+    assert update is not None
+    result = batch.BatchResult(planned=3, by_status={"ok": 1}, frames=50_000, seconds=0.5)
+    update({"status": "ok"}, result)
+    result.by_status["failed"] = 1
+    update({"status": "failed"}, result)
+    text = terminal.getvalue().replace("\r", "\n")
+    assert "2/3" in text and "failed 1" in text and "100,000 frames/s" in text

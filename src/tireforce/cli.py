@@ -624,16 +624,36 @@ def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
     for name, path in files.items():
         if path is None:
             continue
-        keys: list[object] = [path.resolve()]
-        ident = file_id(path)
-        if ident is not None:
-            keys.append(ident)
+        keys = _file_keys(path)
         for key in keys:
             if key in seen and seen[key] != name:
                 raise ConfigError([ConfigProblem(where, name, str(path),
                                                  f"the same file as {seen[key]}")])
         for key in keys:
             seen.setdefault(key, name)
+
+
+def _file_keys(path: Path) -> list[object]:
+    """What makes two paths the same file: the resolved path, and device and inode."""
+    keys: list[object] = [path.resolve()]
+    ident = file_id(path)
+    if ident is not None:
+        keys.append(ident)
+    return keys
+
+
+def _check_outputs(where: str, inputs: dict[str, Path], outputs: dict[str, Path]) -> None:
+    """No output may be an input (as :func:`_check_distinct`; the inputs may share files:
+    two cars' configurations name one tuning file)."""
+    seen: dict[object, str] = {}
+    for name, path in inputs.items():
+        for key in _file_keys(path):
+            seen.setdefault(key, name)
+    for name, path in outputs.items():
+        for key in _file_keys(path):
+            if key in seen:
+                raise ConfigError([ConfigProblem(where, name, str(path),
+                                                 f"the same file as the input {seen[key]}")])
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -717,6 +737,10 @@ def _cmd_batch(args: argparse.Namespace) -> int:
                                              "configurations)")])
         jobs = load_manifest(args.source)
     the_plan = batch.plan(jobs, args.out, force=args.force)
+    inputs = batch.input_files(the_plan)
+    if not args.source.is_dir():
+        inputs["manifest"] = args.source
+    _check_outputs("tireforce batch", inputs, batch.output_files(the_plan, args.out))
     if args.dry_run:
         for line in batch.plan_lines(the_plan):
             print(line)

@@ -26,14 +26,15 @@ from typing import Any
 
 from tireforce import __version__
 from tireforce.config import ConfigError, ConfigProblem, check_frame_ids, load_config
-from tireforce.fleet.fingerprint import code_hash, config_hash
+from tireforce.fleet.fingerprint import code_hash, config_files, config_hash
 from tireforce.fleet.manifest import Job
 from tireforce.fleet.schema import SCHEMA_VERSION, STEP_SCHEMA
-from tireforce.fleet.summary import Decision, decide, read_summary, write_summary
-from tireforce.fleet.task import ESTIMATES_DIR, TaskSpec, run_job
+from tireforce.fleet.summary import SUMMARY_FILE, Decision, decide, read_summary, write_summary
+from tireforce.fleet.task import ESTIMATES_DIR, TaskSpec, data_file, run_job
 from tireforce.replay import load_estimates_db, load_replay_profile
 
-__all__ = ["MARKER", "BatchResult", "Plan", "open_client", "open_output", "plan", "run_plan"]
+__all__ = ["MARKER", "BatchResult", "Plan", "input_files", "open_client", "open_output",
+           "output_files", "plan", "run_plan"]
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +62,8 @@ class Plan:
     items: list[PlannedJob]
     previous: dict[tuple[str, str], dict[str, Any]]
     """The last summary's rows (kept for the logs not in this batch)."""
+    config_files: dict[Path, list[tuple[str, Path]]] = field(default_factory=dict)
+    """Every file of each configuration, by role (:func:`input_files`)."""
 
     @property
     def to_run(self) -> list[PlannedJob]:
@@ -95,6 +98,7 @@ def plan(jobs: list[Job], out_dir: Path, force: bool = False) -> Plan:
 
     :raises ConfigError: every problem of every configuration."""
     hashes: dict[Path, str] = {}
+    files: dict[Path, list[tuple[str, Path]]] = {}
     problems: list[ConfigProblem] = []
     for path in dict.fromkeys(job.config for job in jobs):
         try:
@@ -103,6 +107,7 @@ def plan(jobs: list[Job], out_dir: Path, force: bool = False) -> Plan:
             estimates_db = load_estimates_db(config)
             check_frame_ids(config, profile, estimates_db)
             hashes[path] = config_hash(config, profile)
+            files[path] = config_files(config, profile)
         except ConfigError as exc:
             problems.extend(exc.problems)
         except OSError as exc:
@@ -113,7 +118,30 @@ def plan(jobs: list[Job], out_dir: Path, force: bool = False) -> Plan:
     items = [PlannedJob(job, hashes[job.config],
                         decide(job, previous.get(job.key), hashes[job.config], __version__,
                                code_hash(), out_dir, force)) for job in jobs]
-    return Plan(items, previous)
+    return Plan(items, previous, files)
+
+
+def input_files(the_plan: Plan) -> dict[str, Path]:
+    """Every file a batch reads, by what names it: the logs and each configuration's
+    files (an output may be none of them)."""
+    inputs: dict[str, Path] = {}
+    for path, files in the_plan.config_files.items():
+        for role, file in files:
+            inputs[f"{role} of {path}" if role != "config" else f"config {path}"] = file
+    for p in the_plan.items:
+        inputs[f"log {p.job.log}"] = p.job.log
+    return inputs
+
+
+def output_files(the_plan: Plan, out_dir: Path) -> dict[str, Path]:
+    """Every file a batch writes into ``out_dir`` (each log's steps file, the summary, the
+    marker, the lock, the common metadata), by what it is."""
+    outputs = {"summary": out_dir / SUMMARY_FILE, "marker": out_dir / MARKER,
+               "lock": out_dir / LOCK,
+               "common metadata": out_dir / ESTIMATES_DIR / "_common_metadata"}
+    for p in the_plan.items:
+        outputs[f"steps of {p.job.vehicle}/{p.job.drive}"] = out_dir / data_file(p.job)
+    return outputs
 
 
 @contextlib.contextmanager
@@ -269,14 +297,16 @@ def _row_of(future: Any, p: PlannedJob) -> dict[str, Any]:
                 **{f"meta_{k}": v for k, v in job.metadata}}
 
 
-def progress_bar(total: int) -> Callable[[dict[str, Any], BatchResult], None] | None:
+def progress_bar(total: int, mininterval_s: float = 0.5
+                 ) -> Callable[[dict[str, Any], BatchResult], None] | None:
     """A tqdm bar of logs done, with failed logs and frames per second, on a terminal only
-    (stderr)."""
+    (stderr), redrawn at most every ``mininterval_s``."""
     if not sys.stderr.isatty() or total == 0:
         return None
     from tqdm import tqdm  # noqa: PLC0415
 
-    bar = tqdm(total=total, unit=" logs", file=sys.stderr, leave=False)
+    bar = tqdm(total=total, unit=" logs", file=sys.stderr, leave=False,
+               mininterval=mininterval_s)
 
     def update(row: dict[str, Any], r: BatchResult) -> None:
         failed = sum(n for s, n in r.by_status.items() if s != "ok")

@@ -17,8 +17,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 
+from tireforce.config import ConfigError, ConfigProblem
 from tireforce.fleet.manifest import Job
 from tireforce.fleet.schema import SCHEMA_VERSION, summary_table
 
@@ -37,12 +39,19 @@ class Decision:
 
 
 def read_summary(out_dir: Path) -> dict[tuple[str, str], dict[str, Any]]:
-    """The last summary's rows by (vehicle, drive); none if there is no summary yet."""
+    """The last summary's rows by (vehicle, drive); none if there is no summary yet.
+
+    :raises ConfigError: a summary that cannot be read (it is left as it is)."""
     path = out_dir / SUMMARY_FILE
     if not path.exists():
         return {}
-    rows = pq.read_table(path).to_pylist()
-    return {(r["vehicle"], r["drive"]): r for r in rows}
+    try:
+        rows = pq.read_table(path).to_pylist()
+        return {(r["vehicle"], r["drive"]): r for r in rows}
+    except (OSError, pa.ArrowException, KeyError) as exc:  # ArrowInvalid: not Parquet
+        raise ConfigError([ConfigProblem(str(path), "(file)", "unreadable",
+                                         f"{type(exc).__name__}: {exc}; move it away to "
+                                         "replay every log again")]) from None
 
 
 def write_summary(out_dir: Path, rows: dict[tuple[str, str], dict[str, Any]],
