@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck unit socketcan bench clean
+.PHONY: demo test lint typecheck unit socketcan bench bench-fleet clean
 
 $(BIN)/python:
 	$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11) and "tireforce needs Python >= 3.11")'
@@ -39,6 +39,11 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_logs.py
 	$(BIN)/python benchmarks/bench_replay.py
 	$(BIN)/python benchmarks/bench_daemon.py
+
+# tireforce batch on 1 and 2 workers, task overhead and memory, the whole-process replay
+# (a few minutes; docs/fleet.md "Benchmarks").
+bench-fleet: $(STAMP)
+	$(BIN)/python benchmarks/bench_fleet.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

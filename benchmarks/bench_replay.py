@@ -23,7 +23,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import can
 
@@ -45,7 +45,7 @@ LOG = REPO / "tests" / "data" / "toyota_rav4" / "toyota_rav4_2017_comma2k19_seg4
 CONFIG = REPO / "config" / "toyota_rav4.yaml"
 
 
-def baseline(config: Any, profile: Any, log: Path, csv_file: io.StringIO) -> int:
+def baseline(config: Any, profile: Any, log: Path, csv_file: TextIO) -> int:
     """python-can LogReader + cantools decode_message + the same estimator."""
     db = profile.database
     wanted = {db.get_message_by_name(m.layout.message).frame_id for m in profile.inputs.values()}
