@@ -122,11 +122,13 @@ def steady_state_gain(f: Matrix, h: Matrix, q: Matrix, r: Matrix,
 
     :raises ValueError: no convergence (an unobservable or unstable model)."""
     key = (_key(f), _key(h), _key(q), _key(r), max_iterations)
-    if key not in _GAINS:
+    found = _GAINS.get(key)  # one lookup: safe with estimators made in several threads
+    if found is None:
+        found = _solve_gain(f, h, q, r, max_iterations)
         if len(_GAINS) >= GAINS_CACHED:
             _GAINS.clear()
-        _GAINS[key] = _solve_gain(f, h, q, r, max_iterations)
-    k, p = _GAINS[key]
+        _GAINS[key] = found
+    k, p = found
     return [list(row) for row in k], [list(row) for row in p]
 
 
