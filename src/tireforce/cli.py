@@ -22,7 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tireforce import __version__
 from tireforce.config import (
@@ -34,58 +34,14 @@ from tireforce.config import (
     check_frame_ids,
     load_config,
 )
-from tireforce.daemon.journal import configure_logging
-from tireforce.daemon.lock import RunLocks, lock_dir
-from tireforce.daemon.notify import Notifier
-from tireforce.daemon.options import STATS_INTERVAL_S, RunOptions, resolve_bus, resolve_buses
-from tireforce.daemon.service import EarlyStop, install_signal_handlers, run_daemon
-from tireforce.demo import FORCES, run_demo
-from tireforce.diagnosis import EXIT_NOTHING_ESTIMATED
-from tireforce.estimator.outputs import VALID_ALL
 from tireforce.limits import file_id
-from tireforce.live_demo import (
-    DEFAULT_SCENARIO,
-    DEFAULT_SPEEDUP,
-    ROW_INTERVAL_S,
-    format_row,
-    run_live_demo,
-    summary_lines,
-    table_header,
-    write_plot,
-)
-from tireforce.logs.frames import LogError
-from tireforce.logs.source import clear_interrupt, interrupt_blocked_read
-from tireforce.params import METHODS, TireforceConfig
-from tireforce.replay import (
-    STOP,
-    format_summary,
-    load_estimates_db,
-    load_replay_profile,
-    read_step_times,
-    replay_channels,
-    replay_log,
-)
-from tireforce.sim import (
-    DEFAULT_NOISE,
-    DEFAULT_TIRE,
-    NOISE_PRESETS,
-    SCENARIOS,
-    TIRES,
-    simulate,
-    write_log,
-    write_truth_csv,
-)
-from tireforce.synthetic import MANOEUVRES
-from tireforce.validation.perturb import (
-    ALL_SENSITIVITY,
-    SENSITIVITY_CASES,
-    config_case,
-    perturbation_case,
-    sensitivity_cases,
-)
-from tireforce.validation.plots import PlotsUnavailableError
-from tireforce.validation.report import summary_lines as validation_summary_lines
-from tireforce.validation.run import ValidationError, validate
+
+if TYPE_CHECKING:
+    from tireforce.daemon.service import EarlyStop
+    from tireforce.params import TireforceConfig
+
+# Each command imports what it needs when it runs (the simulator, numpy, the daemon, the
+# validation, the fleet extra): `tireforce replay` starts without the others (_parser).
 
 log = logging.getLogger("tireforce")
 
@@ -136,13 +92,37 @@ def _jobs(text: str) -> int:
     return value
 
 
+COMMANDS = ("demo", "replay", "run", "check-config", "simulate", "validate", "batch",
+            "reference")
+
+
+def _command_of(argv: list[str]) -> str:
+    """The command named on a command line (the first word that is one, after the options
+    before it: ``--log-level`` takes a value), or "" (none: ``--help``, ``--version``, a
+    mistake that argparse reports)."""
+    after_option = False
+    for word in argv:
+        if after_option:
+            after_option = False
+        elif word == "--log-level":
+            after_option = True
+        elif word in COMMANDS:
+            return word
+        elif not word.startswith("-"):
+            return ""
+    return ""
+
+
 _EXIT_CODES = ("exit codes: 0 success; 1 a failure (an output that cannot be written, ...); "
                "2 a bad configuration, argument or log; 3 (replay, run) nothing estimated: "
                "no frame of the profile's messages, no step, or no output valid on any step "
-               "(stderr says why)")
+               "(stderr says why); (batch) some logs failed or the batch was stopped")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; of the commands, only ``command``'s arguments are added (every command's
+    with None, none with ""): each command's imports (the simulator, numpy, the daemon,
+    ...) are made only for it; the others' names and one-line helps are there for --help."""
     parser = argparse.ArgumentParser(
         prog="tireforce",
         description="Real-time tire force estimation from CAN-bus signals (RLS, AVEC 2014).",
@@ -161,6 +141,97 @@ def _parser() -> argparse.ArgumentParser:
                     "as a replay: a live table of estimates and truth, then the accuracy "
                     "and a plot. --synthetic runs the estimator on a synthetic manoeuvre's "
                     "signals instead (no frames, no bus).")
+    if command in (None, "demo"):
+        _args_demo(demo)
+
+    replay = sub.add_parser(
+        "replay", help="replay candump/ASC/BLF logs through the estimator",
+        description="Replay logs of a drive: frames -> estimator -> estimate frames and a CSV. "
+                    "Several logs are processed one after the other, each with a fresh "
+                    "estimator.",
+        epilog="exit codes: 0 every log replayed whole (or stopped by a signal) and "
+               "something estimated; 1 an output that cannot be written, or another "
+               "failure; 2 a bad configuration or argument, a log missing, not a log, "
+               "empty or damaged; 3 a log replayed but nothing estimated: no frame of the "
+               "profile's messages (another car or bus; another channel: stderr names it "
+               "and --channel), all of them rejected (the top reason), no step, or no "
+               "output group valid on any step (stderr says why)")
+    if command in (None, "replay"):
+        _args_replay(replay)
+
+    run = sub.add_parser(
+        "run", help="the live daemon: estimate from a CAN bus, send the estimates on it",
+        description="Read the profile's frames from a CAN bus (python-can, opened with "
+                    "exactly these arguments: no can.conf, no environment), step the "
+                    "estimator at the tuning's rate on the monotonic clock and send the "
+                    "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
+                    "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
+                    "when $NOTIFY_SOCKET is set.",
+        epilog="exit codes: 0 stopped by a signal after estimating; 1 an output that "
+               "cannot be opened; 2 a bad configuration or argument, or a bus that cannot "
+               "be opened (stderr says why); 3 stopped, but nothing estimated: no frame "
+               "of the profile's messages, all rejected, or no output valid on any step "
+               "(stderr says why)")
+    if command in (None, "run"):
+        _args_run(run)
+
+    check = sub.add_parser(
+        "check-config", help="validate configuration files (top-level, vehicle or tuning)",
+        description="Validate files without running anything; a top-level file is checked "
+                    "with every file it names (vehicle, tuning, signal profile and its DBC).")
+    if command in (None, "check-config"):
+        _args_check_config(check)
+
+    sim = sub.add_parser(
+        "simulate", help="simulate a scenario: the car's CAN log and the true forces")
+    if command in (None, "simulate"):
+        _args_simulate(sim)
+
+    ref = sub.add_parser(
+        "reference", help="print a reference generated from the code (docs/profile.md)",
+        description="Print the reference of a file kind, generated from the tables that "
+                    "validate it: 'profile', the signal profile's inputs, units, keys and "
+                    "rules (docs/profile.md is this text).")
+    if command in (None, "reference"):
+        ref.add_argument("what", choices=["profile"], help="the file kind: profile")
+
+    val = sub.add_parser(
+        "validate", help="compare the estimator with the simulator's truth: a report",
+        description="Simulate each scenario per car (--config), tyre, noise preset and seed "
+                    "and replay its frames through the pipeline per method with the nominal "
+                    "estimator and with each perturbed one; write DIR/report.md (the methods "
+                    "side by side), DIR/metrics.json and a PNG per scenario, car, tyre, noise "
+                    "preset and case.")
+    if command in (None, "validate"):
+        _args_validate(val)
+
+    batch = sub.add_parser(
+        "batch", help="replay many logs as Dask tasks into a Parquet dataset (tireforce[fleet])",
+        description="Replay every log of a manifest (CSV or YAML: log path or glob, the car's "
+                    "configuration, optional vehicle, drive and metadata) or of a directory "
+                    "(--map SUBDIR=CONFIG) exactly as `tireforce replay` does, one Dask task "
+                    "per log, on a LocalCluster of this machine (workers = cores) or on "
+                    "--scheduler. Writes OUT/estimates/vehicle=V/drive=D/part-0.parquet "
+                    "(one row per step, the CSV's columns) and OUT/summary.parquet (one row "
+                    "per log). A log already done with the same content, configuration and "
+                    "tireforce is not run again. Exit: 0 every log ok or up to date, 3 some "
+                    "failed or damaged (see the summary) or the batch was stopped, 2 a bad "
+                    "manifest, configuration or argument (nothing run), 1 any other failure.")
+    if command in (None, "batch"):
+        _args_batch(batch)
+
+    for name, each in sub.choices.items():  # every command takes it after its name too
+        each.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
+                             help="as before the command (default: "
+                                  + ("INFO" if name == "run" else "WARNING") + ")")
+    return parser
+
+
+def _args_demo(demo: argparse.ArgumentParser) -> None:
+    from tireforce.live_demo import DEFAULT_SCENARIO, DEFAULT_SPEEDUP, ROW_INTERVAL_S
+    from tireforce.sim import SCENARIOS
+    from tireforce.synthetic import MANOEUVRES
+
     demo.add_argument("--config", type=Path, required=True, help="top-level configuration file")
     source = demo.add_mutually_exclusive_group()
     source.add_argument("--scenario", choices=sorted(SCENARIOS), metavar="NAME",
@@ -180,18 +251,8 @@ def _parser() -> argparse.ArgumentParser:
                       help=f"print a row every S seconds of the drive (default: "
                            f"{ROW_INTERVAL_S:g}, with --synthetic 1)")
 
-    replay = sub.add_parser(
-        "replay", help="replay candump/ASC/BLF logs through the estimator",
-        description="Replay logs of a drive: frames -> estimator -> estimate frames and a CSV. "
-                    "Several logs are processed one after the other, each with a fresh "
-                    "estimator.",
-        epilog="exit codes: 0 every log replayed whole (or stopped by a signal) and "
-               "something estimated; 1 an output that cannot be written, or another "
-               "failure; 2 a bad configuration or argument, a log missing, not a log, "
-               "empty or damaged; 3 a log replayed but nothing estimated: no frame of the "
-               "profile's messages (another car or bus; another channel: stderr names it "
-               "and --channel), all of them rejected (the top reason), no step, or no "
-               "output group valid on any step (stderr says why)")
+
+def _args_replay(replay: argparse.ArgumentParser) -> None:
     replay.add_argument("logs", type=Path, nargs="+", metavar="LOG",
                         help="candump -L text (.log, .log.gz), .asc or .blf")
     replay.add_argument("--config", type=Path, required=True, help="top-level configuration")
@@ -213,19 +274,10 @@ def _parser() -> argparse.ArgumentParser:
                              "from its bus's channel; BUS=CHANNEL (repeatable) gives a bus "
                              "another channel in this log")
 
-    run = sub.add_parser(
-        "run", help="the live daemon: estimate from a CAN bus, send the estimates on it",
-        description="Read the profile's frames from a CAN bus (python-can, opened with "
-                    "exactly these arguments: no can.conf, no environment), step the "
-                    "estimator at the tuning's rate on the monotonic clock and send the "
-                    "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
-                    "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
-                    "when $NOTIFY_SOCKET is set.",
-        epilog="exit codes: 0 stopped by a signal after estimating; 1 an output that "
-               "cannot be opened; 2 a bad configuration or argument, or a bus that cannot "
-               "be opened (stderr says why); 3 stopped, but nothing estimated: no frame "
-               "of the profile's messages, all rejected, or no output valid on any step "
-               "(stderr says why)")
+
+def _args_run(run: argparse.ArgumentParser) -> None:
+    from tireforce.daemon.options import STATS_INTERVAL_S
+
     run.add_argument("--config", type=Path, required=True, help="top-level configuration")
     run.add_argument("--interface", metavar="NAME",
                      help="python-can interface: socketcan, virtual, udp_multicast, ... "
@@ -258,26 +310,20 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
                      help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
 
-    check = sub.add_parser(
-        "check-config", help="validate configuration files (top-level, vehicle or tuning)",
-        description="Validate files without running anything; a top-level file is checked "
-                    "with every file it names (vehicle, tuning, signal profile and its DBC).")
+
+def _args_check_config(check: argparse.ArgumentParser) -> None:
     check.add_argument("files", type=Path, nargs="+", metavar="FILE",
                        help="a top-level, vehicle or tuning YAML file (told apart by keys)")
 
-    ref = sub.add_parser(
-        "reference", help="print a reference generated from the code (docs/profile.md)",
-        description="Print the reference of a file kind, generated from the tables that "
-                    "validate it: 'profile', the signal profile's inputs, units, keys and "
-                    "rules (docs/profile.md is this text).")
-    ref.add_argument("what", choices=["profile"], help="the file kind: profile")
 
-    sim = sub.add_parser(
-        "simulate", help="simulate a scenario: the car's CAN log and the true forces",
-        description="Simulate SCENARIO with the configuration's vehicle; write DIR/SCENARIO.log "
-                    "(candump -L, the frames of the profile's DBC as the car sends them) and "
-                    "DIR/SCENARIO.truth.csv (the replay CSV's columns, true values). "
-                    "Deterministic for a seed. Scenarios: " + ", ".join(SCENARIOS))
+def _args_simulate(sim: argparse.ArgumentParser) -> None:
+    from tireforce.sim import DEFAULT_NOISE, DEFAULT_TIRE, NOISE_PRESETS, SCENARIOS, TIRES
+
+    sim.description = ("Simulate SCENARIO with the configuration's vehicle; write "
+                       "DIR/SCENARIO.log (candump -L, the frames of the profile's DBC as the "
+                       "car sends them) and DIR/SCENARIO.truth.csv (the replay CSV's columns, "
+                       "true values). Deterministic for a seed. Scenarios: "
+                       + ", ".join(SCENARIOS))
     sim.add_argument("scenario", metavar="SCENARIO", help="one of " + ", ".join(SCENARIOS))
     sim.add_argument("--config", type=Path, required=True, help="top-level configuration")
     sim.add_argument("--out", type=Path, required=True, metavar="DIR",
@@ -290,13 +336,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--tire", choices=list(TIRES), default=DEFAULT_TIRE, metavar="NAME",
                      help="the tyre set: " + ", ".join(TIRES) + f" (default: {DEFAULT_TIRE})")
 
-    val = sub.add_parser(
-        "validate", help="compare the estimator with the simulator's truth: a report",
-        description="Simulate each scenario per car (--config), tyre, noise preset and seed "
-                    "and replay its frames through the pipeline per method with the nominal "
-                    "estimator and with each perturbed one; write DIR/report.md (the methods "
-                    "side by side), DIR/metrics.json and a PNG per scenario, car, tyre, noise "
-                    "preset and case.")
+
+def _args_validate(val: argparse.ArgumentParser) -> None:
+    from tireforce.params import METHODS
+    from tireforce.sim import DEFAULT_NOISE, DEFAULT_TIRE, NOISE_PRESETS, SCENARIOS, TIRES
+    from tireforce.validation.perturb import ALL_SENSITIVITY, SENSITIVITY_CASES
+
     val.add_argument("--config", type=Path, required=True, action="append", metavar="CFG",
                      help="top-level configuration: a car, simulated as it is and estimated "
                           "with it (repeatable: each car in turn)")
@@ -333,14 +378,38 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument("--jobs", type=_jobs, default=1, metavar="N",
                      help="processes the matrix runs in (default: 1; the machine's cores at "
                           "most are useful)")
-    for name, command in sub.choices.items():  # every command takes it after its name too
-        command.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
-                             help="as before the command (default: "
-                                  + ("INFO" if name == "run" else "WARNING") + ")")
-    return parser
+
+
+def _args_batch(batch: argparse.ArgumentParser) -> None:
+    batch.add_argument("source", type=Path, metavar="MANIFEST|DIR",
+                       help="a manifest (.csv, .yaml) or a directory of sub-directories of "
+                            "logs (with --map)")
+    batch.add_argument("--out", type=Path, required=True, metavar="DIR",
+                       help="the dataset's directory (new, empty, or an earlier batch's)")
+    batch.add_argument("--map", action="append", metavar="SUBDIR=CONFIG",
+                       help="with a directory: the configuration of the sub-directories "
+                            "named SUBDIR (a name or an fnmatch pattern; repeatable, the "
+                            "first match wins)")
+    batch.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler (tcp://HOST:PORT); default: a "
+                            "LocalCluster on 127.0.0.1")
+    batch.add_argument("--workers", type=_jobs, metavar="N",
+                       help="LocalCluster worker processes (default: the cores)")
+    batch.add_argument("--memory-limit", metavar="SIZE",
+                       help="LocalCluster memory per worker, e.g. 2GiB (default: Dask's, "
+                            "the memory divided among the workers)")
+    batch.add_argument("--force", action="store_true",
+                       help="replay every log again, even those up to date")
+    batch.add_argument("--dry-run", action="store_true",
+                       help="validate the manifest and every configuration, list the work "
+                            "and what would run, run nothing")
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from tireforce.demo import FORCES, run_demo
+    from tireforce.estimator.outputs import VALID_ALL
+    from tireforce.synthetic import MANOEUVRES
+
     if args.every is not None and not args.every > 0:
         print(f"tireforce demo: --every: {args.every}: must be > 0", file=sys.stderr)
         return EXIT_CONFIG
@@ -384,6 +453,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _demo_over_bus(args: argparse.Namespace) -> int:
+    from tireforce.live_demo import (
+        DEFAULT_SCENARIO,
+        DEFAULT_SPEEDUP,
+        ROW_INTERVAL_S,
+        format_row,
+        run_live_demo,
+        summary_lines,
+        table_header,
+        write_plot,
+    )
+    from tireforce.sim import SCENARIOS
+    from tireforce.validation.plots import PlotsUnavailableError
+
     speedup = DEFAULT_SPEEDUP if args.speedup is None else args.speedup
     if not speedup > 0:
         print(f"tireforce demo: --speedup: {speedup}: must be > 0", file=sys.stderr)
@@ -456,6 +538,9 @@ def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
     default action back for Python handlers, and a SIGTERM then would end the process with
     -15 after it had done everything); called by another program (``main(argv)``, the
     tests) the previous handlers are put back."""
+    from tireforce.logs.source import clear_interrupt, interrupt_blocked_read
+    from tireforce.replay import STOP
+
     STOP.signum = 0
     clear_interrupt()
 
@@ -477,6 +562,18 @@ def _cmd_replay(args: argparse.Namespace, own_process: bool = False) -> int:
 
 def _replay_logs(args: argparse.Namespace) -> tuple[int, bool]:
     """The exit status; whether a signal cut the replay short (a log not replayed whole)."""
+    from tireforce.diagnosis import EXIT_NOTHING_ESTIMATED
+    from tireforce.logs.frames import LogError
+    from tireforce.replay import (
+        STOP,
+        format_summary,
+        load_estimates_db,
+        load_replay_profile,
+        read_step_times,
+        replay_channels,
+        replay_log,
+    )
+
     config = load_config(args.config)
     profile = load_replay_profile(config)
     estimates_db = load_estimates_db(config)
@@ -574,10 +671,7 @@ def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
     for name, path in files.items():
         if path is None:
             continue
-        keys: list[object] = [path.resolve()]
-        ident = file_id(path)
-        if ident is not None:
-            keys.append(ident)
+        keys = _file_keys(path)
         for key in keys:
             if key in seen and seen[key] != name:
                 raise ConfigError([ConfigProblem(where, name, str(path),
@@ -586,7 +680,33 @@ def _check_distinct(where: str, files: dict[str, Path | None]) -> None:
             seen.setdefault(key, name)
 
 
+def _file_keys(path: Path) -> list[object]:
+    """What makes two paths the same file: the resolved path, and device and inode."""
+    keys: list[object] = [path.resolve()]
+    ident = file_id(path)
+    if ident is not None:
+        keys.append(ident)
+    return keys
+
+
+def _check_outputs(where: str, inputs: dict[str, Path], outputs: dict[str, Path]) -> None:
+    """No output may be an input (as :func:`_check_distinct`; the inputs may share files:
+    two cars' configurations name one tuning file)."""
+    seen: dict[object, str] = {}
+    for name, path in inputs.items():
+        for key in _file_keys(path):
+            seen.setdefault(key, name)
+    for name, path in outputs.items():
+        for key in _file_keys(path):
+            if key in seen:
+                raise ConfigError([ConfigProblem(where, name, str(path),
+                                                 f"the same file as the input {seen[key]}")])
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    from tireforce.daemon.journal import configure_logging
+    from tireforce.daemon.service import EarlyStop, install_signal_handlers
+
     configure_logging(args.log_level, os.environ, sys.stderr)
     early = EarlyStop()  # a stop while starting: kept for the daemon, not a kill
     restore = install_signal_handlers(early)
@@ -597,6 +717,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_daemon_command(args: argparse.Namespace, early: EarlyStop) -> int:
+    from tireforce.daemon.lock import RunLocks, lock_dir
+    from tireforce.daemon.notify import Notifier
+    from tireforce.daemon.options import RunOptions, resolve_bus, resolve_buses
+    from tireforce.daemon.service import run_daemon
+    from tireforce.diagnosis import EXIT_NOTHING_ESTIMATED
+    from tireforce.replay import load_estimates_db, load_replay_profile
+
     if not args.stats_interval > 0:
         print(f"tireforce run: --stats-interval: {args.stats_interval}: must be > 0",
               file=sys.stderr)
@@ -652,6 +779,77 @@ def _run_daemon_command(args: argparse.Namespace, early: EarlyStop) -> int:
     return EXIT_OK
 
 
+EXIT_SOME_FAILED = 3
+"""``batch``: the batch ran, but some logs failed or were damaged, or it was stopped."""
+
+
+def _cmd_batch(args: argparse.Namespace) -> int:
+    try:
+        from tireforce.fleet import batch  # the optional extra
+        from tireforce.fleet.manifest import (
+            directory_jobs,
+            load_manifest,
+            parse_map_option,
+        )
+    except ImportError as exc:
+        print(f"tireforce batch: needs the fleet extra (pip install 'tireforce[fleet]'): "
+              f"{exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    if args.source.is_dir():
+        if not args.map:
+            raise ConfigError([ConfigProblem("tireforce batch", "--map", str(args.source),
+                                             "a directory needs --map SUBDIR=CONFIG")])
+        try:
+            mapping = [parse_map_option(text) for text in args.map]
+        except ValueError as exc:
+            raise ConfigError([ConfigProblem("tireforce batch", "--map", "", str(exc))]) from None
+        jobs = directory_jobs(args.source, mapping, "tireforce batch")
+    else:
+        if args.map:
+            raise ConfigError([ConfigProblem("tireforce batch", "--map", str(args.source),
+                                             "only with a directory (a manifest names the "
+                                             "configurations)")])
+        jobs = load_manifest(args.source)
+    the_plan = batch.plan(jobs, args.out, force=args.force)
+    inputs = batch.input_files(the_plan)
+    if not args.source.is_dir():
+        inputs["manifest"] = args.source
+    _check_outputs("tireforce batch", inputs, batch.output_files(the_plan, args.out))
+    if args.dry_run:
+        for line in batch.plan_lines(the_plan):
+            print(line)
+        return EXIT_OK
+    stop_signals = (signal.SIGTERM, signal.SIGHUP)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in stop_signals}
+    result: Any = None
+    try:
+        with batch.open_output(args.out):
+            bar = batch.progress_bar(len(the_plan.to_run))
+            if not the_plan.to_run:
+                result = batch.run_plan(the_plan, None, args.out)
+            else:
+                with batch.open_client(args.scheduler, args.workers,
+                                       args.memory_limit) as client:
+                    result = batch.run_plan(the_plan, client, args.out, on_result=bar)
+    except KeyboardInterrupt as exc:
+        print(f"tireforce batch: stopped by {exc or 'SIGINT'}; the summary holds every log "
+              "finished, the rest run on the next batch", file=sys.stderr)
+        return EXIT_SOME_FAILED
+    except OSError as exc:  # the output, its lock, the scheduler (unreachable: OSError)
+        print(f"tireforce batch: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    for line in batch.result_lines(result, args.out):
+        print(line)
+    return EXIT_SOME_FAILED if result.failed else EXIT_OK
+
+
 def _cmd_check_config(args: argparse.Namespace) -> int:
     status = EXIT_OK
     for path in args.files:
@@ -667,6 +865,8 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from tireforce.sim import SCENARIOS, simulate, write_log, write_truth_csv
+
     if args.scenario not in SCENARIOS:
         print(f"tireforce simulate: {args.scenario!r}: unknown scenario (one of "
               + ", ".join(SCENARIOS) + ")", file=sys.stderr)
@@ -695,6 +895,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from tireforce.params import METHODS
+    from tireforce.sim import DEFAULT_NOISE, DEFAULT_TIRE, SCENARIOS
+    from tireforce.validation.perturb import config_case, perturbation_case, sensitivity_cases
+    from tireforce.validation.plots import PlotsUnavailableError
+    from tireforce.validation.report import summary_lines as validation_summary_lines
+    from tireforce.validation.run import ValidationError, validate
+
     scenarios = list(dict.fromkeys(args.scenario or SCENARIOS))
     for name in scenarios:
         if name not in SCENARIOS:
@@ -751,7 +958,7 @@ def _quiet_stdout() -> None:
 
 
 def _main(argv: list[str] | None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser(_command_of(sys.argv[1:] if argv is None else argv)).parse_args(argv)
     if args.log_level is None:
         args.log_level = "INFO" if args.command == "run" else "WARNING"
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
@@ -770,8 +977,10 @@ def _main(argv: list[str] | None) -> int:
             return _cmd_simulate(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "batch":
+            return _cmd_batch(args)
         if args.command == "reference":
-            from tireforce.can.profile_reference import reference_text  # noqa: PLC0415
+            from tireforce.can.profile_reference import reference_text
 
             sys.stdout.write(reference_text())
             return EXIT_OK

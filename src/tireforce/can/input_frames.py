@@ -23,6 +23,7 @@ from collections.abc import Callable
 from typing import Any
 
 from tireforce.can.checksums import ChecksumSpec, checksum_code
+from tireforce.can.codegen import compiled
 from tireforce.can.dbcfile import message_is_fd
 from tireforce.can.profile import GROUPS, TORQUE_INPUTS, InputMapping, Profile, torque_inputs
 from tireforce.can.signals import SignalLayout
@@ -384,7 +385,7 @@ class InputDecoder:
                      "        return USED"]
         code += ["    dec.used += 1", "    return USED"]
         source = "\n".join(code) + "\n"
-        exec(compile(source, f"<tireforce decoder {dec.name}>", "exec"), ns)  # noqa: S102
+        exec(compiled(source, f"<tireforce decoder {dec.name}>", "exec"), ns)  # noqa: S102
         dec.source = source
         handler: Callable[..., str] = ns["feed"]
         return handler
@@ -440,7 +441,7 @@ class InputDecoder:
                      for sl in slots]
             code.append(f"    inp.{flag} = {' and '.join(terms)}")
         source = "\n".join(code) + "\n"
-        exec(compile(source, "<tireforce input fill>", "exec"), ns)  # noqa: S102
+        exec(compiled(source, "<tireforce input fill>", "exec"), ns)  # noqa: S102
         self.fill_source = source
         fill: Callable[[float, EstimatorInputs], None] = ns["fill"]
         return fill
