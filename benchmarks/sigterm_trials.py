@@ -51,11 +51,12 @@ import can  # noqa: E402
 from tireforce.bus import frame_to_message, open_bus  # noqa: E402
 from tireforce.config import load_config  # noqa: E402
 from tireforce.logs.writer import CandumpWriter  # noqa: E402
+from tireforce.replay import CSV_COLUMNS  # noqa: E402
 from tireforce.sim import simulate  # noqa: E402
 
 CONFIG = REPO / "config" / "tireforce.yaml"
 GROUP = "239.74.163.2"
-CSV_FIELDS = 29
+CSV_FIELDS = len(CSV_COLUMNS)
 CANDUMP_LINE = re.compile(r"^\((\d+\.\d{6})\) \w+ [0-9A-F]{3,8}#[0-9A-F]*( [RT])?$")
 
 

@@ -254,5 +254,7 @@ def test_the_profiles_signal_semantics_make_no_allocator_call(
         feed_full, fill_full = per_frame(full, frames)
         feed_bare, fill_bare = per_frame(bare, frames)
         assert fill_full <= 0 and fill_bare <= 0
-        assert feed_full <= feed_bare, (feed_full, feed_bare)
+        # one call per frame would be 300 more; a few are CPython's own (re-specialising
+        # a code path, a dict's resize), seen as 0 or 1 from run to run
+        assert feed_full <= feed_bare + 10, (feed_full, feed_bare)
 

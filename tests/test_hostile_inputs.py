@@ -22,6 +22,7 @@ import pytest
 
 from conftest import CONFIG, REPO
 from tireforce.config import load_config
+from tireforce.replay import CSV_COLUMNS
 from tireforce.sim import simulate, write_log
 
 MEMORY_LIMIT = 1 << 30  # bytes of address space: the interpreter with numpy needs ~600 MB
@@ -285,7 +286,8 @@ def test_sighup_stops_a_realtime_replay_with_whole_steps(tmp_path: Path, sim_log
     assert proc.returncode == 0, err
     assert "stopped by SIGHUP" in err
     lines = csv.read_text().split("\n")
-    assert lines[-1] == "" and all(len(ln.split(",")) == 29 for ln in lines[:-1])
+    fields = len(CSV_COLUMNS)
+    assert lines[-1] == "" and all(len(ln.split(",")) == fields for ln in lines[:-1])
     assert f"steps {len(lines) - 2}," in out
 
 

@@ -652,7 +652,8 @@ def test_the_defaults_of_the_matrix(tmp_path: Path, monkeypatch: pytest.MonkeyPa
         seen.update(cars=[c.path for c in cars], scenarios=scenarios, cases=cases, **axes)
         raise ValidationError("stopped by the test")
 
-    monkeypatch.setattr("tireforce.cli.validate", fake_validate)
+    # the cli imports it when the command runs
+    monkeypatch.setattr("tireforce.validation.run.validate", fake_validate)
     code, _, err = _run_cli(["--out", str(tmp_path / "r")], capsys)
     assert code == 1 and "stopped by the test" in err
     assert seen == {"cars": [CONFIG], "scenarios": list(SCENARIOS), "cases": [], "seeds": [0],

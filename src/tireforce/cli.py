@@ -187,14 +187,6 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     if command in (None, "simulate"):
         _args_simulate(sim)
 
-    ref = sub.add_parser(
-        "reference", help="print a reference generated from the code (docs/profile.md)",
-        description="Print the reference of a file kind, generated from the tables that "
-                    "validate it: 'profile', the signal profile's inputs, units, keys and "
-                    "rules (docs/profile.md is this text).")
-    if command in (None, "reference"):
-        ref.add_argument("what", choices=["profile"], help="the file kind: profile")
-
     val = sub.add_parser(
         "validate", help="compare the estimator with the simulator's truth: a report",
         description="Simulate each scenario per car (--config), tyre, noise preset and seed "
@@ -219,6 +211,14 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
                     "manifest, configuration or argument (nothing run), 1 any other failure.")
     if command in (None, "batch"):
         _args_batch(batch)
+
+    ref = sub.add_parser(
+        "reference", help="print a reference generated from the code (docs/profile.md)",
+        description="Print the reference of a file kind, generated from the tables that "
+                    "validate it: 'profile', the signal profile's inputs, units, keys and "
+                    "rules (docs/profile.md is this text).")
+    if command in (None, "reference"):
+        ref.add_argument("what", choices=["profile"], help="the file kind: profile")
 
     for name, each in sub.choices.items():  # every command takes it after its name too
         each.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,

@@ -290,7 +290,8 @@ class InputDecoder:
         return OTHER_CHANNEL
 
     def _reject(self, dec: _Message, cause: str) -> str:
-        dec.good = 0  # the next frames must pass again, dec.need in a row
+        if cause is not COUNTER:  # a repeat (a logger's duplicate, a stuck sender) is no
+            dec.good = 0  # foreign frame: else the next frames must pass, dec.need in a row
         dec.counts[cause] += 1
         self.rejected_since_fill += 1
         return cause

@@ -671,9 +671,7 @@ class Estimator:
             out.std_fx_rear_n = planar.std_fxr
         else:  # FxR = Fx3 + Fx4 (eq. 4)
             out.fx_rear_n = out.fx_rl_n + out.fx_rr_n
-            s3 = out.std_fx_rl_n
-            s4 = out.std_fx_rr_n
-            out.std_fx_rear_n = math.sqrt(s3 * s3 + s4 * s4)
+            out.std_fx_rear_n = out.std_fx_rl_n + out.std_fx_rr_n  # <= s3 + s4: as FxF's
         if wf is None and not degraded:  # FxF the planar's third parameter, shared evenly
             out.fx_fl_n = out.fx_fr_n = 0.5 * planar.fxr
             out.std_fx_fl_n = out.std_fx_fr_n = 0.5 * planar.std_fxr
@@ -681,9 +679,10 @@ class Estimator:
             out.std_fx_front_n = planar.std_fxr
         else:
             out.fx_front_n = out.fx_fl_n + out.fx_fr_n  # FxF = Fx1 + Fx2
-            s1 = out.std_fx_fl_n
-            s2 = out.std_fx_fr_n
-            out.std_fx_front_n = math.sqrt(s1 * s1 + s2 * s2)
+            # std(Fx1 + Fx2) <= s1 + s2: their errors correlate (one torque split, the
+            # shared rolling resistance and wheel-speed filter model; measured on the
+            # simulator's library: correlation ~0.5, var(z) 1.9 with sqrt(s1^2 + s2^2))
+            out.std_fx_front_n = out.std_fx_fl_n + out.std_fx_fr_n
         out.std_fy_front_n = planar.std_fyf
         out.std_fy_rear_n = planar.std_fyr
         out.mode = planar.mode
@@ -722,9 +721,7 @@ class Estimator:
                 s = out.std_fx_fr_n
                 out.std_fx_fr_n = math.sqrt(self.scale2_fx_front * s * s
                                             + self.floor2_fx_front)  # sqrt(a^2 s^2 + b^2)
-                s1 = out.std_fx_fl_n
-                s2 = out.std_fx_fr_n
-                out.std_fx_front_n = math.sqrt(s1 * s1 + s2 * s2)  # std(Fx1 + Fx2)
+                out.std_fx_front_n = out.std_fx_fl_n + out.std_fx_fr_n  # std(Fx1 + Fx2), as above
             else:  # the rear-drive rows' FxF, shared evenly
                 s = out.std_fx_front_n
                 s = math.sqrt(self.scale2_fx_rear * s * s + self.floor2_fx_rear)  # std(FxF)
@@ -748,9 +745,7 @@ class Estimator:
                 s = out.std_fx_rr_n
                 out.std_fx_rr_n = math.sqrt(self.scale2_fx_front * s * s
                                             + self.floor2_fx_front)  # sqrt(a^2 s^2 + b^2)
-                s3 = out.std_fx_rl_n
-                s4 = out.std_fx_rr_n
-                out.std_fx_rear_n = math.sqrt(s3 * s3 + s4 * s4)  # std(Fx3 + Fx4)
+                out.std_fx_rear_n = out.std_fx_rl_n + out.std_fx_rr_n  # std(Fx3 + Fx4), as FxF's
 
         out.t_s = t_s
         out.valid = valid
