@@ -4,8 +4,9 @@
 :mod:`tireforce.sim.scenarios` with the vehicle of ``config`` (the true one: validation may
 configure the estimator with a wrong one; the ABS converts the wheel speeds to km/h with the
 profile's conversion radius ``radius_m``, not the true rolling radius, as a real ABS does)
-on a tyre set of :mod:`tireforce.sim.tire_sets`, and returns the frames of the reference
-car's DBC (the DBC of ``config``'s profile, ``dbc/tireforce_inputs.dbc``) with a sensor-noise
+on a tyre set of :mod:`tireforce.sim.tire_sets`, and returns the frames of the DBC of
+``config``'s profile (the reference car's ``dbc/tireforce_inputs.dbc``, or any car's
+through its profile: :mod:`.profile_frames`) with a sensor-noise
 preset of :mod:`tireforce.sim.noise`, and the true forces at 100 Hz on the frames' time base.
 Deterministic for a seed: the noise is the only random part. It is :func:`drive` (the
 dynamics and the truth, which the noise and the seed do not change) followed by
@@ -36,6 +37,7 @@ from tireforce.replay import CSV_COLUMNS
 from tireforce.sim.model import sim_vehicle_params
 from tireforce.sim.noise import DEFAULT_NOISE, NOISE_PRESETS, NoisePreset
 from tireforce.sim.powertrain import PowertrainParams, electric_params, is_electric
+from tireforce.sim.profile_frames import check_profile, profile_frames
 from tireforce.sim.run import Record, run_dynamics
 from tireforce.sim.scenarios import LIBRARY, SCENARIOS, Scenario
 from tireforce.sim.sensors import CHANNEL, CHASSIS_LATENCY_S, sensor_frames
@@ -48,6 +50,10 @@ __all__ = ["DEFAULT_NOISE", "DEFAULT_TIRE", "LIBRARY", "NOISE_PRESETS", "SCENARI
 
 FloatArray = npt.NDArray[np.float64]
 
+REFERENCE_MESSAGES = frozenset({"IMU_DATA", "WHEEL_SPEEDS", "STEERING", "DRIVE_TORQUE", "ENGINE",
+                                "BRAKE", "GNSS_SPEED", "DRIVE_TORQUE_REAR", "MOTOR_TORQUE"})
+"""The reference car's messages (dbc/tireforce_inputs.dbc): a DBC with all of them is sent
+by :func:`tireforce.sim.sensors.sensor_frames`, every message of it."""
 TRUTH_RATE_HZ = 100.0
 SIM_STEP_S = 1e-3
 """RK4 step; halving it changes the forces by far less than 0.1 % (tests/test_sim.py)."""
@@ -74,7 +80,7 @@ class SimResult:
     scenario: str
     description: str
     frames: list[LogFrame]
-    """Every frame of the reference car's DBC as the car sends them, in time order."""
+    """Every frame of the profile's DBC as the car sends them, in time order."""
     truth_t_s: FloatArray
     """Times of the truth rows [s] (100 Hz), on the frames' time base."""
     truth: dict[str, FloatArray]
@@ -108,7 +114,8 @@ def simulate(name: str, config: TireforceConfig, seed: int = 0,
     the sensor noise of ``noise`` (``"none"``: the exact values, quantised by the DBC only).
 
     :raises KeyError: an unknown scenario, noise preset or tyre name.
-    :raises ConfigError: ``config``'s profile does not use the reference car's DBC.
+    :raises ConfigError: ``config`` has no profile, or its profile maps an input the
+        simulator has no truth for (:mod:`tireforce.sim.profile_frames`).
     """
     preset = noise_preset(noise)
     d = drive(name, config, tire, step_s)
@@ -122,8 +129,8 @@ def drive(name: str, config: TireforceConfig, tire: TireParams | str = DEFAULT_T
     """The dynamics of scenario ``name`` for ``config``'s vehicle on ``tire``, and the truth.
 
     :raises KeyError: an unknown scenario or tyre name.
-    :raises ConfigError: ``config``'s profile does not use the reference car's DBC (checked
-        first: no minutes of simulation for frames that cannot be sent).
+    :raises ConfigError: as :func:`simulate` (checked first: no minutes of simulation for
+        frames that cannot be sent).
     """
     sc = LIBRARY[name]
     params = tire_params(tire)
@@ -151,29 +158,29 @@ def drive(name: str, config: TireforceConfig, tire: TireParams | str = DEFAULT_T
 def drive_frames(d: Drive, config: TireforceConfig, seed: int,
                  noise: NoisePreset | str = DEFAULT_NOISE) -> list[LogFrame]:
     """The frames the car of ``config`` sends over the drive ``d`` (made with the same
-    ``config``), with the sensor noise of ``noise`` drawn from ``seed``."""
-    database, radii = _sensor_setup(config)
-    return sensor_frames(d.record, database, radii, seed, noise_preset(noise))
+    ``config``), with the sensor noise of ``noise`` drawn from ``seed``: the reference
+    car's DBC by its own sender, any other car's through its profile
+    (:mod:`tireforce.sim.profile_frames`)."""
+    profile, reference, radii = _sensor_setup(config)
+    if reference:
+        return sensor_frames(d.record, profile.database, radii, seed, noise_preset(noise))
+    return profile_frames(d.record, profile, radii, seed, noise_preset(noise))
 
 
-def _sensor_setup(config: TireforceConfig) -> tuple[object, tuple[float, ...]]:
-    """The DBC of ``config``'s profile and the ABS's conversion radii; a ConfigError when
-    the profile's DBC is not the reference car's."""
+def _sensor_setup(config: TireforceConfig) -> tuple[Profile, bool, tuple[float, ...]]:
+    """The profile of ``config``, whether its DBC is the reference car's (every message of
+    dbc/tireforce_inputs.dbc: sent by :func:`sensor_frames`), and the ABS's conversion
+    radii; a ConfigError without a profile or with inputs the simulator cannot produce."""
     vehicle = config.vehicle
     if config.profile_path is None:
         raise ConfigError([ConfigProblem(str(config.path), "profile", "missing",
                                          "the simulator sends the frames of the profile's DBC")])
     profile = load_profile(config.profile_path, vehicle)
-    database = profile.database
-    missing = {"IMU_DATA", "WHEEL_SPEEDS", "STEERING", "DRIVE_TORQUE", "ENGINE", "BRAKE",
-               "GNSS_SPEED", "DRIVE_TORQUE_REAR", "MOTOR_TORQUE"} - {
-                   m.name for m in database.messages}
-    if missing:
-        raise ConfigError([ConfigProblem(
-            str(config.profile_path), "dbc", str(profile.dbc_path),
-            "the simulator sends the reference car's messages (dbc/tireforce_inputs.dbc); "
-            f"this DBC lacks {', '.join(sorted(missing))}")])
-    return database, abs_conversion_radii_m(profile, vehicle)
+    names = {m.name for m in profile.database.messages}
+    reference = names >= REFERENCE_MESSAGES
+    if not reference:
+        check_profile(profile)
+    return profile, reference, abs_conversion_radii_m(profile, vehicle)
 
 
 def abs_conversion_radii_m(profile: Profile, vehicle: VehicleParams) -> tuple[float, ...]:
@@ -190,11 +197,11 @@ def abs_conversion_radii_m(profile: Profile, vehicle: VehicleParams) -> tuple[fl
 
 
 def write_log(result: SimResult, path: Path) -> None:
-    """The frames as a candump ``-L`` log (python-can's writer)."""
+    """The frames as a candump ``-L`` log (python-can's writer), each on its channel (a
+    profile's buses), a frame over 8 bytes as CAN FD."""
     writer = CandumpWriter(path, CHANNEL)
     try:
-        for t_s, arbitration_id, _flags, data, _channel in result.frames:
-            writer.write(t_s, [(arbitration_id, data)])
+        writer.write_frames(result.frames)
     finally:
         writer.close()
 
