@@ -9,7 +9,8 @@ goes out with
   table's units, :mod:`tireforce.sim.noise`), turned back through the profile's mapping
   (``physical = value_SI / factor + offset``: its unit, sign, scale, offset and a wheel
   speed's conversion radius), quantised to the signal's raw code (round half away from
-  zero), clipped to the profile's range and the DBC's, and moved off the profile's
+  zero), clipped to the profile's range (an explicit one overrides a DBC's wrong range, as
+  in the decoder) and to the signal's codes, and moved off the profile's
   ``invalid_values`` (a wheel speed's SNA code at the top of its range) by one code
   toward zero;
 * the input's ``valid`` signal at its (first) valid code, a ``fault`` signal at 0; a flag
@@ -112,11 +113,9 @@ def _period_s(msg: object, mappings: list[InputMapping], profile: Profile) -> fl
 
 
 def _raw(lay: SignalLayout, physical: float, m: InputMapping) -> int:
-    """The raw code of ``physical`` in ``lay``, within the profile's and the DBC's ranges
-    and off the invalid codes."""
+    """The raw code of ``physical`` in ``lay``, within the profile's range (its own, else
+    the DBC's: the decoder's) and off the invalid codes."""
     lo, hi = m.range_lo, m.range_hi
-    if lay.minimum is not None and lay.maximum is not None and lay.minimum < lay.maximum:
-        lo, hi = max(lo, lay.minimum), min(hi, lay.maximum)
     x = min(max(physical, lo), hi)
     q = (x - lay.offset) / lay.scale
     raw = math.floor(abs(q) + 0.5) * (1 if q >= 0 else -1)
