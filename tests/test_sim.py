@@ -277,9 +277,35 @@ def test_truth_is_on_the_chassis_time_base(config, lane_change) -> None:  # type
         r.record.data["fy_w1"][::10] + r.record.data["fy_w2"][::10])
 
 
-def test_simulator_refuses_a_profile_of_another_car(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="reference car"):
-        simulate("lane_change", load_config(REPO / "config" / "toyota_rav4.yaml"))
+def test_simulator_drives_another_car_through_its_profile() -> None:
+    """The RAV4's profile (its own DBC, Toyota's checksum in a byte the DBC does not
+    declare): every frame of the drive is taken by its replay (the real cars of
+    tests/test_real_cars.py have the rest)."""
+    config = load_config(REPO / "config" / "toyota_rav4.yaml")
+    sim = simulate("lane_change", config, 0)
+    profile = load_replay_profile(config)
+    result = replay_log(config, profile, load_estimates_db(config), Path("rav4.log"),
+                        frames=iter(sim.frames))
+    assert result.error is None and result.steps > 900
+    assert {f[4] for f in sim.frames} == {"can0"}
+    for message, counts in result.by_message.items():
+        assert {k: v for k, v in counts.items() if v and k != "used"} == {}, message
+
+
+def test_simulator_refuses_an_input_it_has_no_truth_for(tmp_path: Path) -> None:
+    profile = (REPO / "config" / "profiles" / "tesla_model3_rwd.yaml").read_text().replace(
+        "../../dbc/", f"{REPO}/dbc/").replace("  ID118DriveSystemStatus:", (
+            "  ESP_brakeTorque: {bus: chassis}\n  ID118DriveSystemStatus:")) + (
+        "  brake_torque_fl_nm: {signal: ESP_brakeTorque.ESP_brakeTorqueFrL, unit: Nm, "
+        "sign: 1, timeout_s: 0.05}\n")
+    (tmp_path / "p.yaml").write_text(profile)
+    top = (REPO / "config" / "tesla_model3_rwd.yaml").read_text().replace(
+        "vehicles/", f"{REPO}/config/vehicles/").replace("tuning/", f"{REPO}/config/tuning/")
+    top = top.replace("profiles/tesla_model3_rwd.yaml", str(tmp_path / "p.yaml")).replace(
+        "../dbc/", f"{REPO}/dbc/")
+    (tmp_path / "t.yaml").write_text(top)
+    with pytest.raises(ConfigError, match=r"brake_torque_fl_nm.*no truth"):
+        simulate("lane_change", load_config(tmp_path / "t.yaml"))
 
 
 def test_an_open_loop_scenario_needs_a_pedal(config) -> None:  # type: ignore[no-untyped-def]
