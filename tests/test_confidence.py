@@ -172,7 +172,7 @@ def test_switched_on_each_std_is_scaled_and_floored(rls_config: TireforceConfig)
     assert columns[:5] == ["fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear"]
     # a front-wheel-drive car's FxF = Fx1 + Fx2: its std from theirs, calibrated
     fxf = columns.index("fx_front")
-    assert np.allclose(cal[:, fxf], np.hypot(cal[:, 0], cal[:, 1]), rtol=1e-12)
+    assert np.allclose(cal[:, fxf], cal[:, 0] + cal[:, 1], rtol=1e-12)  # s1 + s2 (correlated)
     raw, cal = raw[:, :5], cal[:, :5]
     a = np.array([2.0, 2.0, 0.5, 0.7, 1.5])
     b = np.array([3.0, 3.0, 40.0, 30.0, 60.0])
