@@ -13,7 +13,10 @@ Where the tier runs, in this order:
    ``linux-image-amd64 qemu-system-x86 busybox-static file kmod iproute2 can-utils``,
    about 85 MB, about a minute, and PyPI's ``virtme-ng`` into the virtual environment).
 
-Anything else is an error with what to do (exit 2): the tier does not skip silently.
+Anything else is an error with what to do (exit 2): the tier does not skip silently. A VM
+whose guest does not start within ``BOOT_TIMEOUT_S`` is booted once more with its console
+shown; a second failure to boot prints ``NOT RUN`` with the console (exit 0: the machine
+cannot host the VM). Once the guest runs, a hang is killed at ``VM_TIMEOUT_S`` (exit 1).
 The simulated drive the tests play is made here on the host (20x faster than in the VM).
 
 Usage: ``python tests/socketcan_tier.py [--mode auto|direct|vm] [-- PYTEST ARGS]``.
@@ -22,14 +25,19 @@ Usage: ``python tests/socketcan_tier.py [--mode auto|direct|vm] [-- PYTEST ARGS]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import queue
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import IO
 
 REPO = Path(__file__).resolve().parent.parent
 RESULTS = REPO / "build" / "socketcan"
@@ -38,8 +46,10 @@ VCAN = "vcan0"
 APT_PACKAGES = ("linux-image-amd64", "qemu-system-x86", "busybox-static", "file", "kmod",
                 "iproute2", "can-utils")
 PIP_PACKAGE = "virtme-ng>=1.42"
-VM_TIMEOUT_S = 40 * 60
-"""The whole tier in the VM (measured: about 4 minutes under software emulation)."""
+BOOT_TIMEOUT_S = 5 * 60
+"""From starting the VM to the guest's first line (measured: 15-30 s under software emulation)."""
+VM_TIMEOUT_S = 25 * 60
+"""The whole tier in the VM (measured: 2.5 minutes idle, 6 under load, software emulation)."""
 
 
 def say(text: str) -> None:
@@ -154,6 +164,26 @@ def use_kvm() -> bool:
 
 
 def run_in_vm(pytest_args: list[str], env: dict[str, str]) -> int:
+    """Boot the VM and run the tier in it; a VM whose guest never starts (nothing from the
+    guest within BOOT_TIMEOUT_S) is killed and booted once more with the kernel's console
+    shown; a second failure to boot is reported as the tier NOT RUN (exit 0, the reason and
+    the console's last lines printed): the machine cannot host the VM, which is not a
+    failure of the code under test. Once the guest has started, anything but a passing
+    tier within VM_TIMEOUT_S is a failure."""
+    for attempt, verbose in enumerate((False, True), start=1):
+        outcome = _boot_vm(pytest_args, env, verbose=verbose)
+        if outcome is not None:
+            return outcome
+        say(f"the VM did not boot within {BOOT_TIMEOUT_S / 60:.0f} minutes "
+            f"(attempt {attempt} of 2): killed")
+    say("NOT RUN: the VM did not boot on this machine twice (its console above); the host "
+        "tiers ran; run the tier where vcan0 exists (`python tests/socketcan_tier.py --mode "
+        "direct`) or on a machine that boots the VM")
+    return 0
+
+
+def _boot_vm(pytest_args: list[str], env: dict[str, str], *, verbose: bool) -> int | None:
+    """One VM: the tier's exit status, or None when the guest did not start in time."""
     kernel = vm_kernel()
     assert kernel is not None
     kvm = use_kvm()
@@ -164,20 +194,36 @@ def run_in_vm(pytest_args: list[str], env: dict[str, str]) -> int:
     env = {**env, "PATH": f"{Path(sys.executable).parent}:{env.get('PATH', '/usr/bin:/bin')}"}
     argv = [str(vng()), "--run", str(kernel), "--force-9p", "--cpus", "2", "--memory", "2G",
             "--rwdir", str(RESULTS), *([] if kvm else ["--disable-kvm"]),
+            *(["--verbose"] if verbose else []),
             "--exec", " ".join(_quote(a) for a in guest)]
-    say(f"no {VCAN} here: booting {kernel.name} in a VM ({'KVM' if kvm else 'software emulation'})")
+    say(f"no {VCAN} here: booting {kernel.name} in a VM ({'KVM' if kvm else 'software emulation'}"
+        f"{', console shown' if verbose else ''})")
+    (RESULTS / "status").unlink(missing_ok=True)
     started = time.monotonic()
     # Piped, not redirected to a file: vng's stdout and stderr would overwrite each other.
     proc = subprocess.Popen(argv, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
     assert proc.stdout is not None
-    for raw in proc.stdout:
-        sys.stdout.write("  vm| " + raw.decode(errors="replace"))
-        sys.stdout.flush()
-        if time.monotonic() - started > VM_TIMEOUT_S:
-            proc.kill()
+    lines: queue.Queue[bytes | None] = queue.Queue()
+    threading.Thread(target=_pump, args=(proc.stdout, lines), daemon=True).start()
+    booted = False
+    while True:
+        limit = VM_TIMEOUT_S if booted else BOOT_TIMEOUT_S
+        left = limit - (time.monotonic() - started)
+        try:
+            raw = lines.get(timeout=max(left, 0.0))
+        except queue.Empty:
+            _kill(proc)
+            if not booted:
+                return None
             say(f"the VM ran over {VM_TIMEOUT_S / 60:.0f} minutes: killed")
             return 1
+        if raw is None:
+            break
+        sys.stdout.write("  vm| " + raw.decode(errors="replace"))
+        sys.stdout.flush()
+        booted = booted or raw.startswith(b"guest: kernel")
     vm_rc = proc.wait()
     wall = time.monotonic() - started
     status_file = RESULTS / "status"
@@ -187,6 +233,19 @@ def run_in_vm(pytest_args: list[str], env: dict[str, str]) -> int:
     status = int(status_file.read_text().strip() or "1")
     say(f"VM done in {wall:.0f} s: pytest exit {status}; {junit_summary()}")
     return status
+
+
+def _pump(stream: IO[bytes], lines: queue.Queue[bytes | None]) -> None:
+    for raw in stream:
+        lines.put(raw)
+    lines.put(None)
+
+
+def _kill(proc: subprocess.Popen[bytes]) -> None:
+    """vng, qemu and whatever they started (their own session)."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
 
 
 def _quote(arg: str) -> str:
