@@ -1,9 +1,9 @@
 """Estimator outputs -> the estimate frames of ``dbc/tireforce_estimates.dbc``.
 
 Compiled at start-up from the DBC (cantools' model): every signal of an estimate message
-must be a byte-aligned little-endian integer of 8, 16 or 32 bits, so each message is one
-``struct.Struct.pack_into`` into a buffer made once; the per-field quantising is generated
-as straight-line Python from the DBC at start-up. Values are quantised with the DBC's
+must be a byte-aligned little-endian integer of 8, 16 or 32 bits, so each field is written
+byte by byte into a buffer made once, by straight-line Python generated from the DBC at
+start-up (no integer over 255 made: :meth:`EstimateEncoder._generate`). Values are quantised with the DBC's
 scale and offset and saturated at the signal's range (never wrapped); a saturated message
 sets its bit in TF_STATUS.SATURATED. A non-finite value is sent as 0 and counts as
 saturated. TF_STATUS goes last with the step's counter and its CRC-8 (SAE J1850). The CAN FD
@@ -71,14 +71,20 @@ def load_estimates_database(path: Path) -> Any:
 
 
 class _Field:
-    __slots__ = ("attr", "hi", "lo", "offset", "scale")
+    __slots__ = ("attr", "byte", "hi", "lo", "offset", "scale", "signed", "size")
 
-    def __init__(self, attr: str, scale: float, offset: float, lo: int, hi: int) -> None:
+    def __init__(self, attr: str, scale: float, offset: float, lo: int, hi: int,
+                 byte: int = 0, size: int = 1, signed: bool = False) -> None:
         self.attr = attr
         self.scale = scale
         self.offset = offset
         self.lo = lo
         self.hi = hi
+        self.byte = byte
+        """The field's first byte in the frame (little-endian)."""
+        self.size = size
+        """Its width in bytes (1, 2 or 4)."""
+        self.signed = signed
 
 
 class _Message:
@@ -163,50 +169,70 @@ class EstimateEncoder:
                 lo = max(lo, math.ceil((sig.minimum - offset) / scale - 1e-9))
             if sig.maximum is not None:
                 hi = min(hi, math.floor((sig.maximum - offset) / scale + 1e-9))
-            fields.append(_Field(sources[sig.name], scale, offset, lo, hi))
+            fields.append(_Field(sources[sig.name], scale, offset, lo, hi, start,
+                                 sig.length // 8, bool(sig.is_signed)))
         fmt += "x" * (msg.length - pos)
         return _Message(msg.name, msg.frame_id, fmt, msg.length, fields, bit)
 
     def _generate(self) -> Any:
         """Python source for all messages, compiled once: straight-line code per field (no
-        loop, no getattr by name), one ``pack_into`` per message. Returns the function
-        ``encode(out, counter) -> saturated bits``."""
+        loop, no getattr by name), its bytes written into the message's buffer. Returns the
+        function ``encode(out, counter) -> saturated bits``.
+
+        No integer over 255 is made (they are objects, allocated and freed at every step):
+        a value is quantised and saturated as a float, rounded half to even as ``round()``
+        does (``x - floor(x)`` is exact for a double), and written byte by byte from float
+        quotients (``int()`` of a float below 256 is one of the interpreter's shared small
+        integers); the same bytes as ``struct.pack_into`` of ``round()`` (the tests compare
+        with cantools)."""
         lines = ["def encode(out, counter):", "    saturated = 0"]
         namespace: dict[str, Any] = {}
+
+        def write(var: str, f: _Field, buf: str) -> None:
+            """The float ``var`` (integral, in the field's range) as its bytes."""
+            if f.signed:
+                lines.append(f"    if {var} < 0.0:  # two's complement")
+                lines.append(f"        {var} += {float(1 << (8 * f.size))!r}")
+            for k in range(f.size):
+                part = f"{var} // {float(1 << (8 * k))!r} % 256.0" if k else f"{var} % 256.0"
+                lines.append(f"    {buf}[{f.byte + k}] = int({part})")
+
         for m, msg in enumerate(self.messages):
-            namespace[f"pack{m}"] = msg.struct.pack_into
-            namespace[f"buf{m}"] = msg.buf
+            buf = f"buf{m}"
+            namespace[buf] = msg.buf
             lines.append(f"    sat = 0  # {msg.name}")
-            names = []
             for i, f in enumerate(msg.fields):
                 r = f"r{m}_{i}"
-                names.append(r)
-                if f.attr == ":saturated":  # the messages before, and this one's so far
-                    lines.append(f"    {r} = saturated | sat << {msg.saturated_bit}")
+                if f.attr in (":saturated", ":counter", ":checksum"):
+                    # small integers (the SATURATED bits, the counter, the CRC's byte)
+                    value = {":saturated": f"saturated | sat << {msg.saturated_bit}",
+                             ":counter": "counter", ":checksum": "0"}[f.attr]
+                    lines.append(f"    {r} = {value}")
+                    for k in range(f.size):
+                        lines.append(f"    {buf}[{f.byte + k}] = ({r} >> {8 * k}) & 255"
+                                     if k else f"    {buf}[{f.byte}] = {r} & 255")
                     continue
-                if f.attr == ":counter":
-                    lines.append(f"    {r} = counter")
-                    continue
-                if f.attr == ":checksum":
-                    lines.append(f"    {r} = 0")
-                    continue
-                quantise = (f"round(x * {1.0 / f.scale!r})" if f.offset == 0.0
-                            else f"round((x - {f.offset!r}) / {f.scale!r})")
+                scaled = (f"x * {1.0 / f.scale!r}" if f.offset == 0.0
+                          else f"(x - {f.offset!r}) / {f.scale!r}")
                 lines += [
                     f"    x = out.{f.attr}",
                     "    if x - x == 0:  # finite",
-                    f"        {r} = {quantise}",
-                    f"        if {r} < {f.lo}:",
-                    f"            {r} = {f.lo}",
+                    f"        y = {scaled}  # raw = (physical - offset) / scale",
+                    f"        {r} = y // 1.0",
+                    f"        d = y - {r}",
+                    f"        if d > 0.5 or (d == 0.5 and {r} % 2.0 == 1.0):  # half to even",
+                    f"            {r} += 1.0",
+                    f"        if {r} < {float(f.lo)!r}:",
+                    f"            {r} = {float(f.lo)!r}",
                     "            sat = 1",
-                    f"        elif {r} > {f.hi}:",
-                    f"            {r} = {f.hi}",
+                    f"        elif {r} > {float(f.hi)!r}:",
+                    f"            {r} = {float(f.hi)!r}",
                     "            sat = 1",
                     "    else:",
-                    f"        {r} = 0",
+                    f"        {r} = 0.0",
                     "        sat = 1",
                 ]
-            lines.append(f"    pack{m}(buf{m}, 0, {', '.join(names)})")
+                write(r, f, buf)
             lines.append(f"    saturated |= sat << {msg.saturated_bit}")
         lines.append("    return saturated")
         source = "\n".join(lines) + "\n"
