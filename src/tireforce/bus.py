@@ -32,6 +32,8 @@ from can.typechecking import CanFilter
 
 from tireforce.can.input_frames import EXTENDED_KEY, InputDecoder
 from tireforce.config import ConfigError, ConfigProblem
+from tireforce.daemon import rawcan
+from tireforce.daemon.rawcan import RawCan
 from tireforce.logs.frames import (
     FLAG_BRS,
     FLAG_ERROR,
@@ -51,6 +53,7 @@ __all__ = [
     "frame_to_message",
     "message_to_frame",
     "open_bus",
+    "open_raw_can",
     "receive_filters",
     "recv_frames",
     "set_receive_buffer",
@@ -197,17 +200,21 @@ def set_receive_buffer(bus: can.BusABC, size_bytes: int) -> int | None:
     sock = getattr(bus, "socket", None)
     if not isinstance(sock, socket.socket):
         return None
+    return _set_rcvbuf(sock, size_bytes, str(bus.channel_info))
+
+
+def _set_rcvbuf(sock: socket.socket, size_bytes: int, name: str) -> int:
     try:
         sock.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size_bytes)
     except OSError:
         try:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size_bytes)
         except OSError as exc:
-            log.warning("cannot set the receive buffer of %s: %s", bus.channel_info, exc)
+            log.warning("cannot set the receive buffer of %s: %s", name, exc)
     got: int = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
     if got < size_bytes:
         log.warning("receive buffer of %s: %d bytes, asked for %d (raise net.core.rmem_max)",
-                    bus.channel_info, got, size_bytes)
+                    name, got, size_bytes)
     return got
 
 
@@ -280,3 +287,41 @@ class FixedFrames:
                                         exc.errno) from exc
         if sent != len(raw):
             raise can.CanOperationError(f"Failed to transmit: {sent} of {len(raw)} bytes")
+
+
+def open_raw_can(channel: str, *, filters: list[CanFilter], fd: bool = False,
+                 receive_buffer_bytes: int = 0, where: str = "bus") -> RawCan:
+    """Open SocketCAN ``channel`` as a raw socket of the daemon's lean path
+    (:mod:`tireforce.daemon.rawcan`): kernel receive filters (``CAN_RAW_FILTER``, with the
+    ID type), every error frame (``CAN_RAW_ERR_FILTER``, as python-can's socketcan bus),
+    ``CAN_RAW_FD_FRAMES`` when ``fd``, kernel receive stamps (``SO_TIMESTAMP``) and drop
+    counts (``SO_RXQ_OVFL``), the receive buffer (:func:`set_receive_buffer`'s rules), own
+    frames not received back (``CAN_RAW_RECV_OWN_MSGS`` 0, the kernel's default).
+
+    :raises BusError: no AF_CAN here, no such interface, a socket option refused."""
+    if not hasattr(socket, "AF_CAN"):
+        raise BusError(where, "socketcan channel", repr(channel),
+                       "cannot be opened: this Python has no AF_CAN")
+    try:
+        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    except OSError as exc:
+        raise BusError(where, "socketcan channel", repr(channel),
+                       f"cannot be opened: no SocketCAN here ({exc.strerror})") from exc
+    try:
+        sock.setsockopt(rawcan.SOL_CAN_RAW, rawcan.CAN_RAW_FILTER, rawcan.pack_filters(filters))
+        sock.setsockopt(rawcan.SOL_CAN_RAW, rawcan.CAN_RAW_ERR_FILTER, rawcan.CAN_ERR_MASK)
+        if fd:
+            sock.setsockopt(rawcan.SOL_CAN_RAW, rawcan.CAN_RAW_FD_FRAMES, 1)
+        sock.setsockopt(socket.SOL_SOCKET, rawcan.SO_TIMESTAMP, 1)
+        sock.setsockopt(socket.SOL_SOCKET, rawcan.SO_RXQ_OVFL, 1)
+        if receive_buffer_bytes:
+            _set_rcvbuf(sock, receive_buffer_bytes, f"socketcan channel {channel!r}")
+        sock.bind((channel,))
+    except OSError as exc:
+        sock.close()
+        log.debug("opening raw socketcan %r failed", channel, exc_info=True)
+        raise BusError(where, "socketcan channel", repr(channel),
+                       f"cannot be opened: {exc.strerror or exc}") from exc
+    bus = rawcan.RawCan(sock, channel)
+    log.info("opened %s", bus.channel_info)
+    return bus

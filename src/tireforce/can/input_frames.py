@@ -18,6 +18,7 @@ means frames were lost on the way and is counted (``counter_jumps``), the frame 
 from __future__ import annotations
 
 import math
+import re
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
@@ -31,6 +32,8 @@ from tireforce.estimator.inputs import EstimatorInputs
 from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
 from tireforce.params import VehicleParams
 
+_FLOAT_BYTES = 6
+"""A raw handler reads a signal spanning at most this many bytes as a float (exact)."""
 EXTENDED_KEY = 1 << 31
 """Added to a 29-bit frame ID in the decoder's keys (IDs are below 2^29)."""
 _TYPE_FLAGS = FLAG_EXTENDED | FLAG_REMOTE | FLAG_ERROR
@@ -193,6 +196,7 @@ class InputDecoder:
         self.rejected_since_fill = 0
         self.frame_id_of = {dec.name: key & ~EXTENDED_KEY for key, dec in self.messages.items()}
         self.handlers = {key: self._generate(dec) for key, dec in self.messages.items()}
+        self._raw_handlers: dict[int, Callable[..., str]] | None = None
         self.standard = {k: h for k, h in self.handlers.items() if not k & EXTENDED_KEY}
         self.extended = {k & ~EXTENDED_KEY: h for k, h in self.handlers.items()
                          if k & EXTENDED_KEY}
@@ -296,33 +300,95 @@ class InputDecoder:
         self.rejected_since_fill += 1
         return cause
 
-    def _generate(self, dec: _Message) -> Callable[..., str]:
+    @property
+    def raw_handlers(self) -> dict[int, Callable[..., str]]:
+        """Handlers of the kernel's ``can_frame``/``canfd_frame`` structs, by the struct's
+        ``can_id`` (the ID, :data:`EXTENDED_KEY` = ``CAN_EFF_FLAG`` for a 29-bit one):
+        ``handler(t_s, frame)`` with ``frame`` the struct's bytes (its length byte at 4,
+        the data from 8), the same checks, values and counts as :meth:`feed`, made at the
+        first use. They make no integer over 255 (each is an object, allocated and freed
+        per frame): a signal is read from its bytes as a float (exact: at most 6 bytes,
+        below 2^53), the counts are floats (the SocketCAN daemon's path,
+        :mod:`tireforce.daemon.rawloop`). A float key finds its handler (``256.0 ==
+        256``, the same hash)."""
+        if self._raw_handlers is None:
+            self._raw_handlers = {key: self._generate(dec, raw=True)
+                                  for key, dec in self.messages.items()}
+        return self._raw_handlers
+
+    def _generate(self, dec: _Message, raw: bool = False) -> Callable[..., str]:
         """Straight-line Python for one message, compiled at start-up: the checks, one
         ``int.from_bytes`` per byte order, shift/mask/scale per signal with the profile's
-        conversion folded in, the range checks, then the stores."""
+        conversion folded in, the range checks, then the stores. ``raw``: the handler of
+        a kernel struct (:attr:`raw_handlers`), each signal from its bytes as a float."""
         ns: dict[str, Any] = {"dec": dec, "reject": self._reject, "check": self._check,
+                              "raw_check": self._raw_check,
                               "from_bytes": int.from_bytes, "USED": USED, "FLAGGED": FLAGGED,
                               "RANGE": RANGE, "COUNTER": COUNTER, "CHECKSUM": CHECKSUM,
                               "WRONG_TYPE": WRONG_TYPE, "NAN": math.nan}
         expected = FLAG_EXTENDED if dec.extended else 0  # FD or not: from the frame
-        code = [
-            "def feed(t, arbitration_id, flags, data):",
-            f"    if flags & {_TYPE_FLAGS} != {expected} or len(data) != {dec.length}:",
-            "        return reject(dec, check(dec, arbitration_id, flags, data) or WRONG_TYPE)",
-        ]
+        length = dec.length
+        spans = [(s.big, s.shift, s.length) for s in dec.slots]
+        spans += [(s.flag_big, s.flag_shift, 1) for s in dec.slots if s.flag_mask]
+        if dec.counter is not None:
+            spans.append((dec.counter.big_endian, dec.counter.shift, dec.counter.length))
+        floats = raw and all((sh + n - 1) // 8 - sh // 8 < _FLOAT_BYTES for _, sh, n in spans)
+        """Every signal read from its bytes as a float (else the frame's integers)."""
+        if raw:  # the kernel's struct: can_id (EFF/RTR/ERR flags in byte 3), len at 4
+            code = [
+                "def feed(t, frame):",
+                f"    if frame[3] & 224 != {0x80 if dec.extended else 0} or frame[4] != "
+                f"{length}:",
+                "        return reject(dec, raw_check(dec, frame))",
+            ]
+        else:
+            code = [
+                "def feed(t, arbitration_id, flags, data):",
+                f"    if flags & {_TYPE_FLAGS} != {expected} or len(data) != {length}:",
+                "        return reject(dec, check(dec, arbitration_id, flags, data) or "
+                "WRONG_TYPE)",
+            ]
         if dec.algorithm is not None:  # table-driven, straight-line: nothing allocated
-            code += checksum_code(dec.algorithm, self.frame_id_of[dec.name], dec.length,
+            lines = checksum_code(dec.algorithm, self.frame_id_of[dec.name], length,
                                   dec.positions, ns, "return reject(dec, CHECKSUM)")
-        if dec.needs_big:
-            code.append("    big = from_bytes(data, 'big')")
-        if dec.needs_little:
-            code.append("    little = from_bytes(data, 'little')")
+            if raw:  # the data from byte 8 of the struct
+                lines = [re.sub(r"\bdata\[(\d+)\]", lambda m: f"frame[{8 + int(m[1])}]", ln)
+                         for ln in lines]
+            code += lines
+        if raw and not floats:
+            code.append(f"    data = bytes(frame[8:{8 + length}])")
+        if not floats:
+            if dec.needs_big:
+                code.append("    big = from_bytes(data, 'big')")
+            if dec.needs_little:
+                code.append("    little = from_bytes(data, 'little')")
+        one = "1.0" if raw else "1"
+        """A count's step: the raw handlers' counts are floats (no int over 255)."""
 
-        def extract(var: str, word: str, shift: int, mask: int, signed: bool, length: int) -> None:
+        def extract(var: str, word: str, shift: int, mask: int, signed: bool, n: int) -> None:
+            if floats:  # the bytes the signal spans, as one float, then its bits
+                big = word == "big"
+                lo, hi = shift // 8, (shift + n - 1) // 8
+                terms = []
+                for q in range(lo, hi + 1):  # q: the byte's place in the frame's integer
+                    byte = 8 + (length - 1 - q if big else q)
+                    terms.append(f"frame[{byte}]" + (f" * {float(256 ** (q - lo))!r}"
+                                                     if q > lo else ""))
+                x = " + ".join(terms)
+                sh = shift - 8 * lo
+                if sh:
+                    x = f"({x}) // {float(1 << sh)!r}"
+                if sh + n < 8 * (hi - lo + 1):
+                    x = f"({x}) % {float(mask + 1)!r}"
+                code.append(f"    {var} = {x}")
+                if signed:
+                    code.extend([f"    if {var} >= {float(1 << (n - 1))!r}:",
+                                 f"        {var} -= {float(mask + 1)!r}"])
+                return
             code.append(f"    {var} = ({word} >> {shift}) & {mask}" if shift
                         else f"    {var} = {word} & {mask}")
             if signed:
-                code.extend([f"    if {var} >> {length - 1}:", f"        {var} -= {mask + 1}"])
+                code.extend([f"    if {var} >> {n - 1}:", f"        {var} -= {mask + 1}"])
 
         if dec.counter is not None:
             c = dec.counter
@@ -330,8 +396,8 @@ class InputDecoder:
             code += ["    last = dec.last_counter",
                      "    if c == last:",
                      "        return reject(dec, COUNTER)",
-                     f"    if last >= 0 and c != (last + 1) & {c.mask}:",
-                     "        dec.counter_jumps += 1",
+                     f"    if last >= 0 and c != (last + 1) % {c.mask + 1}:",
+                     f"        dec.counter_jumps += {one}",
                      "    dec.last_counter = c"]
         for i, sl in enumerate(dec.slots):
             ns[f"s{i}"] = sl
@@ -367,14 +433,14 @@ class InputDecoder:
             limits = _saturation_codes(sl)
             if limits:  # a torque at its range limit is a saturated sensor, not a value
                 code += [f"    if v{i} in {limits!r}:", f"        ok{i} = False",
-                         "        dec.saturated += 1"]
+                         f"        dec.saturated += {one}"]
             si = (f"p{i}" if sl.active else f"(p{i} - {sl.offset!r}) * {sl.factor!r}"
                   "  # SI, ISO 8855")
             pad = ""
             if sl.invalid:  # not available: no value at this frame
                 pad = "    "
                 code += [f"    if na{i}:", f"        ok{i} = False", f"        s{i}.value = NAN",
-                         "        dec.unavailable += 1", "    else:"]
+                         f"        dec.unavailable += {one}", "    else:"]
             if math.isfinite(sl.stuck):  # a frozen value: when did it last change?
                 code += [f"{pad}    x{i} = {si}", f"{pad}    if x{i} != s{i}.value:",
                          f"{pad}        s{i}.changed = t", f"{pad}        s{i}.value = x{i}"]
@@ -382,14 +448,26 @@ class InputDecoder:
                 code.append(f"{pad}    s{i}.value = {si}")
             code += [f"    s{i}.t = t", f"    s{i}.ok = ok{i}{fresh}"]
         if oks:
-            code += [f"    if not ({' and '.join(oks)}):", "        dec.flagged += 1",
+            code += [f"    if not ({' and '.join(oks)}):", f"        dec.flagged += {one}",
                      "        return USED"]
-        code += ["    dec.used += 1", "    return USED"]
+        code += [f"    dec.used += {one}", "    return USED"]
         source = "\n".join(code) + "\n"
-        exec(compiled(source, f"<tireforce decoder {dec.name}>", "exec"), ns)  # noqa: S102
-        dec.source = source
+        exec(compiled(source, f"<tireforce {'raw ' if raw else ''}decoder {dec.name}>", "exec"),
+             ns)  # noqa: S102
+        if not raw:
+            dec.source = source
         handler: Callable[..., str] = ns["feed"]
         return handler
+
+    @staticmethod
+    def _raw_check(dec: _Message, frame: bytes | bytearray) -> str:
+        """The cause a kernel struct does not fit its message (the rare path)."""
+        flag_byte = frame[3]
+        flags = ((FLAG_EXTENDED if flag_byte & 0x80 else 0) | (FLAG_REMOTE if flag_byte & 0x40
+                                                                else 0)
+                 | (FLAG_ERROR if flag_byte & 0x20 else 0))
+        data = bytes(frame[8:8 + frame[4]])
+        return InputDecoder._check(dec, 0, flags, data) or WRONG_TYPE
 
     @staticmethod
     def _check(dec: _Message, arbitration_id: int, flags: int,
@@ -452,16 +530,16 @@ class InputDecoder:
         out: dict[str, dict[str, int]] = {}
         for key, dec in self.messages.items():
             counts = dict(dec.counts)
-            if dec.used:
-                counts[USED] = dec.used
+            if dec.used:  # int(): a raw handler counts in floats
+                counts[USED] = int(dec.used)
             if dec.flagged:
-                counts[FLAGGED] = dec.flagged
+                counts[FLAGGED] = int(dec.flagged)
             if dec.saturated:
-                counts[SATURATED] = dec.saturated
+                counts[SATURATED] = int(dec.saturated)
             if dec.unavailable:
-                counts[NOT_AVAILABLE] = dec.unavailable
+                counts[NOT_AVAILABLE] = int(dec.unavailable)
             if dec.counter_jumps:
-                counts["counter_jumps"] = dec.counter_jumps
+                counts["counter_jumps"] = int(dec.counter_jumps)
             out[f"{dec.name} ({_show_key(key)})"] = counts
         if self.unknown:
             out["(not in the profile)"] = {_show_key(k): v for k, v in sorted(self.unknown.items())}
