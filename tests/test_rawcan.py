@@ -6,14 +6,15 @@ times and counts, frame for frame."""
 
 from __future__ import annotations
 
+import contextlib
 import random
 import struct
 
+import can
 import pytest
 from can.interfaces.socketcan import utils as sc_utils
 from can.interfaces.socketcan.socketcan import build_can_frame
 
-import can
 from conftest import REPO
 from tireforce.can.input_frames import EXTENDED_KEY, InputDecoder
 from tireforce.config import load_config
@@ -26,7 +27,7 @@ CONFIGS = ("tireforce", "tireforce_fd", "toyota_rav4", "tesla_model3_awd", "hyun
 
 
 def test_frames_are_the_kernels_structs_as_python_can_builds_them() -> None:
-    rng = random.Random(1)
+    rng = random.Random(1)  # noqa: S311
     for _ in range(500):
         fd = rng.random() < 0.5
         ext = rng.random() < 0.5
@@ -40,7 +41,7 @@ def test_frames_are_the_kernels_structs_as_python_can_builds_them() -> None:
         raw = rawcan.build_frame(aid, flags, data)
         oracle = build_can_frame(msg)
         assert bytes(raw[:8 + n]) == oracle[:8 + n]
-        assert len(raw) == len(oracle) or not fd and len(raw) == rawcan.CAN_MTU
+        assert len(raw) == len(oracle) or (not fd and len(raw) == rawcan.CAN_MTU)
         assert rawcan.parse_frame(raw, len(raw)) == (aid, flags, data)
         assert rawcan.frame_key(raw) == aid | (EXTENDED_KEY if ext else 0)
 
@@ -96,7 +97,7 @@ def test_raw_handlers_decode_as_feed(name: str) -> None:
     b = InputDecoder(profile, config.vehicle)
     a.buses = b.buses = None  # one channel, as the raw path (one bus)
     a.channel = b.channel = None
-    rng = random.Random(7)
+    rng = random.Random(7)  # noqa: S311
     frames = []
     for key, dec in a.messages.items():
         aid = key & ~EXTENDED_KEY
@@ -107,24 +108,22 @@ def test_raw_handlers_decode_as_feed(name: str) -> None:
             if n > 8:
                 flags |= FLAG_FD
             frames.append((aid, flags, data))
-    try:
+    with contextlib.suppress(Exception):  # a car the simulator does not drive: random only
         from tireforce.sim import simulate
         frames += [(fid, fl, bytes(d)) for _, fid, fl, d, _ in
                    simulate("damped_sine", config, seed=1).frames[:3000]]
-    except Exception:  # a car the simulator does not drive: random payloads only
-        pass
     rng.shuffle(frames)
     handlers = b.raw_handlers
     for k, (aid, flags, data) in enumerate(frames):
         t = 0.001 * k
         raw = rawcan.build_frame(aid, flags, data)
         want = a.feed(t, aid, flags, data)
-        handler = handlers.get(float(rawcan.frame_key(raw)))  # type: ignore[call-overload]
+        handler = handlers.get(float(rawcan.frame_key(raw)))
         got = handler(t, raw) if handler is not None else b.feed(t, aid, flags, data)
         assert got == want, (hex(aid), data.hex())
     for slot_a, slot_b in zip(a.slots.values(), b.slots.values(), strict=True):
-        assert (slot_a.value == slot_b.value or slot_a.value != slot_a.value
-                and slot_b.value != slot_b.value), slot_a.name
+        assert (slot_a.value == slot_b.value or (slot_a.value != slot_a.value
+                and slot_b.value != slot_b.value)), slot_a.name
         assert (slot_a.t, slot_a.ok, slot_a.changed) == (slot_b.t, slot_b.ok, slot_b.changed)
     assert a.summary() == b.summary()
     for dec_a, dec_b in zip(a.messages.values(), b.messages.values(), strict=True):

@@ -307,6 +307,9 @@ def _args_run(run: argparse.ArgumentParser) -> None:
     run.add_argument("--force", action="store_true",
                      help="run even where another tireforce run holds the bus or an output "
                           "(a warning instead of the refusal)")
+    run.add_argument("--socketcan-io", choices=("raw", "python-can"), default="raw",
+                     help="on socketcan: the lean raw socket (batch receive with kernel stamps "
+                     "and filters, no reader thread; the default) or python-can's bus")
     run.add_argument("--stats-interval", type=float, default=STATS_INTERVAL_S, metavar="S",
                      help=f"seconds between statistics lines (default: {STATS_INTERVAL_S:g})")
 
@@ -745,7 +748,7 @@ def _run_daemon_command(args: argparse.Namespace, early: EarlyStop) -> int:
     options = RunOptions(bus=bus, csv_path=args.csv, out_log_path=args.out_log,
                          in_log_path=args.in_log,
                          stats_interval_s=args.stats_interval, buses=buses,
-                         estimates_bus=estimates_bus)
+                         estimates_bus=estimates_bus, socketcan_io=args.socketcan_io)
     try:
         locks = RunLocks(lock_dir(os.environ))
         for one in [p for _, p in buses] or [bus]:

@@ -3,8 +3,9 @@
 Compiled at start-up from the DBC (cantools' model): every signal of an estimate message
 must be a byte-aligned little-endian integer of 8, 16 or 32 bits, so each field is written
 byte by byte into a buffer made once, by straight-line Python generated from the DBC at
-start-up (no integer over 255 made: :meth:`EstimateEncoder._generate`). Values are quantised with the DBC's
-scale and offset and saturated at the signal's range (never wrapped); a saturated message
+start-up (no integer over 255 made: :meth:`EstimateEncoder._generate`). Values are
+quantised with the DBC's scale and offset and saturated at the signal's range (never
+wrapped); a saturated message
 sets its bit in TF_STATUS.SATURATED. A non-finite value is sent as 0 and counts as
 saturated. TF_STATUS goes last with the step's counter and its CRC-8 (SAE J1850). The CAN FD
 variant (``dbc/tireforce_estimates_fd.dbc``) carries all of it in one 64-byte frame.

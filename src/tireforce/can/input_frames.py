@@ -196,7 +196,7 @@ class InputDecoder:
         self.rejected_since_fill = 0
         self.frame_id_of = {dec.name: key & ~EXTENDED_KEY for key, dec in self.messages.items()}
         self.handlers = {key: self._generate(dec) for key, dec in self.messages.items()}
-        self._raw_handlers: dict[int, Callable[..., str]] | None = None
+        self._raw_handlers: dict[float, Callable[..., str]] | None = None
         self.standard = {k: h for k, h in self.handlers.items() if not k & EXTENDED_KEY}
         self.extended = {k & ~EXTENDED_KEY: h for k, h in self.handlers.items()
                          if k & EXTENDED_KEY}
@@ -301,7 +301,7 @@ class InputDecoder:
         return cause
 
     @property
-    def raw_handlers(self) -> dict[int, Callable[..., str]]:
+    def raw_handlers(self) -> dict[float, Callable[..., str]]:
         """Handlers of the kernel's ``can_frame``/``canfd_frame`` structs, by the struct's
         ``can_id`` (the ID, :data:`EXTENDED_KEY` = ``CAN_EFF_FLAG`` for a 29-bit one):
         ``handler(t_s, frame)`` with ``frame`` the struct's bytes (its length byte at 4,
@@ -312,7 +312,7 @@ class InputDecoder:
         :mod:`tireforce.daemon.rawloop`). A float key finds its handler (``256.0 ==
         256``, the same hash)."""
         if self._raw_handlers is None:
-            self._raw_handlers = {key: self._generate(dec, raw=True)
+            self._raw_handlers = {float(key): self._generate(dec, raw=True)
                                   for key, dec in self.messages.items()}
         return self._raw_handlers
 
@@ -452,8 +452,8 @@ class InputDecoder:
                      "        return USED"]
         code += [f"    dec.used += {one}", "    return USED"]
         source = "\n".join(code) + "\n"
-        exec(compiled(source, f"<tireforce {'raw ' if raw else ''}decoder {dec.name}>", "exec"),
-             ns)  # noqa: S102
+        name = f"<tireforce {'raw ' if raw else ''}decoder {dec.name}>"
+        exec(compiled(source, name, "exec"), ns)  # noqa: S102
         if not raw:
             dec.source = source
         handler: Callable[..., str] = ns["feed"]

@@ -28,6 +28,8 @@ from collections.abc import Mapping
 
 __all__ = ["Notifier", "notify_address"]
 
+_WATCHDOG = b"WATCHDOG=1"
+
 log = logging.getLogger(__name__)
 
 _MICROSECONDS_PER_SECOND = 1_000_000
@@ -66,6 +68,7 @@ class Notifier:
             else None
         )
         self._socket: socket.socket | None = None
+        self._ping_socket: socket.socket | None = None
         self._logged: set[tuple[str, int | None]] = set()
         self._last_watchdog: float | None = None
 
@@ -122,8 +125,29 @@ class Notifier:
         if last is not None and now - last < interval:
             return False
         self._last_watchdog = now
-        self._send(["WATCHDOG=1"])
+        self._ping()
         return True
+
+    def _ping(self) -> None:
+        """``WATCHDOG=1`` on a socket connected once: a ``sendto`` converts its address
+        every time (objects made each ping); a failure drops the socket (reconnected at
+        the next ping: a restarted manager)."""
+        address = self._address
+        if address is None:
+            return
+        try:
+            sock = self._ping_socket
+            if sock is None:
+                sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+                sock.setblocking(False)
+                self._ping_socket = sock
+                sock.connect(address)
+            sock.send(_WATCHDOG)
+        except OSError as exc:
+            if self._ping_socket is not None:
+                self._ping_socket.close()
+                self._ping_socket = None
+            self._log_failure(exc)
 
     def stopping(self) -> None:
         """``STOPPING=1``: the service is shutting down."""
@@ -134,6 +158,9 @@ class Notifier:
         if self._socket is not None:
             self._socket.close()
             self._socket = None
+        if self._ping_socket is not None:
+            self._ping_socket.close()
+            self._ping_socket = None
 
     def _send(self, lines: list[str]) -> None:
         address = self._address

@@ -42,6 +42,9 @@ class RunOptions:
     """A profile with ``buses:``: each of its buses by name (one reader each); ``bus`` is
     then the one of :attr:`estimates_bus`. Empty: the one bus ``bus``."""
     estimates_bus: str = ""
+    socketcan_io: str = "raw"
+    """``raw``: a socketcan bus is read and written through its raw socket
+    (:mod:`tireforce.daemon.rawcan`, one bus only); ``python-can``: through python-can."""
     """The bus of :attr:`buses` the estimate frames are sent on."""
 
 

@@ -47,17 +47,27 @@ from typing import Any, Protocol
 
 import can
 
-from tireforce.bus import FixedFrames, open_bus, receive_filters, set_receive_buffer
+from tireforce.bus import FixedFrames, open_bus, open_raw_can, receive_filters, set_receive_buffer
 from tireforce.can.profile import Profile
+from tireforce.daemon import rawcan
 from tireforce.daemon.notify import Notifier
 from tireforce.daemon.options import WHERE, RunOptions, check_runnable, with_fd
-from tireforce.daemon.reader import FrameReader, bus_gone
+from tireforce.daemon.rawloop import RawReader
+from tireforce.daemon.reader import (
+    BACKOFF_MAX_S,
+    BACKOFF_MIN_S,
+    CLOCK_STEP_US,
+    MAX_STAMP_AGE_S,
+    FrameReader,
+    _wall_offset_us,
+    bus_gone,
+)
 from tireforce.daemon.scheduler import StepSchedule, monotonic_us, set_timer_slack
 from tireforce.daemon.stats import Counters, Samples, format_stats
 from tireforce.daemon.steplogs import StepLogs
 from tireforce.diagnosis import nothing_estimated
 from tireforce.estimator.outputs import EstimatorOutputs
-from tireforce.logs.frames import FLAG_ERROR, LogFrame
+from tireforce.logs.frames import FLAG_ERROR, FLAG_EXTENDED, LogFrame
 from tireforce.params import BusParams, TireforceConfig
 from tireforce.pipeline import Pipeline
 
@@ -76,6 +86,9 @@ FLUSH_INTERVAL_S = 0.1
 SWITCH_INTERVAL_S = 0.0005
 """The interpreter's thread switch interval while the daemon runs (default 5 ms): a busy
 reader thread holds the step back by at most this long."""
+MAX_RAW_DRAIN = 1024
+"""Frames the raw path reads at one deadline at most (a burst after a stall: the rest
+stays in the kernel's buffer for the next steps, fed late, counted)."""
 CAN_ERR_BUSOFF = 0x40
 """Bit of an error frame's class (its ID): the controller went bus-off."""
 CAN_ERR_RESTARTED = 0x100
@@ -121,6 +134,28 @@ class Daemon:
         own_filters: list[Any] = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
                                   for i in own]
         self.filters = receive_filters(decoder) + own_filters
+        bus = options.bus
+        self.raw = (opener is None and not options.buses and bus.interface == "socketcan"
+                    and options.socketcan_io == "raw" and rawcan.LITTLE_ENDIAN
+                    and set(dict(bus.options)) <= {"fd"})
+        """The lean SocketCAN path: the raw socket read by the step loop itself
+        (:meth:`_loop_raw`), no reader thread, no python-can."""
+        if (bus.interface == "socketcan" and options.socketcan_io == "raw" and not self.raw
+                and opener is None):
+            log.info("socketcan through python-can (the raw path takes one bus, little-endian,"
+                     " no bus options but fd)")
+        self.raw_reader: RawReader | None = None
+        if self.raw:
+            fd = bool(dict(bus.options).get("fd", False))
+            raw_filters = list(self.filters)
+
+            def open_raw() -> rawcan.RawCan:
+                return open_raw_can(bus.channel, filters=raw_filters, fd=fd,
+                                    receive_buffer_bytes=RECEIVE_BUFFER_BYTES, where=WHERE)
+
+            self.raw_reader = RawReader(open_raw, f"{bus.interface}:{bus.channel}",
+                                        backoff_min_s=BACKOFF_MIN_S,
+                                        backoff_max_s=BACKOFF_MAX_S)
         self.bus_names: list[str] = [name for name, _ in options.buses]
         """The profile's buses, one reader each (empty: one bus, :attr:`reader`)."""
         self.readers: list[FrameReader] = []
@@ -144,6 +179,11 @@ class Daemon:
                 if name == options.estimates_bus:
                     self.reader = reader
         self.reader.watch = frozenset(own)
+        self._own_ids = frozenset(own)
+        self.sleep_s = sleep_s
+        self._raw_counts = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        """The raw loop's (steps, late, skipped, max lag [us], fed, sent, fed late)."""
+        self._raw_bus_off = False
         self._sent: dict[int, deque[bytes]] = {i: deque(maxlen=SENT_KEPT) for i in own}
         """The data of the estimate frames sent in the last SENT_KEPT steps, by ID: a
         frame read back with one of them is this daemon's own (echoed)."""
@@ -203,10 +243,16 @@ class Daemon:
                         or self.profile.buses.get(opts.estimates_bus, "can0"),
                         flush_every=max(1, round(FLUSH_INTERVAL_S * 1e6 / self.dt_us)),
                         in_log_path=opts.in_log_path)
+        raw = self.raw_reader
         try:
-            for reader in self.readers:
-                reader.open()
+            if raw is not None:
+                raw.open()
+            else:
+                for reader in self.readers:
+                    reader.open()
         except BaseException:
+            if raw is not None:
+                raw.close()
             for reader in self.readers:
                 reader.close()
             logs.close()
@@ -217,14 +263,20 @@ class Daemon:
         gc.freeze()  # start-up's objects out of the collector's way
         started_us = self.clock_us()
         try:
-            if self.reader_thread:
-                for reader in self.readers:
-                    reader.start()
-            self._loop(logs, started_us)
+            if raw is not None:
+                self._loop_raw(logs, raw)
+            else:
+                if self.reader_thread:
+                    for reader in self.readers:
+                        reader.start()
+                self._loop(logs, started_us)
         finally:
             self.notifier.stopping()
+            if raw is not None:
+                raw.close()
             for reader in self.readers:
-                reader.close()
+                if raw is None:
+                    reader.close()
             logs.close()
             gc.unfreeze()
             sys.setswitchinterval(switch)
@@ -367,6 +419,294 @@ class Daemon:
                 latency_samples, out.mode, out.valid, out.input_health,
                 bus_open=all(r.bus is not None for r in self.readers)))
 
+    # -- the raw SocketCAN loop ---------------------------------------------------------
+
+    def _loop_raw(self, logs: StepLogs, rr: RawReader) -> None:
+        """The step loop of the lean SocketCAN path: sleep to the deadline, read what the
+        kernel holds in batches (each frame with its kernel stamp, into buffers made once),
+        feed the frames stamped by the deadline straight from their buffers to the
+        decoder's raw handlers (a later one is kept for the next step), step, send the
+        estimate frames in one call. No thread, no object per frame or per step: the
+        times, counts and lags are floats (an int over 255 is an object), every call takes
+        arguments made once (measured: 0 allocator calls per step, the SocketCAN tier).
+        The same step semantics as :meth:`_loop`: late and skipped deadlines, frames fed
+        late restamped 1 us after the step before, faults, the watchdog, the statistics;
+        ``--in-log`` and ``on_frame`` get LogFrames (made only for them)."""
+        pipeline = self.pipeline
+        out = pipeline.outputs
+        decoder = pipeline.decoder
+        get_handler = decoder.raw_handlers.get
+        counters = self.counters
+        notifier = self.notifier
+        on_frame = self.on_frame
+        on_step = self.on_step
+        lag_add = self._lag.add
+        latency_add = self._latency.add
+        monotonic = time.monotonic
+        wall = time.time
+        sleep = self.sleep_s
+        stamp_of = rawcan.stamp_us
+        drops_of = rawcan.drops
+        step = pipeline.step
+        fixed = self._frames
+        raws = fixed.raw
+        datas = fixed.data
+        lengths = [len(d) for d in datas]
+        nf = len(raws)
+        send_timeout_ms = max(1, round(self.options.send_timeout_s * 1000))
+        logs_inputs = logs.logs_inputs
+        keep = logs_inputs or on_frame is not None
+        in_frames: list[LogFrame] = []
+        batch = rawcan.BATCH
+        held = [bytearray(rawcan.CANFD_MTU) for _ in range(batch)]
+        held_n = [0] * batch
+        held_t = [0.0] * batch
+        nheld = 0
+        dt = float(self.dt_us)
+        late_us = float(self.schedule.late_us)
+        max_age_us = MAX_STAMP_AGE_S * 1e6
+        clock_step_us = float(CLOCK_STEP_US)
+        stats_every_us = float(max(1, round(self.options.stats_interval_s * 1e6)))
+        steps = late = skipped = max_lag = fed = tx = fed_late = 0.0
+        t0 = float(monotonic_us())
+        offset = float(_wall_offset_us())
+        set_timer_slack()
+        log.info("stepping every %g ms on CLOCK_MONOTONIC from t = %.6f s (wall clock %s, "
+                 "%.6f s ahead of CLOCK_MONOTONIC); bus %s (raw socket, no reader thread)",
+                 dt / 1000, t0 / 1e6, time.strftime("%Y-%m-%dT%H:%M:%S%z"), offset / 1e6,
+                 rr.name)
+        next_stats = t0 + stats_every_us
+        stats_from = t0
+        before = counters.copy()
+        seen_lost = rr.lost
+        seen_dropped = rr.dropped
+        first = True
+        deadline = t0
+        prev = -1e300
+        last_stamp = -1e300
+        tx_bus: rawcan.RawCan | None = None
+        try:
+            while True:
+                now = monotonic() * 1e6
+                while now < deadline:
+                    sleep((deadline - now) / 1e6)
+                    now = monotonic() * 1e6
+                lag = now - deadline
+                if lag >= dt:  # a whole step or more behind: skip to the next deadline
+                    overdue = lag // dt + 1.0
+                    skipped += overdue
+                    deadline += overdue * dt
+                    while now < deadline:
+                        sleep((deadline - now) / 1e6)
+                        now = monotonic() * 1e6
+                    lag = now - deadline
+                steps += 1.0
+                if lag > late_us:
+                    late += 1.0
+                if lag > max_lag:
+                    max_lag = lag
+                t_s = deadline / 1e6
+                moved = (wall() - monotonic()) * 1e6 - offset
+                if moved > clock_step_us or moved < -clock_step_us:
+                    log.warning("the wall clock was stepped by %.3f s", moved / 1e6)
+                    offset = float(_wall_offset_us())
+                fault = False
+                newest = -1.0
+                # the frames kept from the last step, then what the kernel holds
+                j = 0
+                while j < nheld and held_t[j] <= deadline:
+                    t_us = held_t[j]
+                    if t_us <= prev:  # read before but stamped by the step before
+                        t_us = prev + 1.0
+                        fed_late += 1.0
+                    f = held[j]
+                    ts = t_us / 1e6
+                    handler = get_handler(f[0] + f[1] * 256.0 + f[2] * 65536.0
+                                          + f[3] * 16777216.0)
+                    if handler is not None:
+                        handler(ts, f)
+                        self._raw_bus_off = False
+                    elif self._raw_other(f, held_n[j], ts, deadline):
+                        fault = True
+                    fed += 1.0
+                    newest = t_us
+                    if keep:
+                        self._keep_raw(f, held_n[j], ts, in_frames, on_frame)
+                    j += 1
+                if j:
+                    k = 0
+                    while j < nheld:  # those still later than this deadline
+                        held[k][:] = held[j]
+                        held_n[k] = held_n[j]
+                        held_t[k] = held_t[j]
+                        k += 1
+                        j += 1
+                    nheld = k
+                bus = rr.bus
+                if bus is None and rr.retry(now / 1e6):
+                    bus = rr.bus
+                if bus is not None and nheld == 0:
+                    if bus is not tx_bus:
+                        bus.set_tx(raws)
+                        tx_bus = bus
+                    frames = bus.frames
+                    controls = bus.controls
+                    nbytes = bus.nbytes
+                    total = 0
+                    try:
+                        while total < MAX_RAW_DRAIN:
+                            n = bus.receive()
+                            if not n:
+                                break
+                            total += n
+                            oldest = now - max_age_us
+                            i = 0
+                            while i < n:
+                                f = frames[i]
+                                t_us = stamp_of(controls[i]) - offset
+                                if not oldest <= t_us <= now + clock_step_us:
+                                    t_us = monotonic() * 1e6 // 1.0  # no believable stamp
+                                    rr.restamped += 1.0
+                                elif t_us < last_stamp:
+                                    t_us = last_stamp
+                                    rr.reordered += 1.0
+                                else:
+                                    last_stamp = t_us
+                                if nheld or t_us > deadline:  # the next step's
+                                    held[nheld][:] = f
+                                    held_n[nheld] = nbytes(i)
+                                    held_t[nheld] = t_us
+                                    nheld += 1
+                                    i += 1
+                                    continue
+                                if t_us <= prev:
+                                    t_us = prev + 1.0
+                                    fed_late += 1.0
+                                ts = t_us / 1e6
+                                handler = get_handler(f[0] + f[1] * 256.0 + f[2] * 65536.0
+                                                      + f[3] * 16777216.0)
+                                if handler is not None:
+                                    handler(ts, f)
+                                    self._raw_bus_off = False
+                                elif self._raw_other(f, nbytes(i), ts, deadline):
+                                    fault = True
+                                fed += 1.0
+                                newest = t_us
+                                if keep:
+                                    self._keep_raw(f, nbytes(i), ts, in_frames, on_frame)
+                                i += 1
+                            rr.received += n
+                            d = drops_of(controls[n - 1])
+                            if d > rr.kernel_drops:  # the kernel's buffer overflowed
+                                rr.dropped += d - max(rr.kernel_drops, 0.0)
+                                rr.kernel_drops = d
+                            if nheld or n < batch:
+                                break
+                            notifier.watchdog_if_due(monotonic())  # a burst: busy, not hung
+                    except OSError as exc:
+                        rr.lose(exc)
+                if rr.lost != seen_lost or rr.dropped != seen_dropped:
+                    seen_lost = rr.lost
+                    seen_dropped = rr.dropped
+                    fault = True
+                if self._raw_bus_off or rr.bus is None:
+                    fault = True
+                if fault:
+                    counters.fault_steps += 1
+                if logs_inputs and in_frames:
+                    logs.inputs(in_frames)
+                in_frames.clear()
+                other = bool(self._watched) and self._other_sender(round(deadline))
+                frames_out = step(t_s, True, fault, other, False)
+                prev = deadline
+                bus = rr.bus
+                if bus is not None:
+                    if bus is not tx_bus:
+                        bus.set_tx(raws)
+                        tx_bus = bus
+                    j = 0
+                    while j < nf:  # the encoder's data into the structs made once
+                        raws[j][8:8 + lengths[j]] = datas[j]
+                        j += 1
+                    try:
+                        sent = bus.send(send_timeout_ms)
+                    except OSError as exc:
+                        sent = 0
+                        self._tx_failed(exc, round(deadline))
+                        if bus_gone(exc):
+                            rr.lose(exc)
+                    if sent < nf:
+                        counters.tx_dropped += nf - sent
+                        if sent >= 0 and rr.bus is not None:
+                            self._tx_failed(can.CanOperationError("Transmit buffer full"),
+                                            round(deadline))
+                    tx += sent
+                else:
+                    counters.tx_dropped += nf
+                sent_us = monotonic() * 1e6
+                logs.write(out, frames_out)
+                lag_add(lag)
+                if newest >= 0.0:
+                    latency_add(sent_us - newest)
+                if on_step is not None:
+                    on_step(out)
+                if first:
+                    first = False
+                    notifier.ready(status=f"running: {rr.name}, first step done")
+                    log.info("ready: the bus is open and the first step ran")
+                notifier.watchdog_if_due(sent_us / 1e6)
+                if deadline >= next_stats:
+                    self._raw_counts = (steps, late, skipped, max_lag, fed, tx, fed_late)
+                    self._refresh(logs)
+                    line = format_stats((deadline - stats_from) / 1e6, counters, before,
+                                        self._lag, self._latency, out.mode, out.valid,
+                                        out.input_health, bus_open=rr.bus is not None)
+                    log.info("stats %s", line)
+                    notifier.status(line)
+                    before = counters.copy()
+                    self._lag.clear()
+                    self._latency.clear()
+                    stats_from = deadline
+                    next_stats += stats_every_us * (
+                        1.0 + max(0.0, (deadline - next_stats) // stats_every_us))
+                if self._stop:
+                    break
+                deadline += dt
+        finally:
+            self._raw_counts = (steps, late, skipped, max_lag, fed, tx, fed_late)
+        self._refresh(logs)
+        if self._lag.n:
+            log.info("stats %s", format_stats(
+                (deadline - stats_from) / 1e6, counters, before, self._lag, self._latency,
+                out.mode, out.valid, out.input_health, bus_open=rr.bus is not None))
+
+    def _raw_other(self, f: bytearray, nbytes: int, t_s: float, now_us: float) -> bool:
+        """A struct without a decoder handler (the rare path, objects made): an error
+        frame (counted, fed; True: this step has a bus fault), an estimate ID (another
+        sender's: kept for :meth:`_other_sender`, not fed), any other (fed: counted as
+        not the profile's). Returns whether it is a bus fault."""
+        aid, flags, data = rawcan.parse_frame(f, nbytes)
+        if flags & FLAG_ERROR:
+            self._raw_bus_off = self._error_frame(aid, round(now_us), self._raw_bus_off)
+            self.pipeline.decoder.feed(t_s, aid, flags, data)
+            return True
+        if not flags & FLAG_EXTENDED and aid in self._own_ids:
+            self._watched.append((t_s, aid, flags, data, ""))
+            return False
+        self.pipeline.decoder.feed(t_s, aid, flags, data)
+        return False
+
+    @staticmethod
+    def _keep_raw(f: bytearray, nbytes: int, t_s: float, into: list[LogFrame],
+                  on_frame: Callable[[LogFrame], None] | None) -> None:
+        """The LogFrame of a fed struct, for --in-log and ``on_frame`` (objects: only
+        with them)."""
+        aid, flags, data = rawcan.parse_frame(f, nbytes)
+        frame = (t_s, aid, flags, data, "")
+        into.append(frame)
+        if on_frame is not None:
+            on_frame(frame)
+
     def _remember_sent(self, frames: list[tuple[int, bytearray]]) -> None:
         sent = self._sent
         for arbitration_id, buf in frames:
@@ -458,22 +798,31 @@ class Daemon:
         c = self.counters
         s = self.schedule.stats
         readers = self.readers
+        rr = self.raw_reader
+        if rr is not None:  # the raw loop counts in floats
+            steps, late, skipped, max_lag, fed, tx, fed_late = self._raw_counts
+            s.steps, s.late, s.skipped = int(steps), int(late), int(skipped)
+            s.max_lag_us = int(max_lag)
+            c.frames_fed, c.tx_frames, c.fed_late = int(fed), int(tx), int(fed_late)
+            counted: list[Any] = [rr]
+        else:
+            counted = list(readers)
         c.steps = s.steps
         c.late_steps = s.late
         c.skipped_steps = s.skipped
         c.invalid_steps = self.pipeline.invalid_steps
-        c.frames_received = sum(r.received for r in readers)
-        c.queue_dropped = sum(r.dropped for r in readers)
-        c.restamped = sum(r.restamped for r in readers)
-        c.reordered = sum(r.reordered for r in readers)
-        c.bus_lost = sum(r.lost for r in readers)
-        c.bus_reopened = sum(r.reopened for r in readers)
+        c.frames_received = int(sum(r.received for r in counted))
+        c.queue_dropped = int(sum(r.dropped for r in counted))
+        c.restamped = int(sum(r.restamped for r in counted))
+        c.reordered = int(sum(r.reordered for r in counted))
+        c.bus_lost = sum(r.lost for r in counted)
+        c.bus_reopened = sum(r.reopened for r in counted)
         c.write_errors = logs.write_errors
         rejected = 0
         for dec in self.pipeline.decoder.messages.values():
             causes = sum(dec.counts.values())
             rejected += causes
-            c.by_message[dec.name] = dec.used + dec.flagged + causes
+            c.by_message[dec.name] = int(dec.used + dec.flagged) + causes
         c.frames_rejected = rejected
 
     def _totals(self, span_us: int) -> str:

@@ -68,32 +68,61 @@ class Counters:
 
 
 class Samples:
-    """Up to ``capacity`` integers (lags, latencies in us) for one interval's percentiles."""
+    """Up to ``capacity`` lags or latencies [us] for one interval's percentiles.
+
+    Kept in rows of :data:`ROW` with two small indices: an index over 256 would be an
+    integer object made per step."""
+
+    ROW = 200
 
     def __init__(self, capacity: int) -> None:
-        self.values = array("q", bytes(8 * capacity))
+        rows = max(1, -(-capacity // self.ROW))
+        self.rows = [array("d", bytes(8 * self.ROW)) for _ in range(rows)]
         self.capacity = capacity
-        self.n = 0
+        self._row = 0
+        self._col = 0
+        self._full = False
 
-    def add(self, value: int) -> None:
-        n = self.n
-        if n < self.capacity:
-            self.values[n] = value
-            self.n = n + 1
+    @property
+    def n(self) -> int:
+        return min(self.capacity, self._row * self.ROW + self._col)
+
+    def add(self, value: float) -> None:
+        if self._full:
+            return
+        col = self._col
+        self.rows[self._row][col] = value
+        col += 1
+        if col == self.ROW:
+            col = 0
+            self._row += 1
+        self._col = col
+        if self._row * self.ROW + col >= self.capacity:
+            self._full = True
 
     def clear(self) -> None:
-        self.n = 0
+        self._row = 0
+        self._col = 0
+        self._full = False
+
+    @property
+    def values(self) -> list[float]:
+        out: list[float] = []
+        for row in self.rows:
+            out.extend(row)
+        return out[:self.n]
 
     def percentile_ms(self, q: float) -> float:
         """The ``q`` quantile (nearest rank) in ms; NaN without samples."""
-        if not self.n:
+        n = self.n
+        if not n:
             return math.nan
-        ordered = sorted(self.values[:self.n])
-        rank = min(self.n - 1, max(0, math.ceil(q * self.n) - 1))
+        ordered = sorted(self.values)
+        rank = min(n - 1, max(0, math.ceil(q * n) - 1))
         return ordered[rank] / 1000.0
 
     def max_ms(self) -> float:
-        return max(self.values[:self.n]) / 1000.0 if self.n else math.nan
+        return max(self.values) / 1000.0 if self.n else math.nan
 
 
 def format_stats(span_s: float, now: Counters, before: Counters, lag: Samples,
