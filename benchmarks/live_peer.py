@@ -17,7 +17,9 @@ socketcan --channel vcan0 --seconds 20 --out peer.json``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import signal
 import sys
 import threading
@@ -112,13 +114,11 @@ def main() -> int:
             message = estimates.get_message_by_name(name)
             data = {sig: (getattr(out, attr) if not attr.startswith(":") else 0)
                     for sig, attr in signals.items()}
-            data = {k: (v if v == v else 0) for k, v in data.items()}
+            data = {k: (v if math.isfinite(v) else 0) for k, v in data.items()}
             payload = estimates.encode_message(message.frame_id, data, strict=False)
-            try:
+            with contextlib.suppress(can.CanError):
                 bus.send(can.Message(arbitration_id=message.frame_id, data=payload,
                                      is_extended_id=False), timeout=0.002)
-            except can.CanError:
-                pass
         steps += 1
     notifier.stop()
     bus.shutdown()

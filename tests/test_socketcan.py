@@ -46,7 +46,7 @@ from tireforce.bus import open_bus
 from tireforce.can.checksums import crc8_sae_j1850
 from tireforce.can.signals import compile_signal
 from tireforce.cli import main as cli_main
-from tireforce.config import TireforceConfig
+from tireforce.config import TireforceConfig, load_config
 from tireforce.estimator.outputs import (
     HEALTH_BUS_FAULT,
     VALID_FY_AXLE,
@@ -684,3 +684,138 @@ def test_the_fd_estimate_frames_on_vcan0_decode_alike_with_cantools_and_ours(
         assert {lay.name: lay.physical(frame[3]) for lay in layouts} == pytest.approx(
             theirs, abs=1e-9)
         assert frame[3][63] == crc8_sae_j1850(frame[3], 63)
+
+
+# -- issue 16: the lean path's allocations and its CPU beside a python-can peer -------------
+
+ALLOC_SOURCE = REPO / "tests" / "tools" / "alloccount.c"
+ALLOC_FROM, ALLOC_TO = 150, 450
+"""The steps counted (after warm-up: every path of the loop has run)."""
+
+
+def _alloccount(tmp: Path) -> Any:
+    import importlib.util
+    import sysconfig
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler to build the allocator hook")
+    so = tmp / ("alloccount" + str(sysconfig.get_config_var("EXT_SUFFIX")))
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", f"-I{sysconfig.get_paths()['include']}",
+                    f"-I{np.get_include()}", str(ALLOC_SOURCE), "-o", str(so)],
+                   check=True, capture_output=True, timeout=300)
+    spec = importlib.util.spec_from_file_location("alloccount", so)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_raw_live_loop_makes_no_allocator_call_per_step(
+        drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The daemon's raw SocketCAN loop in this process on vcan0 while canplayer loops the
+    drive (frames every step): every call into CPython's allocators counted by
+    ``tests/tools/alloccount.c`` between steps ALLOC_FROM and ALLOC_TO (receive, decode,
+    step, encode, send, the lag and latency samples; no file output, no statistics line
+    in the window), less the hook's own readings: exactly 0."""
+    from tireforce.daemon.notify import Notifier
+    from tireforce.daemon.options import RunOptions
+    from tireforce.daemon.service import Daemon
+    from tireforce.params import BusParams
+    from tireforce.replay import load_estimates_db, load_replay_profile
+
+    tmp = tmp_path_factory.mktemp("alloc")
+    hook = _alloccount(tmp)
+    config = load_config(CONFIG)
+    options = RunOptions(bus=BusParams(interface="socketcan", channel=VCAN),
+                         stats_interval_s=3600.0)
+    daemon = Daemon(config, load_replay_profile(config), load_estimates_db(config), options,
+                    Notifier({}))
+    assert daemon.raw
+    counts = hook.counts
+    marks: list[Any] = [None, None, None]
+    step_no = [0.0]
+    fed_at: list[float] = []
+
+    def on_step(out: EstimatorOutputs) -> None:
+        n = step_no[0] + 1.0
+        step_no[0] = n
+        if n == ALLOC_FROM:
+            marks[0] = counts()
+            marks[1] = counts()
+            fed_at.append(daemon.raw_reader.received if daemon.raw_reader else 0.0)
+        elif n == ALLOC_TO:
+            marks[2] = counts()
+            fed_at.append(daemon.raw_reader.received if daemon.raw_reader else 0.0)
+            daemon.request_stop("counted")
+
+    daemon.on_step = on_step
+    player = subprocess.Popen([_tool("canplayer"), "-I", str(drive_log), "-l", "i",
+                               replay_channel_map(drive_log)])
+    try:
+        hook.install()
+        daemon.run()
+    finally:
+        player.terminate()
+        player.wait(30)
+    assert marks[2] is not None, "the daemon did not reach the last counted step"
+    readings = sum(b - a for a, b in zip(marks[0][:3], marks[1][:3], strict=True))
+    calls = sum(b - a for a, b in zip(marks[1][:3], marks[2][:3], strict=True)) - readings
+    frames = fed_at[1] - fed_at[0]
+    steps = ALLOC_TO - ALLOC_FROM
+    print(f"raw loop on {VCAN}: {calls} allocator calls in {steps} steps "
+          f"({calls / steps:.2f} per step), {frames:.0f} frames received")
+    assert frames >= steps, "too few frames in the window to count the receive path"
+    assert calls == 0, f"{calls} allocator calls in {steps} steps ({calls / steps:.2f} a step)"
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_run(cmd: list[str], seconds: float, drive_log: Path, warm_s: float) -> tuple[float,
+                                                                                     float]:
+    """CPU seconds of ``cmd`` over ``seconds`` of the looped drive after ``warm_s`` (its
+    start-up, not counted), and the wall time measured."""
+    player = subprocess.Popen([_tool("canplayer"), "-I", str(drive_log), "-l", "i",
+                               replay_channel_map(drive_log)])
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(warm_s)
+        c0, w0 = _cpu_s(proc.pid), time.monotonic()
+        time.sleep(seconds)
+        c1, w1 = _cpu_s(proc.pid), time.monotonic()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(120)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        player.terminate()
+        player.wait(30)
+    return c1 - c0, w1 - w0
+
+
+def test_cpu_per_step_of_the_daemon_and_of_a_python_can_peer(
+        drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
+    """A benchmark (no timing asserted): the daemon (raw path) and the peer of
+    ``benchmarks/live_peer.py`` (python-can Notifier + cantools, the same estimator), one
+    after the other on the same looped drive, each's CPU from /proc/PID/stat over the same
+    span after its start-up; CPU per 10 ms step and the ratio printed."""
+    out = tmp_path_factory.mktemp("cpu")
+    span_s, warm_s = 20.0, 60.0
+    daemon_cpu, daemon_wall = _cpu_run(
+        [sys.executable, "-m", "tireforce.cli", "run", "--config", str(CONFIG), "--interface",
+         "socketcan", "--channel", VCAN, "--stats-interval", "3600", "--force"],
+        span_s, drive_log, warm_s)
+    peer_cpu, peer_wall = _cpu_run(
+        [sys.executable, str(REPO / "benchmarks" / "live_peer.py"), "--config", str(CONFIG),
+         "--interface", "socketcan", "--channel", VCAN, "--seconds", "600", "--out",
+         str(out / "peer.json")], span_s, drive_log, warm_s)
+    d_us = 1e6 * daemon_cpu / (daemon_wall * 100)
+    p_us = 1e6 * peer_cpu / (peer_wall * 100)
+    print(f"CPU per 10 ms step on {VCAN} (emulated VM): daemon raw path {d_us:.0f} us, "
+          f"python-can + cantools peer {p_us:.0f} us: peer/daemon {p_us / d_us:.2f}x")
+    assert daemon_cpu > 0 and peer_cpu > 0
