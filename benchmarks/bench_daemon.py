@@ -16,7 +16,13 @@ saturated 500 kbit/s bus). All times on the one monotonic clock of the machine:
   median (target <= 0.5 ms); and the p99 deviation of the period from 10 ms;
 * CPU: the daemon's user + system time over the fed span (target <= 3 % of one core).
 
-Usage: ``.venv/bin/python benchmarks/bench_daemon.py [--seconds 20]``.
+Then the baseline (issue 16): the daemon (no file outputs) and the peer of
+``benchmarks/live_peer.py`` (the loop a user would write with python-can and cantools
+around the same estimator), each alone in a fresh namespace on the same unaligned feed
+(the profile's frames at their real rate, unloaded), CPU per step from /proc/PID/stat
+(``--pairs`` runs of each, alternating): medians, and the ratio peer/daemon.
+
+Usage: ``.venv/bin/python benchmarks/bench_daemon.py [--seconds 20] [--pairs 3]``.
 """
 
 from __future__ import annotations
@@ -115,6 +121,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="fed span per run")
     parser.add_argument("--verbose", action="store_true", help="the daemon's statistics too")
+    parser.add_argument("--pairs", type=int, default=3,
+                        help="daemon/peer CPU runs of each (0: none)")
+    parser.add_argument("--only-cpu", action="store_true",
+                        help="only the daemon/peer CPU comparison")
     args = parser.parse_args()
     unshare = shutil.which("unshare")
     probe = subprocess.run([unshare or "unshare", "-n", "true"],  # noqa: S603
@@ -129,6 +139,25 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="tireforce-bench-daemon-") as tmp:
         log_path = Path(tmp) / f"{SCENARIO}.log"
         write_log(simulate(SCENARIO, config), log_path)
+        cpu: dict[str, list[float]] = {"daemon": [], "peer": []}
+        for k in range(args.pairs):
+            for who in ("daemon", "peer"):
+                out = Path(tmp) / f"cpu_{who}_{k}.json"
+                subprocess.run([unshare or "unshare", "-n", sys.executable, str(DRIVER),  # noqa: S603
+                                "cpu", "--who", who, "--config", str(CONFIG), "--log",
+                                str(log_path), "--out", str(out), "--seconds",
+                                str(args.seconds)], check=True, timeout=args.seconds + 180)
+                r = json.loads(out.read_text())
+                cpu[who].append(1e6 * r["cpu_s"] / (r["wall_s"] * 1e6 / DT_US))
+        if args.pairs:
+            d, p = statistics.median(cpu["daemon"]), statistics.median(cpu["peer"])
+            print(f"CPU per 10 ms step over udp_multicast, unloaded, {args.pairs} runs of "
+                  f"{args.seconds:g} s each: daemon {d:.0f} us "
+                  f"({', '.join(f'{x:.0f}' for x in cpu['daemon'])}), python-can + cantools "
+                  f"peer {p:.0f} us ({', '.join(f'{x:.0f}' for x in cpu['peer'])}): "
+                  f"peer/daemon {p / d:.2f}x (target >= 1.5x)")
+        if args.only_cpu:
+            return 0
         for name, load in (("loaded", LOAD_FPS), ("unloaded", 0.0)):
             out = Path(tmp) / name
             cmd = [unshare or "unshare", "-n", sys.executable, str(DRIVER), "run",

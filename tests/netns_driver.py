@@ -272,6 +272,40 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cpu(args: argparse.Namespace) -> int:
+    """The CPU of one live loop over the fed span (issue 16's comparison): ``--who daemon``
+    (``tireforce run``, no file outputs) or ``peer`` (``benchmarks/live_peer.py``), started,
+    given ``--warm-s`` to settle, fed the log at its real rate for ``--seconds``; its user +
+    system time from /proc/PID/stat over the feed, to ``--out`` as JSON."""
+    _network()
+    me = [sys.executable, str(Path(__file__).resolve())]
+    repo = Path(__file__).resolve().parent.parent
+    if args.who == "daemon":
+        cmd = [sys.executable, "-m", "tireforce.cli", "run", "--config", args.config,
+               "--interface", "udp_multicast", "--channel", GROUP, "--stats-interval", "3600",
+               "--force"]
+    else:
+        cmd = [sys.executable, str(repo / "benchmarks" / "live_peer.py"), "--config",
+               args.config, "--interface", "udp_multicast", "--channel", GROUP, "--seconds",
+               "3600", "--out", str(Path(args.out).with_suffix(".peer.json"))]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(args.warm_s)
+        cpu0, t0 = _cpu_s(proc.pid), time.monotonic()
+        subprocess.run([*me, "feed", "--log", args.log, "--channel", GROUP, "--seconds",
+                        str(args.seconds), "--report", str(Path(args.out).with_suffix(
+                            ".feed.json"))], check=True, timeout=args.seconds + 60)
+        cpu1, t1 = _cpu_s(proc.pid), time.monotonic()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=20.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    Path(args.out).write_text(json.dumps({"cpu_s": cpu1 - cpu0, "wall_s": t1 - t0}))
+    return 0
+
+
 def _udp_inodes(ss: str, *extra: str) -> set[str]:
     out = subprocess.run([ss, *extra, "-u", "-a", "-n", "-e"], capture_output=True, text=True,
                          check=True).stdout
@@ -428,6 +462,13 @@ def main() -> int:
     ld.add_argument("--channel", required=True)
     ld.add_argument("--fps", type=float, required=True)
     ld.add_argument("--report")
+    cp = sub.add_parser("cpu")
+    cp.add_argument("--who", choices=("daemon", "peer"), required=True)
+    cp.add_argument("--config", required=True)
+    cp.add_argument("--log", required=True)
+    cp.add_argument("--out", required=True)
+    cp.add_argument("--seconds", type=float, default=20.0)
+    cp.add_argument("--warm-s", type=float, default=3.0)
     fa = sub.add_parser("faults")
     fa.add_argument("--config", required=True)
     fa.add_argument("--log", required=True, help="the candump log the feeder sends")
@@ -446,6 +487,7 @@ def main() -> int:
     rr.add_argument("--ready", required=True)
     args = parser.parse_args()
     return {"run": run, "feed": feed, "receive": receive, "load": load, "faults": faults,
+            "cpu": cpu,
             "receive-robust": receive_robust}[args.command](args)
 
 

@@ -28,6 +28,7 @@ from typing import Any
 import can
 from can.interfaces import VALID_INTERFACES
 from can.interfaces.socketcan import SocketcanBus
+from can.interfaces.udp_multicast import UdpMulticastBus
 from can.typechecking import CanFilter
 
 from tireforce.can.input_frames import EXTENDED_KEY, InputDecoder
@@ -57,6 +58,7 @@ __all__ = [
     "receive_filters",
     "recv_frames",
     "set_receive_buffer",
+    "udp_endpoint",
     "valid_bus_options",
 ]
 
@@ -228,6 +230,51 @@ CANFD_MTU = 72
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 
 
+class UdpEndpoint:
+    """python-can's ``udp_multicast`` bus's own socket, for the daemon's direct reads and
+    sends (the same datagrams: python-can's msgpack of a message; python-can is the
+    tests' oracle): ``socket``, ``destination`` (the group and port), ``max_buffer``, and
+    the exact IDs its receive filters pass (``standard``, ``extended``; None: all)."""
+
+    def __init__(self, sock: socket.socket, destination: Any, max_buffer: int,
+                 standard: frozenset[int] | None, extended: frozenset[int] | None,
+                 fd: bool) -> None:
+        self.socket = sock
+        self.destination = destination
+        self.max_buffer = max_buffer
+        self.standard = standard
+        self.extended = extended
+        self.fd = fd
+
+
+def udp_endpoint(bus: can.BusABC) -> UdpEndpoint | None:
+    """The socket of a python-can ``udp_multicast`` bus with kernel nanosecond stamps and
+    exact-ID (or no) filters; None for any other bus (python-can's own path then)."""
+    if not isinstance(bus, UdpMulticastBus):
+        return None
+    multicast = getattr(bus, "_multicast", None)
+    sock = getattr(multicast, "_socket", None)
+    if not isinstance(sock, socket.socket) or not getattr(multicast, "timestamp_nanosecond",
+                                                          False):
+        return None
+    filters = bus.filters
+    standard: set[int] | None = None
+    extended: set[int] | None = None
+    if filters:
+        standard, extended = set(), set()
+        for f in filters:
+            ext = f.get("extended")
+            mask = f["can_mask"]
+            if ext is None or mask != (EXTENDED_ID_MASK if ext else STANDARD_ID_MASK):
+                return None  # a general mask: python-can's own matching
+            (extended if ext else standard).add(f["can_id"])
+    return UdpEndpoint(sock, getattr(multicast, "_send_destination", None),
+                       int(getattr(multicast, "max_buffer", 4096)),
+                       None if standard is None else frozenset(standard),
+                       None if extended is None else frozenset(extended),
+                       bool(getattr(bus, "_can_protocol", None) is can.CanProtocol.CAN_FD))
+
+
 class FixedFrames:
     """A fixed set of frames sent again and again (the daemon's estimate frames: the same
     IDs and lengths every step, the data filled in place by the encoder): ``send(bus, i,
@@ -250,8 +297,13 @@ class FixedFrames:
                                      is_fd=len(buf) > 8, bitrate_switch=len(buf) > 8)
                          for aid, buf in frames]
         """One python-can message per frame, carrying its buffer (any bus but SocketCAN)."""
+        self._udp_bus: can.BusABC | None = None
+        self._udp_end: UdpEndpoint | None = None
         self.raw: list[bytearray] = []
         """The kernel struct of each frame (SocketCAN); its data at bytes 8.."""
+        self.udp: list[bytearray] = []
+        """Each frame as python-can's udp_multicast datagram, made once (:meth:`send_udp`)."""
+        self.udp_data_at: list[int] = []
         for aid, buf in frames:
             fd = len(buf) > 8
             if len(buf) not in FD_LENGTHS or not 0 <= aid <= EXTENDED_ID_MASK:
@@ -270,8 +322,49 @@ class FixedFrames:
         sock = getattr(bus, "socket", None)
         if isinstance(bus, SocketcanBus) and isinstance(sock, socket.socket):
             self.send_raw(sock, i, timeout_s)
+            return
+        end = self._udp_end if self._udp_bus is bus else self._udp_of(bus)
+        if end is not None:
+            self.send_udp(end, i)
         else:
             bus.send(self.messages[i], timeout_s)
+
+    def _udp_of(self, bus: can.BusABC) -> UdpEndpoint | None:
+        self._udp_bus = bus
+        self._udp_end = udp_endpoint(bus)
+        return self._udp_end
+
+    def send_udp(self, end: UdpEndpoint, i: int) -> None:
+        """Frame ``i`` as python-can's udp_multicast datagram (python-can's ``send`` packs
+        a dict of the message with msgpack every time): packed once with its buffer's
+        length, then only the data is copied in; never blocking (a full send buffer is
+        python-can's ``CanOperationError``)."""
+        if not self.udp:
+            from can.interfaces.udp_multicast.utils import pack_message  # noqa: PLC0415
+
+            for k, msg in enumerate(self.messages):
+                n = len(self.data[k])
+                marker = bytes((7 * j + 101) % 256 for j in range(n))
+                packed = bytearray(pack_message(can.Message(
+                    arbitration_id=msg.arbitration_id, data=marker,
+                    is_extended_id=msg.is_extended_id, is_fd=msg.is_fd,
+                    bitrate_switch=msg.bitrate_switch)))
+                at = packed.find(bytes((0xC4, n)) + marker) + 2  # msgpack bin 8: the data
+                if at < 2 or packed.find(marker, at + 1) >= 0:
+                    raise ValueError(f"frame {k}: its data not found once in the datagram")
+                self.udp.append(packed)
+                self.udp_data_at.append(at)
+        packed = self.udp[i]
+        buf = self.data[i]
+        at = self.udp_data_at[i]
+        packed[at:at + len(buf)] = buf
+        try:
+            end.socket.sendto(packed, socket.MSG_DONTWAIT, end.destination)
+        except BlockingIOError as exc:
+            raise can.CanOperationError("Transmit buffer full", exc.errno) from exc
+        except OSError as exc:
+            raise can.CanOperationError(f"failed to send via socket: {exc.strerror}",
+                                        exc.errno) from exc
 
     def send_raw(self, sock: socket.socket, i: int, timeout_s: float) -> None:
         """Frame ``i`` as the kernel's struct on a SocketCAN raw socket."""

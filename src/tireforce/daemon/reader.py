@@ -52,6 +52,8 @@ from __future__ import annotations
 import errno
 import logging
 import select
+import socket
+import struct
 import threading
 import time
 from collections import deque
@@ -59,9 +61,17 @@ from collections.abc import Callable
 
 import can
 
-from tireforce.bus import BusError
+from tireforce.bus import BusError, UdpEndpoint, udp_endpoint
 from tireforce.daemon.scheduler import monotonic_us
-from tireforce.logs.frames import FLAG_EXTENDED, LogFrame
+from tireforce.logs.frames import (
+    FLAG_BRS,
+    FLAG_ERROR,
+    FLAG_ESI,
+    FLAG_EXTENDED,
+    FLAG_FD,
+    FLAG_REMOTE,
+    LogFrame,
+)
 from tireforce.logs.readers import message_flags
 
 log = logging.getLogger(__name__)
@@ -146,6 +156,9 @@ def _fileno(bus: can.BusABC) -> int:
     return fd if isinstance(fd, int) else -1
 
 
+_TIMESPEC = struct.Struct("@ll")
+_ANC_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
+"""SO_TIMESTAMPNS's ``struct timespec`` (python-can's udp_multicast sets it)."""
 WATCHED_MAX = 1024
 """Frames of the watched IDs kept between two steps (the oldest dropped beyond)."""
 
@@ -184,6 +197,8 @@ class FrameReader:
         self.bus: can.BusABC | None = None
         self.fd = -1
         """The bus's file descriptor (polled mode), -1 in blocking mode or without a bus."""
+        self.udp: UdpEndpoint | None = None
+        """python-can's udp_multicast socket, read directly (:meth:`_drain_udp`)."""
         self._reads = 0
         """Reads of the last drain (frames and python-can's filtered ones)."""
         self.received = 0
@@ -318,9 +333,11 @@ class FrameReader:
 
     def _install(self, bus: can.BusABC) -> None:
         fd = _fileno(bus)
+        udp = udp_endpoint(bus)
         with self.bus_lock:
             self.bus = bus
             self.fd = fd
+            self.udp = udp
         log.debug("reading %s %s", bus.channel_info,
                   f"polled (fd {fd})" if fd >= 0 else "blocking")
 
@@ -356,6 +373,9 @@ class FrameReader:
     def _drain(self, bus: can.BusABC, fd: int, limit: int) -> int:
         """Read what the kernel holds (at most ``limit`` frames), each with its kernel
         stamp on the monotonic clock; the number of frames read. Call with read_lock."""
+        udp = self.udp
+        if udp is not None:
+            return self._drain_udp(udp, limit)
         recv = bus.recv
         ready = select.select
         fds = [fd]
@@ -402,6 +422,87 @@ class FrameReader:
         self._reads = reads
         return got
 
+    def _drain_udp(self, end: UdpEndpoint, limit: int) -> int:
+        """:meth:`_drain` on python-can's udp_multicast socket itself: one non-blocking
+        ``recvmsg`` per datagram, python-can's msgpack dict unpacked straight into the
+        frame, its receive filters as exact-ID sets (python-can's ``recv`` waits in a
+        ``select`` and builds a checked ``Message`` per datagram: the daemon's echoes of
+        its own 8 frames every step too). The same frames, stamps and filters as
+        python-can's (``tests/test_daemon_netns.py``, ``tests/test_bus_udp.py``)."""
+        import msgpack  # type: ignore[import-untyped]  # noqa: PLC0415 - python-can's udp dep
+
+        recvmsg = end.socket.recvmsg
+        unpackb = msgpack.unpackb
+        size = end.max_buffer
+        anc_size = _ANC_SIZE
+        dontwait = socket.MSG_DONTWAIT
+        standard, extended, fd_bus = end.standard, end.extended, end.fd
+        watch = self.watch
+        queue = self.queue
+        maxlen = self.queue_size
+        channel = self.channel
+        now_us = self.clock_us()
+        offset_us = _wall_offset_us()
+        if abs(offset_us - self._offset_us) > CLOCK_STEP_US:
+            log.warning("the wall clock was stepped by %.3f s", (offset_us - self._offset_us)
+                        / 1e6)
+            self._offset_us = offset_us
+        offset_us = self._offset_us
+        oldest_us = now_us - int(MAX_STAMP_AGE_S * 1e6)
+        got = 0
+        reads = 0
+        while reads < limit:
+            try:
+                raw, ancdata, _, _ = recvmsg(size, anc_size, dontwait)
+            except BlockingIOError:
+                break
+            reads += 1
+            d = unpackb(raw, raw=False)
+            aid = d["arbitration_id"]
+            ext = d["is_extended_id"]
+            if ext:
+                if extended is not None and aid not in extended:
+                    continue
+            elif standard is not None and aid not in standard:
+                continue
+            fd = d["is_fd"]
+            if fd and not fd_bus:
+                continue
+            flags = (FLAG_EXTENDED if ext else 0) | (FLAG_ERROR if d["is_error_frame"] else 0)
+            if fd:
+                flags |= FLAG_FD | (FLAG_BRS if d["bitrate_switch"] else 0) | (
+                    FLAG_ESI if d["error_state_indicator"] else 0)
+            elif d["is_remote_frame"]:
+                flags |= FLAG_REMOTE
+            if ancdata:
+                sec, ns = _TIMESPEC.unpack_from(ancdata[0][2])
+                t_us = round((sec + ns * 1.0e-9) * 1e6) - offset_us  # as python-can's stamp
+            else:
+                t_us = self.clock_us()
+            if t_us > now_us + CLOCK_STEP_US:
+                now_us = self.clock_us()
+            if not oldest_us <= t_us <= now_us + CLOCK_STEP_US:
+                t_us = self.clock_us()
+                self.restamped += 1
+            elif t_us < self._last_us:
+                t_us = self._last_us
+                self.reordered += 1
+            else:
+                self._last_us = t_us
+            frame = (t_us / 1e6, aid, flags, bytes(d["data"]), channel)
+            if aid in watch and not ext:
+                with self.lock:
+                    self.watched.append(frame)
+                continue
+            with self.lock:
+                if len(queue) == maxlen:
+                    self.dropped += 1
+                queue.append(frame)
+                self.received += 1
+            got += 1
+        self._reads = reads
+        return got
+
     def _read(self, bus: can.BusABC) -> bool:
         """Blocking mode: read until a read times out or the stop; True if any frame came."""
         recv = bus.recv
@@ -441,6 +542,7 @@ class FrameReader:
         with self.bus_lock:
             self.bus = None
             self.fd = -1
+            self.udp = None
         with self.read_lock:  # no drain of the step is still on it
             _shutdown(bus)
         self._stop.wait(delay_s)
