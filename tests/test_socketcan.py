@@ -730,7 +730,7 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     options = RunOptions(bus=BusParams(interface="socketcan", channel=VCAN),
                          stats_interval_s=3600.0)
     daemon = Daemon(config, load_replay_profile(config), load_estimates_db(config), options,
-                    Notifier({}))
+                    Notifier(None))
     assert daemon.raw
     counts = hook.counts
     marks: list[Any] = [None, None, None]
@@ -763,8 +763,10 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     calls = sum(b - a for a, b in zip(marks[1][:3], marks[2][:3], strict=True)) - readings
     frames = fed_at[1] - fed_at[0]
     steps = ALLOC_TO - ALLOC_FROM
-    print(f"raw loop on {VCAN}: {calls} allocator calls in {steps} steps "
-          f"({calls / steps:.2f} per step), {frames:.0f} frames received")
+    line = (f"raw loop on {VCAN}: {calls} allocator calls in {steps} steps "
+            f"({calls / steps:.2f} per step), {frames:.0f} frames received")
+    (bench_dir("alloc", tmp_path_factory) / "result.txt").write_text(line + "\n")
+    print(line)
     assert frames >= steps, "too few frames in the window to count the receive path"
     assert calls == 0, f"{calls} allocator calls in {steps} steps ({calls / steps:.2f} a step)"
 
@@ -804,7 +806,7 @@ def test_cpu_per_step_of_the_daemon_and_of_a_python_can_peer(
     ``benchmarks/live_peer.py`` (python-can Notifier + cantools, the same estimator), one
     after the other on the same looped drive, each's CPU from /proc/PID/stat over the same
     span after its start-up; CPU per 10 ms step and the ratio printed."""
-    out = tmp_path_factory.mktemp("cpu")
+    out = tmp_path_factory.mktemp("cpu_peer")
     span_s, warm_s = 20.0, 60.0
     daemon_cpu, daemon_wall = _cpu_run(
         [sys.executable, "-m", "tireforce.cli", "run", "--config", str(CONFIG), "--interface",
@@ -816,6 +818,10 @@ def test_cpu_per_step_of_the_daemon_and_of_a_python_can_peer(
          str(out / "peer.json")], span_s, drive_log, warm_s)
     d_us = 1e6 * daemon_cpu / (daemon_wall * 100)
     p_us = 1e6 * peer_cpu / (peer_wall * 100)
-    print(f"CPU per 10 ms step on {VCAN} (emulated VM): daemon raw path {d_us:.0f} us, "
-          f"python-can + cantools peer {p_us:.0f} us: peer/daemon {p_us / d_us:.2f}x")
+    line = (f"CPU per 10 ms step on {VCAN} (emulated VM), {span_s:g} s each after "
+            f"{warm_s:g} s of start-up: daemon raw path {d_us:.0f} us ({daemon_cpu:.2f} s "
+            f"CPU in {daemon_wall:.1f} s), python-can + cantools peer {p_us:.0f} us "
+            f"({peer_cpu:.2f} s in {peer_wall:.1f} s): peer/daemon {p_us / d_us:.2f}x")
+    (bench_dir("cpu", tmp_path_factory) / "result.txt").write_text(line + "\n")
+    print(line)
     assert daemon_cpu > 0 and peer_cpu > 0

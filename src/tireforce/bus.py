@@ -408,7 +408,9 @@ def open_raw_can(channel: str, *, filters: list[CanFilter], fd: bool = False,
         sock.setsockopt(socket.SOL_SOCKET, rawcan.SO_TIMESTAMP, 1)
         sock.setsockopt(socket.SOL_SOCKET, rawcan.SO_RXQ_OVFL, 1)
         if receive_buffer_bytes:
-            _set_rcvbuf(sock, receive_buffer_bytes, f"socketcan channel {channel!r}")
+            name = f"socketcan channel {channel!r}"
+            log.info("receive buffer of %s: %d bytes", name,
+                     _set_rcvbuf(sock, receive_buffer_bytes, name))
         sock.bind((channel,))
     except OSError as exc:
         sock.close()

@@ -127,9 +127,12 @@ def crc8_sae_j1850(data: bytes | bytearray, skip: int) -> int:
     (table-driven: the encoders' and simulator's)."""
     crc = 0xFF
     table = _SAE_J1850
-    for i, b in enumerate(data):
+    i = 0
+    n = len(data)
+    while i < n:  # no enumerate(): its iterator is an object made per call (the daemon's step)
         if i != skip:
-            crc = table[crc ^ b]
+            crc = table[crc ^ data[i]]
+        i += 1
     return crc ^ 0xFF
 
 

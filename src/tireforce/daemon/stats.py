@@ -79,6 +79,8 @@ class Samples:
         rows = max(1, -(-capacity // self.ROW))
         self.rows = [array("d", bytes(8 * self.ROW)) for _ in range(rows)]
         self.capacity = capacity
+        self._last_row, self._last_col = divmod(capacity, self.ROW)
+        """Where the capacity ends (two small indices: no product per add)."""
         self._row = 0
         self._col = 0
         self._full = False
@@ -97,7 +99,7 @@ class Samples:
             col = 0
             self._row += 1
         self._col = col
-        if self._row * self.ROW + col >= self.capacity:
+        if self._row == self._last_row and col >= self._last_col:
             self._full = True
 
     def clear(self) -> None:
