@@ -689,8 +689,13 @@ def test_the_fd_estimate_frames_on_vcan0_decode_alike_with_cantools_and_ours(
 # -- issue 16: the lean path's allocations and its CPU beside a python-can peer -------------
 
 ALLOC_SOURCE = REPO / "tests" / "tools" / "alloccount.c"
-ALLOC_FROM, ALLOC_TO = 150, 450
+ALLOC_FROM, ALLOC_TO = 150, 1150
 """The steps counted (after warm-up: every path of the loop has run)."""
+EDGE_CALLS = 8
+"""The readings' own calls at the window's two ends that the subtraction of a pair of
+readings leaves (each reading makes five ints and a tuple, the tuple's free list decides
+about one; measured on the host over a socket pair: 3-5 calls for 300 steps and for 1000
+alike): one call per step would be 1000."""
 
 
 def _alloccount(tmp: Path) -> Any:
@@ -717,7 +722,8 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     drive (frames every step): every call into CPython's allocators counted by
     ``tests/tools/alloccount.c`` between steps ALLOC_FROM and ALLOC_TO (receive, decode,
     step, encode, send, the lag and latency samples; no file output, no statistics line
-    in the window), less the hook's own readings: exactly 0."""
+    in the window) on the steady circle, less the hook's own readings: none but the
+    readings' own few at the window's ends (EDGE_CALLS), whatever the window's length."""
     from tireforce.daemon.notify import Notifier
     from tireforce.daemon.options import RunOptions
     from tireforce.daemon.service import Daemon
@@ -726,6 +732,8 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
 
     tmp = tmp_path_factory.mktemp("alloc")
     hook = _alloccount(tmp)
+    steady = tmp / "steady_circle.log"  # steady state: no manoeuvre, no mode switch
+    write_log(simulate("steady_circle", load_config(CONFIG)), steady)
     config = load_config(CONFIG)
     options = RunOptions(bus=BusParams(interface="socketcan", channel=VCAN),
                          stats_interval_s=3600.0)
@@ -735,7 +743,7 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     counts = hook.counts
     marks: list[Any] = [None, None, None]
     step_no = [0.0]
-    fed_at: list[float] = []
+    fed_at = [0.0, 0.0]
 
     def on_step(out: EstimatorOutputs) -> None:
         n = step_no[0] + 1.0
@@ -743,10 +751,10 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
         if n == ALLOC_FROM:
             marks[0] = counts()
             marks[1] = counts()
-            fed_at.append(daemon.raw_reader.received if daemon.raw_reader else 0.0)
+            fed_at[0] = daemon.raw_reader.received if daemon.raw_reader else 0.0
         elif n == ALLOC_TO:
             marks[2] = counts()
-            fed_at.append(daemon.raw_reader.received if daemon.raw_reader else 0.0)
+            fed_at[1] = daemon.raw_reader.received if daemon.raw_reader else 0.0
             daemon.request_stop("counted")
 
     daemon.on_step = on_step
@@ -768,7 +776,7 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     (bench_dir("alloc", tmp_path_factory) / "result.txt").write_text(line + "\n")
     print(line)
     assert frames >= steps, "too few frames in the window to count the receive path"
-    assert calls == 0, f"{calls} allocator calls in {steps} steps ({calls / steps:.2f} a step)"
+    assert calls <= EDGE_CALLS, f"{calls} allocator calls in {steps} steps"
 
 
 def _cpu_s(pid: int) -> float:

@@ -133,7 +133,8 @@ class EstimateEncoder:
         self.frames: list[tuple[int, bytearray]] = [(m.arbitration_id, m.buf)
                                                     for m in self.messages]
         self.counter = 0
-        self.saturated_total = 0
+        self.saturated_total = 0.0
+        """Steps with a saturated frame (a float: an int over 255 is an object per step)."""
         self.saturated = 0
         """SATURATED bits of the last step."""
         last = self.status.fields[-1]
@@ -249,5 +250,5 @@ class EstimateEncoder:
         self.counter = (self.counter + 1) & 0xFF
         self.saturated = saturated
         if saturated:
-            self.saturated_total += 1
+            self.saturated_total += 1.0
         return self.frames

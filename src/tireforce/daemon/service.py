@@ -507,9 +507,12 @@ class Daemon:
                     max_lag = lag
                 t_s = deadline / 1e6
                 moved = (wall() - monotonic()) * 1e6 - offset
-                if moved > clock_step_us or moved < -clock_step_us:
-                    log.warning("the wall clock was stepped by %.3f s", moved / 1e6)
-                    offset = float(_wall_offset_us())
+                if moved > clock_step_us or moved < -clock_step_us:  # or preempted between
+                    tight = float(_wall_offset_us())  # the tightest of three readings
+                    if abs(tight - offset) > clock_step_us:
+                        log.warning("the wall clock was stepped by %.3f s",
+                                    (tight - offset) / 1e6)
+                        offset = tight
                 fault = False
                 newest = -1.0
                 # the frames kept from the last step, then what the kernel holds
@@ -551,7 +554,6 @@ class Daemon:
                         tx_bus = bus
                     frames = bus.frames
                     controls = bus.controls
-                    nbytes = bus.nbytes
                     total = 0
                     try:
                         while total < MAX_RAW_DRAIN:
@@ -574,7 +576,7 @@ class Daemon:
                                     last_stamp = t_us
                                 if nheld or t_us > deadline:  # the next step's
                                     held[nheld][:] = f
-                                    held_n[nheld] = nbytes(i)
+                                    held_n[nheld] = bus.nbytes(i)
                                     held_t[nheld] = t_us
                                     nheld += 1
                                     i += 1
@@ -588,12 +590,12 @@ class Daemon:
                                 if handler is not None:
                                     handler(ts, f)
                                     self._raw_bus_off = False
-                                elif self._raw_other(f, nbytes(i), ts, deadline):
+                                elif self._raw_other(f, bus.nbytes(i), ts, deadline):
                                     fault = True
                                 fed += 1.0
                                 newest = t_us
                                 if keep:
-                                    self._keep_raw(f, nbytes(i), ts, in_frames, on_frame)
+                                    self._keep_raw(f, bus.nbytes(i), ts, in_frames, on_frame)
                                 i += 1
                             rr.received += n
                             d = drops_of(controls[n - 1])
