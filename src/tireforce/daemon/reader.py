@@ -231,6 +231,10 @@ class FrameReader:
         self._dt_us = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="tireforce-reader", daemon=True)
+        self.threaded = False
+        """Whether the thread runs (else the step drains and :meth:`service` keeps the bus)."""
+        self._delay_s = backoff_min_s
+        self._next_try_s = 0.0
 
     # -- the caller's side --------------------------------------------------------------
 
@@ -243,6 +247,45 @@ class FrameReader:
 
     def start(self) -> None:
         self._thread.start()
+        self.threaded = True
+
+    def service(self, now_s: float) -> None:
+        """Without the thread (the step drains the bus itself: :attr:`threaded` False): lose
+        a bus that failed (:meth:`report_fault`), reopen a lost one once its backoff has
+        passed; never waits (the thread's :meth:`_lose` and :meth:`_reopen` sleep)."""
+        fault = self._fault
+        bus = self.bus
+        if fault is not None:
+            self._fault = None
+            if bus is not None and fault[0] is bus:
+                self.lost += 1
+                self.last_error = _one_line(fault[1])
+                log.warning("bus %s lost: %s; reopening in %.1f s", self.name or bus.channel_info,
+                            self.last_error, self._delay_s)
+                with self.bus_lock:
+                    self.bus = None
+                    self.fd = -1
+                    self.udp = None
+                _shutdown(bus)
+                self._next_try_s = now_s + self._delay_s
+            return
+        if bus is not None or now_s < self._next_try_s:
+            return
+        try:
+            bus = self.opener()
+        except BusError as exc:
+            self.failed_opens += 1
+            self.last_error = _one_line(exc)
+            log.warning("bus not reopened: %s; next try in %.1f s", self.last_error,
+                        self._delay_s)
+            self._next_try_s = now_s + self._delay_s
+            self._delay_s = min(2.0 * self._delay_s, self.backoff_max_s)
+            return
+        self._install(bus)
+        self.reopened += 1
+        self._delay_s = self.backoff_min_s
+        log.warning("bus %s reopened (lost %d times so far)", self.name or bus.channel_info,
+                    self.lost)
 
     def stop(self) -> None:
         """Ask the thread to stop (within RECV_TIMEOUT_S, or its backoff wait)."""
@@ -286,7 +329,7 @@ class FrameReader:
                 time.sleep((base + phase - now) / 1e6)
                 return
 
-    def collect(self, t_s: float, into: list[LogFrame]) -> None:
+    def collect(self, t_s: float, into: list[LogFrame], limit: int = 0) -> None:
         """Move every frame received at or before ``t_s`` to ``into``, in order (a polled
         bus is drained first, unless the thread is draining it); later ones stay for the
         next step."""
@@ -300,7 +343,7 @@ class FrameReader:
             try:
                 if self.bus is bus:
                     try:
-                        self._drain(bus, self.fd, MAX_STEP_DRAIN)
+                        self._drain(bus, self.fd, limit or MAX_STEP_DRAIN)
                     except Exception as exc:  # the error is read once: the thread must know
                         log.debug("drain at the step failed", exc_info=True)
                         self.report_fault(bus, exc)

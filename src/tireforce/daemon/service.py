@@ -86,6 +86,8 @@ FLUSH_INTERVAL_S = 0.1
 SWITCH_INTERVAL_S = 0.0005
 """The interpreter's thread switch interval while the daemon runs (default 5 ms): a busy
 reader thread holds the step back by at most this long."""
+THREADLESS_DRAIN = 1024
+"""Frames a step reads at most from a bus without a reader thread (udp_multicast)."""
 MAX_RAW_DRAIN = 1024
 """Frames the raw path reads at one deadline at most (a burst after a stall: the rest
 stays in the kernel's buffer for the next steps, fed late, counted)."""
@@ -266,8 +268,10 @@ class Daemon:
             if raw is not None:
                 self._loop_raw(logs, raw)
             else:
-                if self.reader_thread:
-                    for reader in self.readers:
+                for reader in self.readers:
+                    # udp_multicast: drained at the deadline only (kernel stamps keep the
+                    # times; no thread's wake-ups, no GIL hand-off at the deadline)
+                    if self.reader_thread and not (reader.udp is not None and reader.polled):
                         reader.start()
                 self._loop(logs, started_us)
         finally:
@@ -330,7 +334,12 @@ class Daemon:
             deadline_us = schedule.wait()
             t_s = deadline_us / 1e6
             for st in states:
-                st.reader.collect(t_s, pending)
+                r = st.reader
+                if not r.threaded:  # the bus kept by the step itself
+                    r.service(t_s)
+                    r.collect(t_s, pending, THREADLESS_DRAIN)
+                else:
+                    r.collect(t_s, pending)
             if several and pending:
                 pending.sort()  # one clock: the buses' frames in time order
             fault = False
