@@ -517,11 +517,10 @@ class Daemon:
                 t_s = deadline / 1e6
                 moved = (wall() - monotonic()) * 1e6 - offset
                 if moved > clock_step_us or moved < -clock_step_us:  # or preempted between
-                    tight = float(_wall_offset_us())  # the tightest of three readings
-                    if abs(tight - offset) > clock_step_us:
-                        log.warning("the wall clock was stepped by %.3f s",
-                                    (tight - offset) / 1e6)
-                        offset = tight
+                    moved = _tight_offset_us(monotonic, wall) - offset
+                    if moved > clock_step_us or moved < -clock_step_us:
+                        log.warning("the wall clock was stepped by %.3f s", moved / 1e6)
+                        offset = float(_wall_offset_us())
                 fault = False
                 newest = -1.0
                 # the frames kept from the last step, then what the kernel holds
@@ -847,6 +846,24 @@ class Daemon:
                 f"{c.error_frames} (bus-off {c.bus_off}), bus lost {c.bus_lost}, reopened "
                 f"{c.bus_reopened}; write errors {c.write_errors}; fed late {c.fed_late}; "
                 f"other sender {c.other_sender}")
+
+
+def _tight_offset_us(monotonic: Callable[[], float], wall: Callable[[], float]) -> float:
+    """Wall clock minus monotonic clock [us], the wall clock read between two readings of
+    the monotonic clock, the tightest of three tries, in floats (the raw loop's check: no
+    int made; :func:`~tireforce.daemon.reader._wall_offset_us` is the exact one)."""
+    best = 1e300
+    offset = 0.0
+    k = 0
+    while k < 3:
+        m1 = monotonic()
+        w = wall()
+        m2 = monotonic()
+        if m2 - m1 < best:
+            best = m2 - m1
+            offset = (w - 0.5 * (m1 + m2)) * 1e6
+        k += 1
+    return offset
 
 
 class _BusState:
