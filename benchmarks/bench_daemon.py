@@ -22,7 +22,10 @@ around the same estimator), each alone in a fresh namespace on the same unaligne
 (the profile's frames at their real rate, unloaded), CPU per step from /proc/PID/stat
 (``--pairs`` runs of each, alternating): medians, and the ratio peer/daemon.
 
-Usage: ``.venv/bin/python benchmarks/bench_daemon.py [--seconds 20] [--pairs 3]``.
+``--rt`` runs the daemon of the latency runs under SCHED_FIFO (``chrt -f 50``), as a unit's
+``CPUSchedulingPolicy=fifo`` would.
+
+Usage: ``.venv/bin/python benchmarks/bench_daemon.py [--seconds 20] [--pairs 3] [--rt]``.
 """
 
 from __future__ import annotations
@@ -125,6 +128,8 @@ def main() -> int:
                         help="daemon/peer CPU runs of each (0: none)")
     parser.add_argument("--only-cpu", action="store_true",
                         help="only the daemon/peer CPU comparison")
+    parser.add_argument("--rt", action="store_true",
+                        help="the latency runs with the daemon under SCHED_FIFO 50 (chrt -f)")
     args = parser.parse_args()
     unshare = shutil.which("unshare")
     probe = subprocess.run([unshare or "unshare", "-n", "true"],  # noqa: S603
@@ -166,6 +171,8 @@ def main() -> int:
                    "--stats-interval", "5"]
             if load:
                 cmd += ["--load-fps", str(load)]
+            if args.rt:
+                cmd.append("--rt")
             subprocess.run(cmd, check=True, timeout=args.seconds + 120)  # noqa: S603
             results[name] = _measure(out, profile_ids)
     loaded, unloaded = results["loaded"], results["unloaded"]

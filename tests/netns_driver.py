@@ -234,8 +234,9 @@ def run(args: argparse.Namespace) -> int:
         loader = subprocess.Popen([*me, "load", "--channel", GROUP, "--fps",
                                    str(args.load_fps), "--report", str(out / "load.json")])
     with (out / "daemon.err").open("w") as err:
+        rt = [shutil.which("chrt") or "chrt", "-f", "50"] if args.rt else []
         daemon = subprocess.Popen(
-            [sys.executable, "-m", "tireforce.cli", "run", "--config", args.config,
+            [*rt, sys.executable, "-m", "tireforce.cli", "run", "--config", args.config,
              "--interface", "udp_multicast", "--channel", GROUP, "--csv",
              str(out / "daemon.csv"), "--out-log", str(out / "daemon.log"),
              "--stats-interval", str(args.stats_interval), "--log-level", "INFO"],
@@ -445,6 +446,7 @@ def main() -> int:
     r.add_argument("--load-fps", type=float, default=0.0)
     r.add_argument("--align", action="store_true")
     r.add_argument("--lead-us", type=int, default=300)
+    r.add_argument("--rt", action="store_true", help="the daemon under SCHED_FIFO 50 (chrt)")
     f = sub.add_parser("feed")
     f.add_argument("--log", required=True)
     f.add_argument("--channel", required=True)
