@@ -49,6 +49,11 @@ EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_CONFIG = 2
 EXIT_INTERRUPTED = 130
+EXIT_NOTHING_ESTIMATED = 3
+"""replay, run: nothing was estimated (:data:`tireforce.diagnosis.EXIT_NOTHING_ESTIMATED`,
+which says why; a test checks they agree)."""
+EXIT_SOME_FAILED = 3
+"""batch: some logs failed or were damaged, or the batch was stopped."""
 
 _TABLE_FORCES = ("fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear", "fz_fl", "fz_fr", "fz_rl",
                  "fz_rr")
@@ -92,6 +97,10 @@ def _jobs(text: str) -> int:
     return value
 
 
+REFERENCE_PAGES = ("profile", "config", "cli", "csv", "frames", "bits", "exit-codes")
+"""The pages of ``tireforce reference`` (the keys of :data:`tireforce.reference_pages.PAGES`,
+named here so that the parser does not import it; a test checks they agree)."""
+
 COMMANDS = ("demo", "replay", "run", "check-config", "simulate", "validate", "batch",
             "reference")
 
@@ -113,10 +122,58 @@ def _command_of(argv: list[str]) -> str:
     return ""
 
 
-_EXIT_CODES = ("exit codes: 0 success; 1 a failure (an output that cannot be written, ...); "
-               "2 a bad configuration, argument or log; 3 (replay, run) nothing estimated: "
-               "no frame of the profile's messages, no step, or no output valid on any step "
-               "(stderr says why); (batch) some logs failed or the batch was stopped")
+EXIT_CODES: dict[str, tuple[tuple[int, str], ...]] = {
+    "": (
+        (EXIT_OK, "success"),
+        (EXIT_FAILURE, "a failure: an output that cannot be written, or any other"),
+        (EXIT_CONFIG, "a bad configuration or argument (one line per problem on stderr, never a "
+            "traceback)"),
+    ),
+    "demo": (
+        (EXIT_OK, "the drive streamed and estimated, the plot written"),
+        (EXIT_FAILURE, "frames lost on the bus, or the plot that --plot names cannot be written"),
+        (EXIT_CONFIG, "a bad configuration or argument, or a bus that cannot be opened"),
+        (EXIT_INTERRUPTED, "interrupted (Ctrl-C)"),
+    ),
+    "replay": (
+        (EXIT_OK, "every log replayed whole (or stopped by a signal, said on stderr) and something "
+            "estimated"),
+        (EXIT_FAILURE, "an output that cannot be written, or another failure"),
+        (EXIT_CONFIG, "a bad configuration or argument, a log missing, not a log, empty or damaged "
+            "(lines or BLF objects skipped, or broken off: its outputs hold all that could be "
+            "read); the other logs still run"),
+        (EXIT_NOTHING_ESTIMATED, "a log replayed but nothing estimated: no frame of the "
+            "profile's messages (another car or bus; another channel: stderr names it and "
+            "--channel), all of them rejected (the top reason), no step, or no output group "
+            "valid on any step (stderr says why)"),
+    ),
+    "run": (
+        (EXIT_OK, "stopped by a signal after estimating"),
+        (EXIT_FAILURE, "an output that cannot be opened"),
+        (EXIT_CONFIG, "a bad configuration or argument, or a bus that cannot be opened "
+            "(stderr says why), or another daemon on the same bus or output (its PID named)"),
+        (EXIT_NOTHING_ESTIMATED, "stopped, but nothing estimated: no frame of the profile's "
+            "messages, all rejected, or no output valid on any step (stderr says why)"),
+    ),
+    "check-config": (
+        (EXIT_OK, "every file valid (warnings on stderr)"),
+        (EXIT_FAILURE, "any other failure"),
+        (EXIT_CONFIG, "one line per problem, FILE: KEY: VALUE: RULE"),
+    ),
+    "batch": (
+        (EXIT_OK, "every log ok or up to date"),
+        (EXIT_FAILURE, "any other failure"),
+        (EXIT_CONFIG, "a bad manifest, configuration or argument (nothing run)"),
+        (EXIT_SOME_FAILED, "some logs failed or were damaged (see the summary), or the batch "
+            "was stopped"),
+    ),
+}
+"""The exit codes of every command ("": of the commands not listed), the one source of
+their ``--help`` epilogs and of docs/reference/exit-codes.md."""
+
+
+def _epilog(command: str) -> str:
+    return "exit codes: " + "; ".join(f"{code} {text}" for code, text in EXIT_CODES[command])
 
 
 def _parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -126,7 +183,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tireforce",
         description="Real-time tire force estimation from CAN-bus signals (RLS, AVEC 2014).",
-        epilog=_EXIT_CODES,
+        epilog=_epilog("") + "; 3 (replay, run) nothing estimated, "
+               "(batch) some logs failed: see each command's --help",
     )
     parser.add_argument("--version", action="version", version=f"tireforce {__version__}")
     parser.add_argument("--log-level", choices=_LOG_LEVELS,
@@ -140,7 +198,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
                     "virtual bus at accelerated speed and estimated by the same pipeline "
                     "as a replay: a live table of estimates and truth, then the accuracy "
                     "and a plot. --synthetic runs the estimator on a synthetic manoeuvre's "
-                    "signals instead (no frames, no bus).")
+                    "signals instead (no frames, no bus).",
+        epilog=_epilog("demo"))
     if command in (None, "demo"):
         _args_demo(demo)
 
@@ -149,13 +208,7 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         description="Replay logs of a drive: frames -> estimator -> estimate frames and a CSV. "
                     "Several logs are processed one after the other, each with a fresh "
                     "estimator.",
-        epilog="exit codes: 0 every log replayed whole (or stopped by a signal) and "
-               "something estimated; 1 an output that cannot be written, or another "
-               "failure; 2 a bad configuration or argument, a log missing, not a log, "
-               "empty or damaged; 3 a log replayed but nothing estimated: no frame of the "
-               "profile's messages (another car or bus; another channel: stderr names it "
-               "and --channel), all of them rejected (the top reason), no step, or no "
-               "output group valid on any step (stderr says why)")
+        epilog=_epilog("replay"))
     if command in (None, "replay"):
         _args_replay(replay)
 
@@ -167,18 +220,15 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
                     "estimate frames. SIGTERM, SIGINT or SIGHUP: finish the step, close the logs "
                     "and the bus, exit 0. systemd notify (READY, WATCHDOG, STATUS, STOPPING) "
                     "when $NOTIFY_SOCKET is set.",
-        epilog="exit codes: 0 stopped by a signal after estimating; 1 an output that "
-               "cannot be opened; 2 a bad configuration or argument, or a bus that cannot "
-               "be opened (stderr says why); 3 stopped, but nothing estimated: no frame "
-               "of the profile's messages, all rejected, or no output valid on any step "
-               "(stderr says why)")
+        epilog=_epilog("run"))
     if command in (None, "run"):
         _args_run(run)
 
     check = sub.add_parser(
         "check-config", help="validate configuration files (top-level, vehicle or tuning)",
         description="Validate files without running anything; a top-level file is checked "
-                    "with every file it names (vehicle, tuning, signal profile and its DBC).")
+                    "with every file it names (vehicle, tuning, signal profile and its DBC).",
+        epilog=_epilog("check-config"))
     if command in (None, "check-config"):
         _args_check_config(check)
 
@@ -206,19 +256,23 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
                     "--scheduler. Writes OUT/estimates/vehicle=V/drive=D/part-0.parquet "
                     "(one row per step, the CSV's columns) and OUT/summary.parquet (one row "
                     "per log). A log already done with the same content, configuration and "
-                    "tireforce is not run again. Exit: 0 every log ok or up to date, 3 some "
-                    "failed or damaged (see the summary) or the batch was stopped, 2 a bad "
-                    "manifest, configuration or argument (nothing run), 1 any other failure.")
+                    "tireforce is not run again.",
+        epilog=_epilog("batch"))
     if command in (None, "batch"):
         _args_batch(batch)
 
     ref = sub.add_parser(
-        "reference", help="print a reference generated from the code (docs/profile.md)",
-        description="Print the reference of a file kind, generated from the tables that "
-                    "validate it: 'profile', the signal profile's inputs, units, keys and "
-                    "rules (docs/profile.md is this text).")
+        "reference", help="print or write a reference page generated from the code "
+                          "(docs/reference/)",
+        description="Print a reference page, generated from the code or file that is its "
+                    "source (src/tireforce/reference_pages.py): " + ", ".join(REFERENCE_PAGES)
+                    + "; 'all' with --out writes every one as DIR/NAME.md (docs/reference/ "
+                    "holds them, checked by a test).")
     if command in (None, "reference"):
-        ref.add_argument("what", choices=["profile"], help="the file kind: profile")
+        ref.add_argument("what", choices=[*REFERENCE_PAGES, "all"], metavar="PAGE",
+                         help="the page: " + ", ".join(REFERENCE_PAGES) + ", or all")
+        ref.add_argument("--out", type=Path, metavar="DIR",
+                         help="write DIR/PAGE.md instead of printing (all: every page)")
 
     for name, each in sub.choices.items():  # every command takes it after its name too
         each.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
@@ -779,9 +833,6 @@ def _run_daemon_command(args: argparse.Namespace, early: EarlyStop) -> int:
     return EXIT_OK
 
 
-EXIT_SOME_FAILED = 3
-"""``batch``: the batch ran, but some logs failed or were damaged, or it was stopped."""
-
 
 def _cmd_batch(args: argparse.Namespace) -> int:
     try:
@@ -932,6 +983,28 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 _STDOUT_ERRORS = frozenset({errno.EPIPE, errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO})
 
 
+def _cmd_reference(args: argparse.Namespace) -> int:
+    from tireforce.reference_pages import PAGES
+
+    names = list(PAGES) if args.what == "all" else [args.what]
+    if args.out is None:
+        if len(names) > 1:
+            print("tireforce reference: all: needs --out DIR", file=sys.stderr)
+            return EXIT_CONFIG
+        sys.stdout.write(PAGES[names[0]]())
+        return EXIT_OK
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            path = args.out / f"{name}.md"
+            path.write_text(PAGES[name]())
+            print(path)
+    except OSError as exc:
+        print(f"tireforce reference: --out: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command; a standard output that cannot be written (``> /dev/full``, a closed
     pipe: ``| head -2``) is one line on stderr and exit 1, never a traceback."""
@@ -980,10 +1053,7 @@ def _main(argv: list[str] | None) -> int:
         if args.command == "batch":
             return _cmd_batch(args)
         if args.command == "reference":
-            from tireforce.can.profile_reference import reference_text
-
-            sys.stdout.write(reference_text())
-            return EXIT_OK
+            return _cmd_reference(args)
         return _cmd_check_config(args)
     except ConfigError as exc:
         for problem in exc.problems:

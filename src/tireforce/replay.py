@@ -33,20 +33,50 @@ from tireforce.pipeline import MAX_FRAME_GAP_S, ClockStats, GivenSteps, Pipeline
 
 log = logging.getLogger(__name__)
 
-CSV_COLUMNS = (
-    "t", "fx_fl", "fx_fr", "fy_front", "fy_rear", "fx_rear", "fz_fl", "fz_fr", "fz_rl",
-    "fz_rr", "fy_fl", "fy_fr", "mode", "valid", "input_health", "std_fx_fl", "std_fx_fr",
-    "std_fy_front", "std_fy_rear", "std_fx_rear", "mass", "std_mass", "lf", "std_lf",
-    "re_front", "re_rear", "std_re_front", "std_re_rear", "adapt",
-    "fx_rl", "fx_rr", "fx_front", "std_fx_rl", "std_fx_rr", "std_fx_front",
+CSV_COLUMN_DOCS: tuple[tuple[str, str], ...] = (
+    ("t", "step time [s], the log's clock (tireforce run: CLOCK_MONOTONIC)"),
+    ("fx_fl", "Fx1 [N], front left longitudinal force in the wheel frame (eq. 4)"),
+    ("fx_fr", "Fx2 [N], front right (eq. 4)"),
+    ("fy_front", "FyF [N], front axle lateral force"),
+    ("fy_rear", "FyR [N], rear axle lateral force"),
+    ("fx_rear", "FxR [N], rear axle longitudinal force"),
+    ("fz_fl", "Fz1 [N], front left vertical force (eq. 1-3)"),
+    ("fz_fr", "Fz2 [N], front right"),
+    ("fz_rl", "Fz3 [N], rear left"),
+    ("fz_rr", "Fz4 [N], rear right"),
+    ("fy_fl", "Fy1 [N], front left lateral force, approximate (eq. 8)"),
+    ("fy_fr", "Fy2 [N], front right, approximate (eq. 8)"),
+    ("mode", "0 straight, 1 combined, 2 to combined, 3 to straight"),
+    ("valid", "the validity bits (VALID_*, FLAG_*)"),
+    ("input_health", "the input health bits (HEALTH_*, set = bad)"),
+    ("std_fx_fl", "standard deviation of Fx1 [N]"),
+    ("std_fx_fr", "standard deviation of Fx2 [N]"),
+    ("std_fy_front", "standard deviation of FyF [N]"),
+    ("std_fy_rear", "standard deviation of FyR [N]"),
+    ("std_fx_rear", "standard deviation of FxR [N]"),
+    ("mass", "the mass the estimator used [kg]"),
+    ("std_mass", "its standard deviation [kg] (0: the configured mass)"),
+    ("lf", "lf used [m] (the configured one, or from the load's position)"),
+    ("std_lf", "its standard deviation [m] (0: not estimated)"),
+    ("re_front", "rolling radius used, front axle [m]"),
+    ("re_rear", "rolling radius used, rear axle [m]"),
+    ("std_re_front", "its standard deviation [m] (0: configured)"),
+    ("std_re_rear", "its standard deviation [m] (0: configured)"),
+    ("adapt", "the adaptation bits (ADAPT_*, TF_STATUS.ADAPT)"),
+    ("fx_rl", "Fx3 [N] (eq. 4 on a driven rear axle; 0 on a front-wheel-drive car, never "
+              "valid there)"),
+    ("fx_rr", "Fx4 [N] (as Fx3)"),
+    ("fx_front", "FxF = Fx1 + Fx2 [N]"),
+    ("std_fx_rl", "standard deviation of Fx3 [N]"),
+    ("std_fx_rr", "standard deviation of Fx4 [N]"),
+    ("std_fx_front", "standard deviation of FxF [N]"),
 )
-"""The replay CSV's columns: t [s] (the log's clock), forces and their standard deviations
-in N (ISO 8855, front wheel forces in the wheel frame), mode (0 straight, 1 combined,
-2 to combined, 3 to straight), valid and input_health bit fields (see the README); then the
-vehicle parameters the estimator used, mass [kg], lf [m], the rolling radii front and rear
-[m], each with its standard deviation (0: the configured value), and the adapt bits; then
-(issue 14, the drive layouts) Fx3, Fx4 (eq. 4 on a driven rear axle; 0 on a front-wheel-drive
-car, never valid there) and FxF = Fx1 + Fx2, with their standard deviations [N]."""
+"""The replay CSV's columns in order, each with its meaning: the one source of
+:data:`CSV_COLUMNS` and of docs/reference/csv.md (``tireforce reference csv``). Forces in N,
+ISO 8855 axes, front wheel forces in the wheel frame; the bit fields are
+docs/reference/bits.md."""
+CSV_COLUMNS = tuple(name for name, _ in CSV_COLUMN_DOCS)
+"""The replay CSV's columns (:data:`CSV_COLUMN_DOCS` without the meanings)."""
 
 _ROW_ATTRS = ("t_s", *(f"{c}_n" for c in CSV_COLUMNS[1:12]), "mode", "valid", "input_health",
               *(f"{c}_n" for c in CSV_COLUMNS[15:20]), "mass_kg", "std_mass_kg",

@@ -25,14 +25,16 @@ MODE_NAMES = ("straight", "combined", "to_combined", "to_straight")
 VALID_FX_FRONT = 1 << 0
 """Fx1, Fx2 and FxF = Fx1 + Fx2: eq. 4 on a driven front axle; on a rear-wheel-drive car
 FxF from the planar balance (the RLS's third parameter, or eq. 5) with Fx1 = Fx2 = FxF / 2
-(an undriven axle's wheels share its force evenly)."""
+(an undriven axle's wheels share its force evenly). Needs the torque, wheel speeds, ax,
+ay, no braking (or the brake torque) and regular timing."""
 VALID_FY_AXLE = 1 << 1
-"""FyF, FyR (eq. 12-15)."""
+"""FyF, FyR (eq. 12-15): needs ax, ay, yaw rate, steering, wheel speeds, no braking (or the
+brake torque) and regular timing."""
 VALID_FX_REAR = 1 << 2
 """FxR = Fx3 + Fx4: from the planar balance (eq. 12-15) on a front-wheel-drive car, the
 sum of eq. 4's Fx3, Fx4 where the rear axle is driven."""
 VALID_FZ = 1 << 3
-"""Fz1..Fz4 (eq. 1-3)."""
+"""Fz1..Fz4 (eq. 1-3): needs ax, ay."""
 VALID_FY_WHEEL = 1 << 4
 """Fy1, Fy2 from eq. 8: approximate by construction (see FLAG_FY_WHEEL_APPROXIMATE)."""
 VALID_FX_REAR_WHEELS = 1 << 5
@@ -79,11 +81,23 @@ estimates; the other forces publish none)."""
 
 # Input health bits (``input_health``): set = bad at this step.
 HEALTH_YAW_RATE = 1 << 0
+"""The yaw rate: flagged invalid by its sender or the CAN layer (missing, timed out, stuck,
+faulty), not finite, or implausible (|r| > 5 rad/s, or its rate)."""
 HEALTH_AX = 1 << 1
+"""ax: as the yaw rate (implausible: |ax| > 30 m/s^2)."""
 HEALTH_AY = 1 << 2
+"""ay: as the yaw rate (implausible: |ay| > 30 m/s^2)."""
 HEALTH_STEERING = 1 << 3
+"""The steering-wheel angle: as the yaw rate (implausible: beyond the vehicle's
+max_steering_wheel_angle_rad, or its rate)."""
 HEALTH_WHEEL_SPEED = 1 << 4
+"""The wheel speeds: as the yaw rate (implausible: |omega| > 500 rad/s, or a front wheel's
+rate)."""
 HEALTH_TORQUE = 1 << 5
+"""The drive torque this step uses (delayed by torque_delay_s, so a dropout and its end
+show that much later, together with the outputs they affect): as the yaw rate
+(implausible: |wheel torque| > 20 kNm, |engine torque| > 3 kNm, a gear the vehicle does not
+have)."""
 HEALTH_BRAKE = 1 << 6
 """Brake signal missing or invalid (treated as braking: the affected outputs are invalid)."""
 HEALTH_BRAKING = 1 << 7
