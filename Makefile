@@ -41,7 +41,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_daemon.py
 
 # tireforce batch on 1 and 2 workers, task overhead and memory, the whole-process replay
-# (a few minutes; docs/fleet.md "Benchmarks").
+# (a few minutes; docs/how-to/fleet.md "Benchmarks").
 bench-fleet: $(STAMP)
 	$(BIN)/python benchmarks/bench_fleet.py
 

@@ -1,4 +1,4 @@
-"""What the simulator's cars and tyres do: the figures of README "The simulator".
+"""What the simulator's cars and tyres do: the figures of docs/explanation/simulator.md.
 
 Run on demand (about a minute); prints per car (top-level configuration) its steady-state
 roll gradient from the simulator (6 s settled in a corner at 20 m/s) beside the vehicle

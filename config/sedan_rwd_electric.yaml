@@ -1,5 +1,5 @@
 # The electric rear-wheel-drive sedan on the reference DBC (validated with the
-# simulator like the reference car: README "Validation"). Paths are relative to this file.
+# simulator like the reference car: docs/explanation/validation.md). Paths are relative to this file.
 vehicle: vehicles/sedan_rwd_electric.yaml
 tuning: tuning/default.yaml
 profile: profiles/reference_rwd_electric.yaml

@@ -1,5 +1,5 @@
 # A Tesla Model 3 RWD (one rear motor) on Josh Wardell's Model3CAN.dbc (dbc/tesla_model3/, MIT):
-# two buses (vehicle: can0, chassis: can1), Tesla's checksums. docs/cars.md has what is
+# two buses (vehicle: can0, chassis: can1), Tesla's checksums. docs/explanation/cars.md has what is
 # measured, what is estimated and the accuracy on the simulator. Paths relative to this file.
 vehicle: vehicles/tesla_model3_rwd.yaml
 tuning: tuning/default.yaml

@@ -2,7 +2,8 @@
 the documented sensor noise, and the directions of the paper's sensitivity findings.
 
 The thresholds are what the default tuning achieves (seed 0, as `tireforce validate`) with
-a small margin, so that a change that makes the estimates worse fails here; README
+a small margin, so that a change that makes the estimates worse fails here;
+docs/explanation/validation.md
 "Validation" has the table and the issue's targets beside it.
 """
 
@@ -57,7 +58,8 @@ def nrmse(runs: dict[tuple[str, str], Metrics], scenario: str, case: str, column
 
 
 # Achieved (seed 0): steady 2.4 / 3.5 %, lane change 5.1 / 6.3 %, damped sine 7.7 / 9.5 %
-# (FyF / FyR). The issue asked for <= 5 % on the lane change: not met (README "Validation").
+# (FyF / FyR). The issue asked for <= 5 % on the lane change: not met
+# (docs/explanation/validation.md).
 AXLE_LIMITS = {"steady_circle": (0.03, 0.04), "lane_change": (0.06, 0.07),
                "damped_sine": (0.085, 0.10)}
 
@@ -130,7 +132,7 @@ def test_a_wrong_rolling_radius_is_corrected_from_the_gnss_speed(runs) -> None: 
 
 
 # --------------------------------------------------------------------------------------
-# Friction brakes (README "Validation", "Friction brakes")
+# Friction brakes (docs/explanation/validation.md "Friction brakes")
 # --------------------------------------------------------------------------------------
 
 BRAKING_SCENARIOS = ("straight_braking", "brake_in_turn")

@@ -1,12 +1,13 @@
 """Issue 12's targets for the kalman method on the simulator, pinned on a report seed.
 
 The realistic noise preset, both cars (the reference sedan and the soft compact), seed 5 (the
-tuning used seeds 0-4; the README's table has seeds 5-9): FyF, FyR NRMSE <= 3 % on the
+tuning used seeds 0-4; docs/explanation/validation.md's table has seeds 5-9): FyF, FyR NRMSE <= 3 %
+on the
 steady circle, <= 4 % on the lane change, <= 5 % on the damped sine and the small-steering
 cruise, |lag| <= 5 ms on the transients; Fx1, Fx2 <= 2 % on the straight acceleration and
 <= 4 % in the circle; Fz <= 3 %; on every transient scenario at least 1.5x lower NRMSE than
 the paper's RLS in the same run. Each limit is the target itself; the measured figures are
-in the README ("Validation").
+in docs/explanation/validation.md.
 """
 
 from __future__ import annotations

@@ -2,10 +2,12 @@
 kalman method on the simulator, pinned on a report seed, and the validation report's targets
 section with both cars.
 
-The realistic noise preset, seed 5 (the README's table has seeds 5-9), the electric sedans
+The realistic noise preset, seed 5 (docs/explanation/validation.md's table has seeds 5-9), the
+electric sedans
 of ``config/sedan_rwd_electric.yaml`` (a rear motor) and ``config/sedan_awd_electric.yaml``
 (a motor per axle): every target of the car's layout, the limit itself; the paper's RLS
-in the same run only where it is pinned below (its measured worst, rounded up: the README).
+in the same run only where it is pinned below (its measured worst, rounded up:
+docs/explanation/validation.md).
 """
 
 from __future__ import annotations
@@ -72,7 +74,8 @@ def test_the_driven_wheels_and_the_valid_shares(runs: dict[tuple[str, str, str],
 @pytest.mark.parametrize("car", list(CARS))
 def test_the_paper_rls_on_the_new_layouts(runs: dict[tuple[str, str, str], Metrics],
                                           car: str) -> None:
-    """The paper's method: FyF, FyR as on the reference car (README: 2.5 / 3.6 % in the
+    """The paper's method: FyF, FyR as on the reference car (docs/explanation/validation.md: 2.5 /
+    3.6 % in the
     circle, 5.2 / 6.4 % on the lane change, realistic), so within its figures + 1 point."""
     for scenario, limit in (("steady_circle", 0.05), ("lane_change", 0.075),
                             ("damped_sine", 0.11)):

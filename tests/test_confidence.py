@@ -219,7 +219,7 @@ def shipped_kalman() -> dict[str, ConfidenceMetrics]:
 FXR_BIASED = pytest.mark.xfail(strict=True, reason=(
     "FxR is biased by the accelerometer's bias x m (seed 1: mean(z) +0.85): on this subset "
     "89 % within 2 std, var(z) 0.76; a constant floor fitted on the library cannot cover a "
-    "bias drawn once per run (README 'Confidence')"))
+    "bias drawn once per run (docs/explanation/validation.md 'Confidence')"))
 
 
 @pytest.mark.parametrize("column", [
@@ -239,7 +239,7 @@ def test_the_kalman_stds_mean_what_they_say_on_the_simulator(
         shipped_kalman: dict[str, ConfidenceMetrics], column: str) -> None:
     """The kalman method: issue 12's criterion, var(z) in [0.7, 1.4] and 93-97 % of the
     errors within 2 std, pooled over a subset of the library on a seed it was not fitted on
-    (FxR: the README's "Confidence" says why it is not met)."""
+    (FxR: docs/explanation/validation.md's "Confidence" says why it is not met)."""
     m = shipped_kalman[column]
     assert m.n > 3000
     assert 0.7 <= m.z_var <= 1.4, m

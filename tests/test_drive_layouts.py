@@ -1,5 +1,5 @@
 """Drive layouts (issue 14): front-, rear- and all-wheel drive with torques per wheel, per
-axle or from an engine, for both methods (docs/drive_layouts.md derives each).
+axle or from an engine, for both methods (docs/explanation/drive_layouts.md derives each).
 
 Hand-worked cases: the synthetic manoeuvres (``tireforce.synthetic``) follow the
 estimator's own model exactly for any layout (the drive torque on the axles by the
@@ -104,7 +104,8 @@ def test_each_layout_follows_a_straight_acceleration(layout: str, method: str) -
 
 
 def test_rear_wheel_drive_by_hand() -> None:
-    """A steady state worked by hand for the rear-wheel-drive rows (docs/drive_layouts.md),
+    """A steady state worked by hand for the rear-wheel-drive rows
+    (docs/explanation/drive_layouts.md),
     the hand-worked car (m 1000 kg, Iz 1500, lf 1, lr 1.5, s 1.5, Re 0.3, e 0.003, Iw_r 1.5),
     straight at a steady 20 m/s up a 2.9 % grade, so that the accelerometer reads
     ax = g sin(grade) = 0.5 m/s^2: no steering, so FyF = FyR = 0 and
@@ -199,7 +200,8 @@ def steady_steered(v: VehicleParams, method: str, torques: tuple[float, float, f
 
 @pytest.mark.parametrize("method", ["rls", "kalman"])
 def test_all_wheel_drive_rows_by_hand(method: str) -> None:
-    """The all-wheel-drive rows (docs/drive_layouts.md) on a steady state worked by hand, the
+    """The all-wheel-drive rows (docs/explanation/drive_layouts.md) on a steady state worked by
+    hand, the
     hand-worked car with a torque per wheel, T = 60, 120, 90, 180 Nm, steered d = 0.05 rad
     with no ay and no yaw rate: the yaw moment of the drive forces alone. Fz by eq. 1-3
     with ax = ay = 0: 1000 g 1.5 / 5 = 2942.0 N front, 1961.3 N rear, so eq. 4 (d omega/dt
@@ -235,7 +237,8 @@ def test_all_wheel_drive_rows_by_hand(method: str) -> None:
 
 @pytest.mark.parametrize("method", ["rls", "kalman"])
 def test_rear_wheel_drive_rows_by_hand(method: str) -> None:
-    """The rear-wheel-drive rows, theta = [FyF, FyR, FxF] (docs/drive_layouts.md), on the
+    """The rear-wheel-drive rows, theta = [FyF, FyR, FxF] (docs/explanation/drive_layouts.md), on
+    the
     same steady state with T3 = 90, T4 = 180 Nm (the front wheels free): Fx3, Fx4 = 280.39,
     580.39 N (eq. 4), FxR = 860.78 N, F_drag = 120 N, M_rr,F = 0 (equal front loads), and
     the three rows, solved here as written in the docs page:

@@ -45,7 +45,7 @@ FLEET_DOC = REPO / "docs" / "fleet.md"
 
 
 def doc_blocks(language: str) -> list[str]:
-    """The ``language`` code blocks of docs/fleet.md, in order (the tests run the docs'
+    """The ``language`` code blocks of docs/how-to/fleet.md, in order (the tests run the docs'
     queries as they are written there)."""
     text = FLEET_DOC.read_text()
     return [block.split("\n```", 1)[0] for block in text.split(f"```{language}\n")[1:]]

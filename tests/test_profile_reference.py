@@ -1,4 +1,4 @@
-"""The signal profile's reference (docs/profile.md) is generated from the tables that
+"""The signal profile's reference (docs/reference/profile.md) is generated from the tables that
 validate profiles, and "did you mean" draws on every valid name, not the file's."""
 
 from __future__ import annotations
@@ -24,12 +24,13 @@ from tireforce.can.profile_reference import reference_text
 from tireforce.cli import main
 from tireforce.config import ConfigError
 
-DOC = REPO / "docs" / "profile.md"
+DOC = REPO / "docs" / "reference" / "profile.md"
 
 
 def test_the_committed_reference_is_the_generated_one() -> None:
     assert DOC.read_text() == reference_text(), (
-        "docs/profile.md is stale: tireforce reference profile > docs/profile.md")
+        "docs/reference/profile.md is stale: "
+        "tireforce reference profile > docs/reference/profile.md")
 
 
 def test_the_cli_and_the_module_print_it(capsys: pytest.CaptureFixture[str]) -> None:
@@ -68,7 +69,7 @@ def test_a_number_keys_error_is_its_tables_rule(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("where", "name", "line"), [
     ("inputs", "brake_torque_fl", "inputs.brake_torque_fl: unknown input (did you mean "
-     "'brake_torque_fl_nm'?); every input, key and rule: docs/profile.md or "
+     "'brake_torque_fl_nm'?); every input, key and rule: docs/reference/profile.md or "
      "`tireforce reference profile`"),
     ("inputs", "engine_torque", "inputs.engine_torque: unknown input (did you mean "
      "'engine_torque_nm'?)"),

@@ -67,7 +67,7 @@ CASES = [
      "must be > timeout_s (0.05): a value holds until its next frame"),
     ("inputs.yaw_rate", {"signal": "IMU_DATA.YAW_RATE"}, "inputs.yaw_rate",
      "unknown input (did you mean 'yaw_rate_radps'?); every input, key and rule: "
-     "docs/profile.md or `tireforce reference profile`"),
+     "docs/reference/profile.md or `tireforce reference profile`"),
     ("inputs.torque_fr_nm", None, "inputs.torque_fr_nm",
      "torque_source 'measured' needs torque_fl_nm and torque_fr_nm"),
     ("inputs.engine_torque_nm", {"signal": "ENGINE.ENGINE_TORQUE", "unit": "Nm", "sign": 1,

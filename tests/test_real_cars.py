@@ -1,4 +1,5 @@
-"""The real cars of docs/cars.md: each one's top-level file checks, the simulator drives it
+"""The real cars of docs/explanation/cars.md: each one's top-level file checks, the simulator
+drives it
 in the car's own DBC (its IDs, counters, checksums, buses, CAN FD lengths), and the drive
 replays with the accuracy its layout promises, every frame taken; a broken checksum is
 rejected; each maker's checksum as the profile states it equals the maker's algorithm as
@@ -7,7 +8,8 @@ opendbc implements it (written again here from opendbc's description, not import
 The drives: ``lane_change`` and ``steady_circle``, the realistic noise preset, seed 5 (the
 layout targets' seed, tests/test_accuracy_layouts.py), the default method (kalman). The
 targets are the layout's of ``tireforce.validation.targets`` for those two scenarios
-(docs/drive_layouts.md: FyF, FyR <= 4 % on the lane change, 3 % in the circle, Fz <= 3 %,
+(docs/explanation/drive_layouts.md: FyF, FyR <= 4 % on the lane change, 3 % in the circle, Fz <= 3
+%,
 the driven wheels' Fx <= 4 % in the circle); the Ioniq 5 has no torque on the bus (degraded
 mode: its Fx are invalid by design, so it has the FyF, FyR and Fz targets only).
 """
@@ -109,7 +111,8 @@ def test_the_layouts_targets_are_met(runs: dict[tuple[str, str], Run], car: str,
 
 @pytest.mark.parametrize("car", sorted(DEGRADED))
 def test_a_car_without_torque_runs_degraded(runs: dict[tuple[str, str], Run], car: str) -> None:
-    """No torque in the DBC: FyF, FyR valid, no longitudinal force (docs/drive_layouts.md)."""
+    """No torque in the DBC: FyF, FyR valid, no longitudinal force
+    (docs/explanation/drive_layouts.md)."""
     m = runs[car, "lane_change"].metrics
     assert not runs[car, "lane_change"].profile.has_torque
     for column in ("fx_fl", "fx_fr", "fx_rl", "fx_rr", "fx_rear"):

@@ -2,7 +2,8 @@
 with the estimator's Re 2 % off (the cases ``rolling_radius_+-2pct``), Re within 0.5 % and
 Fx1, Fx2 of Fig. 5's straight acceleration back at the correct-parameter level.
 
-Measured (seed 0, default tuning; README "Rolling radius from GNSS"): the rear axle's
+Measured (seed 0, default tuning; docs/explanation/validation.md "Rolling radius from GNSS"): the
+rear axle's
 estimate in use from 0.78 s in every scenario, within 0.5 % from then on; at the end
 +0.022 % (straight acceleration), +0.015 % (cruise and free rolling); the front (the rear's
 until its own qualifies) +0.022 % / -0.012 %. Fx1 / Fx2 NRMSE on the straight acceleration:

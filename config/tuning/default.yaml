@@ -1,9 +1,9 @@
 # Estimator tuning, tuned on the simulator's scenarios with its documented sensor noise
-# (`tireforce validate`, README "Validation"). An RLS with forgetting factor lambda on these
+# (`tireforce validate`, docs/explanation/validation.md). An RLS with forgetting factor lambda on these
 # nearly constant regressors is an exponential smoother of the forces: it lags by
 # lambda / (1 - lambda) samples and passes sqrt((1 - lambda) / (1 + lambda)) of the rows'
 # noise. Each value below is the one that gave the lowest NRMSE over the scenarios (the
-# figures: seed 1, a 0.2 s warm-up; README "Validation" has the final ones).
+# figures: seed 1, a 0.2 s warm-up; docs/explanation/validation.md has the final ones).
 # Row weights are 1 / sigma^2 of each measurement row's noise, so the
 # covariance P is in N^2 and the published standard deviations are in N.
 sample_rate_hz: 100.0
@@ -14,11 +14,11 @@ sample_rate_hz: 100.0
 warmup_s: 0.1
 
 # The estimation method of the planar and front wheel forces: kalman (the state-space
-# filters below, issue 12; README "The estimator") or rls (the paper's recursive least
+# filters below, issue 12; docs/explanation/estimator.md) or rls (the paper's recursive least
 # squares, the sections wheel_force_rls, straight_rls, combined_rls and modes). kalman is
 # the default: on the simulator's realistic sensor noise it has 2-4x lower NRMSE than the
 # rls on every transient scenario, both cars and both tyres, and a lag of a few ms instead
-# of ~22 (README "Validation").
+# of ~22 (docs/explanation/validation.md).
 method: kalman
 
 # The kalman method (estimator/kalman.py). Tuned on the simulator's realistic preset, seeds
@@ -50,11 +50,11 @@ kalman:
   predict_to_step: true             # each estimate at the step's time, not its sample's
   # The calibration of this method's published stds, as the rls's confidence: below, fitted
   # on the realistic preset, both cars, the library, seeds 0-4 (checked on 5-9:
-  # docs/validation.md "Confidence") by benchmarks/fit_confidence.py --config config/tireforce.yaml --config
+  # docs/explanation/validation.md "Confidence") by benchmarks/fit_confidence.py --config config/tireforce.yaml --config
   # config/compact_soft.yaml --method kalman --noise realistic --seeds 0-4 --check-seeds 5-9.
   # The filters' steady-state stds are close (maximum likelihood: scales 0.9-1.2); the
   # errors are heavier-tailed than Gaussian, so the pair is then scaled to put 95 % of them
-  # within 2 std (docs/validation.md "Confidence"). FxR's 2.0 and its 18.5 N floor (m x
+  # within 2 std (docs/explanation/validation.md "Confidence"). FxR's 2.0 and its 18.5 N floor (m x
   # the preset's ax bias std, 0.02 / sqrt 3) cover what eq. 5 collects.
   confidence:
     enabled: true
@@ -103,7 +103,7 @@ modes:
   combined_hold_s: 0.05          # debounce of the switch to combined
   overlap_s: 0.3                 # both estimators run, the output blends over this time
 
-# Online mass (estimator/mass.py; README "Validation", "Online mass"): a scalar RLS on the
+# Online mass (estimator/mass.py; docs/explanation/validation.md "Online mass, load position, yaw inertia"): a scalar RLS on the
 # longitudinal balance m f_x = Fx1 + Fx2 + FxR_rr - F_drag on straight steps with Fx1, Fx2
 # valid and enough acceleration. false: the configured m, lf, Iz throughout.
 online_mass:
@@ -133,7 +133,7 @@ brakes:
 # Effective rolling radius Re per axle from the GNSS speed (issue 8, estimator/rolling_radius.py):
 # Deming regression through the origin of v_gnss = Re x omega_axle on exponentially forgotten
 # sums, one sample per new GNSS value (10 Hz) while every gate below has held for hold_s.
-# README "Rolling radius from GNSS" has the measured figures.
+# docs/explanation/validation.md "Rolling radius from GNSS" has the measured figures.
 rolling_radius:
   enabled: true
   # Per accepted sample: memory ~1000 samples = 100 s of gated driving. Re drifts with tyre
@@ -158,7 +158,7 @@ rolling_radius:
   max_ay_mps2: 0.5
   # GNSS latency against the wheel speeds turns ax into speed error ax x tau: a 20 ms
   # mismatch at 1 m/s^2 and 10 m/s is 0.2 %, below the 0.5 % target. (The simulator's GNSS
-  # and wheel speeds share the chassis latency; measured: see README.)
+  # and wheel speeds share the chassis latency; measured: docs/explanation/validation.md.)
   max_ax_mps2: 1.0
   # Slip under drive torque biases the front's Re by Fx / K_slip: at 51 Nm a wheel the
   # simulated front wheels slip 0.11 % (cruise lift-off at 23 m/s), at 155 Nm 0.45 %.
@@ -182,7 +182,7 @@ rolling_radius:
 # only the rows' measurement noise; the floor [N] is the error it does not see (lag, model
 # error, bias), the scale corrects the noise level the row weights assume. Fitted by
 # maximum likelihood on the scenario library, seed 0, from the raw stds, and checked on
-# seed 1 (README "Validation", "Confidence"); re-fit after a change to the estimator with
+# seed 1 (docs/explanation/validation.md "Confidence"); re-fit after a change to the estimator with
 #   .venv/bin/python benchmarks/fit_confidence.py --config config/tireforce.yaml --seed 0
 # and paste its output here. `enabled: false` publishes the raw RLS stds.
 confidence:

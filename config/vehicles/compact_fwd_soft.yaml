@@ -1,6 +1,6 @@
 # A soft front-wheel-drive compact car (C segment hatchback, in the class of the VW Golf IV/V,
 # Ford Focus I/II, Opel Astra H on their base suspensions), one driver on board: the soft
-# variant of the reference car for validation (README "The simulator"), of the kind the
+# variant of the reference car for validation (docs/explanation/simulator.md), of the kind the
 # independent multi-body check of issue 12 used (about 1,230 kg, roll gradient about 9 deg/g).
 # SI units, ISO 8855 axes. Each value says where it comes from; the derived ones show the
 # arithmetic. Same DBC and signal profile as the reference car (config/compact_soft.yaml).

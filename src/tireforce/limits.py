@@ -1,4 +1,4 @@
-"""The limits on everything tireforce reads, in one place (the README's "Reliability" lists
+"""The limits on everything tireforce reads, in one place (docs/explanation/reliability.md lists
 them), and the one way a small input file is read: :func:`read_limited`.
 
 A small input (a configuration file, a DBC, ``--steps-from``) is opened once and read up to

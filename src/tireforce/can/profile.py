@@ -41,7 +41,8 @@ cancels in vx = omega Re and the GNSS speed cannot see it, see
 :mod:`tireforce.estimator.rolling_radius`).
 
 Inputs a profile leaves out are missing for good: without torque signals the estimator runs
-in its degraded mode (see the README), without a brake signal the outputs that need "no
+in its degraded mode (docs/explanation/can.md, "The degraded mode"), without a brake signal the
+outputs that need "no
 friction braking" are invalid.
 """
 
@@ -148,7 +149,7 @@ frame of another car that passes a CRC-8 by chance (1 in 256) is never taken."""
 @dataclass(frozen=True)
 class InputSpec:
     """One input a profile can map: the table that validates the ``inputs:`` names and
-    units, and documents them (docs/profile.md, ``tireforce reference profile``)."""
+    units, and documents them (docs/reference/profile.md, ``tireforce reference profile``)."""
 
     quantity: str
     si_unit: str
@@ -477,7 +478,7 @@ def load_profile(path: Path, vehicle: VehicleParams) -> Profile:
                 close = difflib.get_close_matches(str(name), list(INPUTS), n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
                 isec.problems.append(ConfigProblem(file, isec.key(str(name)), "", (
-                    f"unknown input{hint}; every input, key and rule: docs/profile.md or "
+                    f"unknown input{hint}; every input, key and rule: docs/reference/profile.md or "
                     "`tireforce reference profile`")))
         isec.used.update(isec.data)
     if msec is not None:

@@ -4,9 +4,9 @@ Every input (:data:`~tireforce.can.profile.INPUTS`), every key of every mapping
 (:data:`~tireforce.can.profile.TOP_KEYS`, ``INPUT_KEYS``, ``MESSAGE_RULES``,
 ``CHECKSUM_RULES``, ``PARAM_RULES``) with its rule, the validity groups and the checksum
 presets: written once, in :mod:`tireforce.can.profile`, where the validator reads them.
-``docs/profile.md`` is this text (a test checks it); regenerate it with
-``tireforce reference profile > docs/profile.md`` or
-``python -m tireforce.can.profile_reference > docs/profile.md``.
+``docs/reference/profile.md`` is this text (a test checks it); regenerate it with
+``tireforce reference profile > docs/reference/profile.md`` or
+``python -m tireforce.can.profile_reference > docs/reference/profile.md``.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def _keys_table(keys: dict[str, Key]) -> list[str]:
 
 
 def reference_text() -> str:
-    """docs/profile.md."""
+    """docs/reference/profile.md."""
     out = [INTRO, "## Top-level keys", "", *_keys_table(TOP_KEYS), "", "## Inputs", "",
            "| input | quantity | SI unit | units | both signs | meaning |",
            "|---|---|---|---|---|---|"]

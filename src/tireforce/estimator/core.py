@@ -187,7 +187,8 @@ class Estimator:
         self.vertical: VerticalLoads
         self.wheels: FrontWheelForces
         self.planar: PlanarForces | KalmanPlanar
-        # The drive layout: eq. 4 on each driven axle (vehicle's drive:, docs/drive_layouts.md)
+        # The drive layout: eq. 4 on each driven axle (vehicle's drive:,
+        # docs/explanation/drive_layouts.md)
         drive = vehicle.drive
         self.front_driven = drive.front_driven
         self.rear_driven = drive.rear_driven

@@ -45,7 +45,8 @@ so that the gains do not depend on m or Iz:
 * **FxR** from the longitudinal balance (eq. 5, the paper's Y1 row), exponentially
   smoothed.
 
-Drive layouts (docs/drive_layouts.md): front-wheel drive as above. Rear-wheel drive: Fx3,
+Drive layouts (docs/explanation/drive_layouts.md): front-wheel drive as above. Rear-wheel drive:
+Fx3,
 Fx4 from eq. 4 (the core's), FxR = Fx3 + Fx4 known, and the roles swap: the front axle's
 FxF from eq. 5, ``FxF = (m ax + F_drag - FxR + FyF sin d) / cos d`` (FyF of the previous
 step), smoothed like FxR, shared evenly by the front wheels; ``M_x = FxF lf sin d +

@@ -20,7 +20,8 @@ torque is known (brake pressure x the vehicle's rear gain, see the core), its fo
 it is moved to the left of Y1 and only the rest, ``FxR - FxR_b`` (rolling resistance, the
 rear wheels' inertia, the model's errors), is estimated by the RLS; the output FxR is the
 sum. Measured against estimating all of FxR by the RLS, as the paper's "FxR collects the
-error" would have it (README "Friction brakes", seed 0): FxR's NRMSE 7.9 % instead of
+error" would have it (docs/explanation/validation.md "Friction brakes", seed 0): FxR's NRMSE 7.9 %
+instead of
 20.7 % on the straight braking, 8.3 % instead of 8.9 % on the brake in a turn, 14.9 %
 instead of 18.8 % on the mixed drive. The straight-driving RLS (memory about 0.2 s) lags the
 brake force's ramps, while the rest changes slowly; in combined mode (memory one sample)
@@ -31,7 +32,7 @@ gravity in the measured ax (about 230 N at 5.5 m/s^2). The left/right brake forc
 equal (one pressure), so the yaw moment gets nothing from them.
 
 Drive layouts. The third parameter is the longitudinal force of the axle whose wheels eq. 4
-does not cover, ``theta = [FyF, FyR, X]`` (docs/drive_layouts.md derives each):
+does not cover, ``theta = [FyF, FyR, X]`` (docs/explanation/drive_layouts.md derives each):
 
 * front-wheel drive (the paper): X = FxR, the rows above;
 * rear-wheel drive: Fx3, Fx4 known from eq. 4, X = FxF (the front axle's, in the wheel

@@ -28,7 +28,7 @@ wrong together (all four 0 at 80 km/h) can only be told by the GNSS speed; witho
 they are not detected there (the forces they feed are then nearly right: eq. 4 uses
 d omega / dt, the planar balance the speed only for the drag).
 
-Each threshold's margin on clean data is in the README ("Reliability"); :attr:`worst`
+Each threshold's margin on clean data is in docs/explanation/reliability.md; :attr:`worst`
 records, when :attr:`record` is set, the largest share of each threshold reached.
 """
 

@@ -499,7 +499,8 @@ def report_markdown(result: ValidationResult) -> str:
     targets = targets_table(result)
     if targets:
         out += ["## Targets", "",
-                f"Per drive layout (`validation/targets.py`, docs/drive_layouts.md): set for "
+                "Per drive layout (`validation/targets.py`, docs/explanation/drive_layouts.md): "
+                f"set for "
                 f"the {TARGET_NOISE} noise preset and the {TARGET_METHOD} method; every "
                 "condition and method is shown against them. Each cell: the worst over the "
                 "seeds of the largest NRMSE [%] of the forces (and the lag of largest "

@@ -52,7 +52,7 @@ from tireforce.validation.results import (
 log = logging.getLogger(__name__)
 
 FORCE_COLUMNS: tuple[str, ...] = tuple(FORCE_BITS)
-"""The force columns compared (the replay CSV's names), in the README's order."""
+"""The force columns compared (the replay CSV's names), in the CSV's order."""
 
 STD_COLUMNS: tuple[str, ...] = tuple(c for c in FORCE_COLUMNS if c in FORCE_STDS)
 """The force columns with a published standard deviation (recorded per step)."""

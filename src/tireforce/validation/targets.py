@@ -4,7 +4,7 @@ A target is a limit on the NRMSE (and optionally |lag|) of a group of forces on 
 scenario, for the ``realistic`` noise preset (issue 12's levels) and the default method
 (``kalman``); the report shows every method and noise preset against the same limits, so
 that what meets them and what does not is in one table. Each value's reason is beside it;
-the measured figures are in the README ("Validation") and docs/drive_layouts.md.
+the measured figures are in docs/explanation/validation.md and docs/explanation/drive_layouts.md.
 
 * **front_wheel_drive** (the reference car and the soft compact): issue 12's targets as
   ``tests/test_accuracy_kalman.py`` pins them: FyF, FyR <= 3 % on the steady circle, 4 % on
