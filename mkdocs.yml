@@ -71,7 +71,7 @@ nav:
       - The simulator: explanation/simulator.md
       - Real cars: explanation/cars.md
       - Validation: explanation/validation.md
-      - Validation results: explanation/validation-results.md
+      - Validation results: explanation/validation-results/report.md
       - Performance: explanation/performance.md
       - Reliability: explanation/reliability.md
       - Tests: explanation/tests.md
