@@ -41,7 +41,7 @@ DECIMALS = {"t": 6, "mass": 2, "std_mass": 2, "lf": 5, "std_lf": 5, "re_front": 
             "re_rear": 6, "std_re_front": 6, "std_re_rear": 6}
 """Decimals of the CSV's columns that are not forces (forces: 3; the bit fields: 0)."""
 
-FLEET_DOC = REPO / "docs" / "fleet.md"
+FLEET_DOC = REPO / "docs" / "how-to" / "fleet.md"
 
 
 def doc_blocks(language: str) -> list[str]:
