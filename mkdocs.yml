@@ -1,6 +1,5 @@
 site_name: tireforce
 site_description: Real-time tire force estimation on the CAN bus
-repo_name: tireforce
 docs_dir: docs
 site_dir: build/site
 strict: true

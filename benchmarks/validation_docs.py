@@ -25,11 +25,15 @@ COMMAND = ["tireforce", "validate", "--config", "config/tireforce.yaml", "--nois
 """The validation the page shows (``--out`` and ``--jobs`` added)."""
 
 
+GIT = shutil.which("git") or "/usr/bin/git"
+
+
 def commit() -> str:
     """The checkout's commit, with ``+changes`` when the work tree differs from it."""
-    head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=REPO, check=True,
+    head = subprocess.run([GIT, "rev-parse", "--short=12", "HEAD"], cwd=REPO, check=True,  # noqa: S603
                           capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "src",
+    dirty = subprocess.run([GIT, "status", "--porcelain", "--untracked-files=no",  # noqa: S603
+                            "src",
                             "config", "dbc"], cwd=REPO, check=True, capture_output=True,
                            text=True).stdout.strip()
     return head + ("+changes" if dirty else "")
@@ -42,7 +46,7 @@ def main() -> int:
     exe = Path(sys.executable).parent / "tireforce"
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [str(exe), *COMMAND[1:], "--jobs", str(args.jobs), "--out", tmp]
-        subprocess.run(cmd, cwd=REPO, check=True)
+        subprocess.run(cmd, cwd=REPO, check=True)  # noqa: S603 (this checkout's tireforce)
         report = (Path(tmp) / "report.md").read_text()
         if OUT.exists():
             shutil.rmtree(OUT)

@@ -33,7 +33,7 @@ def test_every_page_is_generated_and_in_the_nav() -> None:
 
 def test_the_cli_names_every_page_and_writes_them(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    assert cli.REFERENCE_PAGES == tuple(PAGES)
+    assert tuple(PAGES) == cli.REFERENCE_PAGES
     assert main(["reference", "bits"]) == 0
     assert capsys.readouterr().out == PAGES["bits"]()
     assert main(["reference", "all", "--out", str(tmp_path)]) == 0
@@ -55,7 +55,7 @@ def test_every_bit_has_its_docstring_in_the_page() -> None:
 
 def test_the_csv_page_is_the_csv_header() -> None:
     assert tuple(name for name, _ in CSV_COLUMN_DOCS) == CSV_COLUMNS
-    assert CSV_HEADER == ",".join(CSV_COLUMNS) + "\n"
+    assert ",".join(CSV_COLUMNS) + "\n" == CSV_HEADER
     text = PAGES["csv"]()
     assert all(f"| `{name}` |" in text for name in CSV_COLUMNS)
 
