@@ -27,7 +27,7 @@ demo: $(STAMP)
 test: lint typecheck unit socketcan
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks docs_hooks
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
@@ -55,7 +55,7 @@ bench-fleet: $(STAMP)
 # pages are current and that the tutorials' commands print what they show.
 docs: $(DOCS_STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider tests/test_reference_pages.py \
-	    tests/test_profile_reference.py tests/test_docs_commands.py
+	    tests/test_profile_reference.py tests/test_docs_commands.py tests/test_docs_mathml.py
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 # Regenerate docs/reference/*.md from their sources (src/tireforce/reference_pages.py).

@@ -29,9 +29,10 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.highlight
   - pymdownx.inlinehilite
-extra_javascript:
-  - javascripts/mathjax.js
-  - javascripts/mathjax/tex-svg.js
+hooks:
+  - docs_hooks/mathml.py
+extra_css:
+  - stylesheets/mathml.css
 nav:
   - Home: index.md
   - Tutorials:
