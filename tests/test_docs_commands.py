@@ -7,9 +7,11 @@ In the output, a line ``...`` stands for any lines and ``...`` within a line for
 (times, throughputs, absolute paths). The commands of a page run in order in one shell
 environment per command, in the repository, with ``$OUT`` a fresh temporary directory of
 the page (every output goes there, never over an input) and this virtual environment's
-``bin`` first on ``PATH``; each must exit 0. A shell block that is not a ``console`` block
-must say why it is not run, in an HTML comment ``<!-- not run: REASON -->`` just before it
-(root, systemd, a CAN interface, a long run).
+``bin`` first on ``PATH``; each must exit 0. A page that writes to ``$OUT`` first shows the
+reader ``OUT=$(mktemp -d)`` (the set-up the test makes itself: as a command, not run).
+A shell block that is not a ``console`` block must say why it is not run, in an HTML
+comment ``<!-- not run: REASON -->`` just before it (root, systemd, a CAN interface, a long
+run).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ PAGES = [*sorted((REPO / "docs" / "tutorials").glob("*.md")), REPO / "README.md"
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
 SHELLS = {"console", "sh", "bash", "shell"}
 BASH = shutil.which("bash") or "/bin/bash"
+MAKE_OUT = "OUT=$(mktemp -d)"
+"""The reader's own output directory; the test gives each page a fresh one instead."""
 
 
 def commands(text: str) -> list[tuple[str, str]]:
@@ -93,7 +97,16 @@ def test_the_commands_print_what_the_page_shows(page: Path, tmp_path: Path) -> N
     env = dict(os.environ, OUT=str(tmp_path), COLUMNS="100",
                PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     env.pop("TIREFORCE_LOG_LEVEL", None)
-    for cmd, expected in commands(page.read_text()):
+    text = page.read_text()
+    steps = commands(text)
+    first_use = next((cmd for cmd, _ in steps if "$OUT" in cmd), None)
+    made = text.find(MAKE_OUT)
+    assert first_use is None or 0 <= made < text.index(first_use), (
+        f"{page.name}: a command writes to $OUT before the page shows `{MAKE_OUT}`")
+    for cmd, expected in steps:
+        if cmd == MAKE_OUT:
+            assert not expected, f"{page.name}: `{MAKE_OUT}` prints nothing"
+            continue
         proc = subprocess.run([BASH, "-c", f"set -eo pipefail\n{cmd}"], cwd=REPO, env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                               timeout=120, check=False)
