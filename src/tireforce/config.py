@@ -21,28 +21,22 @@ too, the brake model on when absent.
 
 from __future__ import annotations
 
-import difflib
 import logging
 import math
 import os
-import re
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from tireforce.limits import (
-    CONFIG_MAX_BYTES,
-    TEXT_MAX,
-    YAML_MAX_DEPTH,
-    YAML_MAX_INT_DIGITS,
-    YAML_MAX_NODES,
-    InputTooLargeError,
-    cut,
-    read_limited,
+from tireforce.config_file import (
+    ConfigError,
+    ConfigProblem,
+    Section,
+    load_yaml_text,
+    read_yaml_mapping,
+    show,
 )
+from tireforce.config_schema import Key, Rule, Schema, Values, finite, read
 from tireforce.params import (
     CONFIDENCE_GROUPS,
     DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD,
@@ -92,329 +86,12 @@ __all__ = [
     "load_config",
     "load_tuning",
     "load_vehicle",
+    "load_yaml_text",
     "parse_bus",
     "parse_tuning",
     "parse_vehicle",
     "read_yaml_mapping",
 ]
-
-# --------------------------------------------------------------------------------------
-# Problems and errors
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ConfigProblem:
-    """One thing wrong with one key of one file."""
-
-    file: str
-    key: str
-    value: str
-    rule: str
-
-    def __str__(self) -> str:
-        """One line, at most a few hundred characters: the key and the value cut to
-        :data:`~tireforce.limits.TEXT_MAX`, the rule to twice that; an empty value (an
-        unknown key, whose value is never shown) is left out."""
-        key, rule = cut(self.key), cut(self.rule, 2 * TEXT_MAX)
-        if not self.value:
-            return f"{self.file}: {key}: {rule}"
-        return f"{self.file}: {key}: {cut(self.value)}: {rule}"
-
-
-class ConfigError(Exception):
-    """A configuration could not be loaded; ``problems`` lists every reason, one line each."""
-
-    def __init__(self, problems: list[ConfigProblem]) -> None:
-        self.problems = list(problems)
-        super().__init__("\n".join(str(p) for p in self.problems))
-
-
-# --------------------------------------------------------------------------------------
-# YAML reading
-# --------------------------------------------------------------------------------------
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """A safe loader with YAML 1.2 numbers and the limits of :mod:`tireforce.limits`, that
-    rejects duplicate keys (PyYAML silently keeps the last one) and keys that are not
-    scalars (``? [a, b]``).
-
-    Plain scalars follow YAML 1.2's core schema: ``true``/``false``, ``null``/``~``,
-    decimal, ``0o`` and ``0x`` integers, decimal floats with an optional exponent, ``.inf``,
-    ``.nan``. Unlike PyYAML's YAML 1.1: no base 60 (``26:40`` is a string, not 1600), no
-    ``_`` in numbers (``1_600`` is a string), no ``yes``/``no``/``on``/``off``, no
-    leading-zero octal, no timestamps.
-
-    The composer's limits: the nesting depth (its recursion) and the nodes, an alias
-    counted with every node it stands for (an alias bomb of 9 levels of 9 stands for 9^9
-    nodes: refused at the first node past the limit, before anything is expanded)."""
-
-    yaml_implicit_resolvers: dict[Any, Any] = {}  # noqa: RUF012 - PyYAML's class registry
-
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self._depth = 0
-        self._nodes = 0
-        self._sizes: dict[int, int] = {}  # id(node) -> nodes it stands for, itself included
-
-    def _count(self, n: int, mark: Any) -> None:
-        self._nodes += n
-        if self._nodes > YAML_MAX_NODES:
-            raise yaml.composer.ComposerError(
-                None, None, f"more than {YAML_MAX_NODES} nodes (aliases counted with what "
-                "they stand for): refused", mark)
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        event = self.peek_event()  # type: ignore[no-untyped-call]
-        if isinstance(event, yaml.AliasEvent):
-            node = super().compose_node(parent, index)
-            self._count(self._sizes.get(id(node), 1), event.start_mark)
-            return node
-        self._depth += 1
-        if self._depth > YAML_MAX_DEPTH:
-            raise yaml.composer.ComposerError(
-                None, None, f"nested more than {YAML_MAX_DEPTH} deep: refused", event.start_mark)
-        before = self._nodes
-        self._count(1, event.start_mark)
-        node = super().compose_node(parent, index)
-        self._depth -= 1
-        self._sizes[id(node)] = self._nodes - before
-        return node
-
-
-for _tag, _pattern, _first in (
-        ("tag:yaml.org,2002:bool", r"^(?:true|True|TRUE|false|False|FALSE)$", "tTfF"),
-        ("tag:yaml.org,2002:null", r"^(?:~|null|Null|NULL|)$", ["~", "n", "N", ""]),
-        ("tag:yaml.org,2002:int", r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$",
-         "-+0123456789"),
-        ("tag:yaml.org,2002:float",
-         r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
-         r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$", "-+0123456789.")):
-    _StrictLoader.add_implicit_resolver(_tag, re.compile(_pattern), list(_first))
-
-
-def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    seen: dict[Any, Any] = {}
-    for key_node, value_node in node.value:
-        if not isinstance(key_node, yaml.ScalarNode):
-            raise yaml.constructor.ConstructorError(
-                None, None, "a key must be a plain value, not a list or a mapping",
-                key_node.start_mark)
-        key = loader.construct_object(key_node, deep=True)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {_show(key)}", key_node.start_mark
-            )
-        seen[key] = loader.construct_object(value_node, deep=True)
-    return seen
-
-
-def _construct_int(loader: _StrictLoader, node: yaml.ScalarNode) -> int:
-    text = str(loader.construct_scalar(node))
-    digits = text.lstrip("+-")
-    if len(digits) > YAML_MAX_INT_DIGITS:
-        raise yaml.constructor.ConstructorError(
-            None, None, f"an integer of {len(digits)} digits (at most {YAML_MAX_INT_DIGITS})",
-            node.start_mark)
-    if digits[:2] in ("0o", "0x"):
-        value = int(digits[2:], 8 if digits[1] == "o" else 16)
-        return -value if text[0] == "-" else value
-    return int(text, 10)
-
-
-def _construct_float(loader: _StrictLoader, node: yaml.ScalarNode) -> float:
-    text = str(loader.construct_scalar(node)).lower()
-    if text.lstrip("+-") == ".inf":
-        return -math.inf if text[0] == "-" else math.inf
-    if text == ".nan":
-        return math.nan
-    return float(text)
-
-
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-                              _construct_mapping)
-_StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
-_StrictLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
-
-
-def load_yaml_text(text: str) -> Any:
-    """YAML text through the strict loader (:class:`yaml.YAMLError` on any problem)."""
-    try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader's parts
-    except RecursionError:  # not reached within the depth limit; never a traceback
-        raise yaml.YAMLError("nested too deep") from None
-
-
-def read_yaml_mapping(path: Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping; any failure is a :class:`ConfigError`.
-
-    The file is read once, at most :data:`~tireforce.limits.CONFIG_MAX_BYTES` (a FIFO or
-    ``/dev/zero`` as well as a regular file)."""
-    name = str(path)
-    try:
-        text = read_limited(path, CONFIG_MAX_BYTES, "a configuration file").decode("utf-8")
-    except FileNotFoundError:
-        raise ConfigError([ConfigProblem(name, "(file)", "missing", "file not found")]) from None
-    except InputTooLargeError as exc:
-        raise ConfigError([ConfigProblem(name, "(file)", "too large", str(exc))]) from None
-    except IsADirectoryError:
-        raise ConfigError([ConfigProblem(name, "(file)", "unreadable",
-                                         "is a directory")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError([ConfigProblem(name, "(file)", "unreadable", str(exc))]) from None
-    try:
-        data = load_yaml_text(text)
-    except yaml.YAMLError as exc:
-        where = "(file)"
-        mark = getattr(exc, "problem_mark", None)
-        if mark is not None:
-            where = f"line {mark.line + 1}, column {mark.column + 1}"
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError([ConfigProblem(name, where, "not YAML", str(problem))]) from None
-    if not isinstance(data, dict):
-        shown = "empty file" if data is None else type(data).__name__
-        raise ConfigError(
-            [ConfigProblem(name, "(file)", shown, "must be a mapping of keys to values")]
-        )
-    return data
-
-
-class Section:
-    """Typed access to one mapping of a file; records problems instead of raising."""
-
-    def __init__(self, file: str, data: Mapping[str, Any], prefix: str,
-                 problems: list[ConfigProblem]) -> None:
-        self.file = file
-        self.data = data
-        self.prefix = prefix
-        self.problems = problems
-        self.used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.prefix}{name}"
-
-    def problem(self, name: str, value: object, rule: str) -> None:
-        self.problems.append(ConfigProblem(self.file, self.key(name), _show(value), rule))
-
-    def get(self, name: str, required: bool = True) -> Any:
-        self.used.add(name)
-        if name not in self.data:
-            if required:
-                self.problems.append(
-                    ConfigProblem(self.file, self.key(name), "missing", "required key")
-                )
-            return None
-        return self.data[name]
-
-    def has(self, name: str) -> bool:
-        return name in self.data
-
-    def number(self, name: str, rule: Callable[[float], bool] | None = None,
-               rule_text: str = "", required: bool = True) -> float:
-        """A finite real number; NaN is returned (and a problem recorded) when it is not."""
-        raw = self.get(name, required)
-        if raw is None:
-            if self.has(name):
-                self.problem(name, raw, "must be a number")
-            return math.nan
-        return self._check_number(name, raw, rule, rule_text)
-
-    def _check_number(self, name: str, raw: Any, rule: Callable[[float], bool] | None,
-                      rule_text: str) -> float:
-        if isinstance(raw, bool) or not isinstance(raw, int | float):
-            if isinstance(raw, str) and _NUMBER_IN_TEXT.match(raw):
-                self.problem(name, raw, "must be a number, without quotes or a unit (the "
-                                        "key's suffix gives the unit)")
-            else:
-                self.problem(name, raw, "must be a number")
-            return math.nan
-        value = float(raw)
-        if not math.isfinite(value):
-            self.problem(name, raw, "must be finite")
-            return math.nan
-        if rule is not None and not rule(value):
-            self.problem(name, raw, rule_text)
-            return math.nan
-        return value
-
-    def numbers(self, name: str, length: int | None, rule: Callable[[float], bool],
-                rule_text: str) -> tuple[float, ...]:
-        raw = self.get(name)
-        if raw is None:
-            if self.has(name):
-                self.problem(name, raw, "must be a list of numbers")
-            return ()
-        if not isinstance(raw, list) or not raw:
-            self.problem(name, raw, "must be a non-empty list of numbers")
-            return ()
-        if length is not None and len(raw) != length:
-            self.problem(name, raw, f"must have exactly {length} entries")
-            return ()
-        values = []
-        for i, item in enumerate(raw):
-            values.append(self._check_number(f"{name}[{i}]", item, rule, rule_text))
-        return tuple(values)
-
-    def flag(self, name: str) -> bool | None:
-        """A YAML boolean (true/false); None (and a problem recorded) when it is not one."""
-        raw = self.get(name)
-        if raw is None and not self.has(name):
-            return None
-        if not isinstance(raw, bool):
-            self.problem(name, raw, "must be true or false")
-            return None
-        return raw
-
-    def text(self, name: str, choices: tuple[str, ...] | None = None) -> str:
-        raw = self.get(name)
-        if raw is None:
-            if self.has(name):
-                self.problem(name, raw, "must be a string")
-            return ""
-        if not isinstance(raw, str):
-            self.problem(name, raw, "must be a string")
-            return ""
-        if choices is not None and raw not in choices:
-            close = difflib.get_close_matches(raw, choices, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            self.problem(name, raw, "must be one of " + ", ".join(choices) + hint)
-            return ""
-        return raw
-
-    def section(self, name: str, required: bool = True) -> Section | None:
-        raw = self.get(name, required)
-        if raw is None:
-            if self.has(name):
-                self.problem(name, raw, "must be a mapping")
-            return None
-        if not isinstance(raw, dict):
-            self.problem(name, raw, "must be a mapping")
-            return None
-        return Section(self.file, raw, f"{self.key(name)}.", self.problems)
-
-    def finish(self, known_keys: Iterable[str] = ()) -> None:
-        """Record every key that was never asked for, with a suggestion for misspellings
-        among the keys asked for and ``known_keys`` (every key the section can have, so
-        that a misspelled optional key gets its suggestion too)."""
-        known = sorted(self.used | set(known_keys))
-        for name in self.data:
-            if name in self.used:
-                continue
-            close = difflib.get_close_matches(str(name), known, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            # the value is never shown: a file of secrets named by mistake stays secret
-            self.problems.append(
-                ConfigProblem(self.file, self.key(str(name)), "", f"unknown key{hint}")
-            )
-
-
-_NUMBER_IN_TEXT = re.compile(r"\s*[-+]?(\d|\.\d)")  # "1600", "1600 kg", "2.78m"
-
-
-def _show(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _positive(v: float) -> bool:
@@ -425,141 +102,42 @@ def _non_negative(v: float) -> bool:
     return v >= 0.0
 
 
+def _in(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False
+        ) -> Callable[[float], bool]:
+    """The test of a number in [lo, hi] (an open end where said)."""
+    def test(v: float) -> bool:
+        return (lo < v if lo_open else lo <= v) and (v < hi if hi_open else v <= hi)
+    return test
+
+
+def _whole(lo: float, hi: float = math.inf) -> Callable[[float], bool]:
+    def test(v: float) -> bool:
+        return v == int(v) and lo <= v <= hi
+    return test
+
+
+POS, NONNEG = "must be > 0", "must be >= 0"
+UNIT_INTERVAL = "must be in (0, 1]"
+
+
+def _pos(name: str, unit: str, doc: str, **kw: Any) -> Key:
+    return Key(name, "number", doc, unit=unit, test=_positive, rule=kw.pop("rule", POS), **kw)
+
+
+def _nonneg(name: str, unit: str, doc: str, **kw: Any) -> Key:
+    return Key(name, "number", doc, unit=unit, test=_non_negative, rule=NONNEG, **kw)
+
+
 # --------------------------------------------------------------------------------------
 # Vehicle file
 # --------------------------------------------------------------------------------------
 
 MAX_PITCH_GRADIENT_RADPMPS2 = 0.01
 """The largest steady-state pitch angle per m/s^2 a vehicle file may give (5.6 deg/g)."""
-
-
-def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
-    """Validate a vehicle mapping; raises :class:`ConfigError` listing every problem."""
-    problems: list[ConfigProblem] = []
-    s = Section(file, data, "", problems)
-    pos, nonneg = "must be > 0", "must be >= 0"
-
-    name = s.text("name")
-    m = s.number("mass_kg", _positive, pos)
-    iz = s.number("yaw_inertia_kgm2", _positive, pos)
-    wheelbase = s.number("wheelbase_m", _positive, pos)
-    lf = s.number("cog_to_front_axle_m", _positive, pos)
-    if math.isfinite(lf) and math.isfinite(wheelbase) and lf >= wheelbase:
-        s.problem("cog_to_front_axle_m", lf, f"must be < wheelbase_m ({wheelbase:g})")
-    s_f = s.number("track_front_m", _positive, pos)
-    s_r = s.number("track_rear_m", _positive, pos)
-    cda = s.number("drag_area_m2", _non_negative, nonneg)
-    rho = s.number("air_density_kgpm3", _positive, pos)
-    iw = s.number("wheel_inertia_kgm2", _positive, pos)
-    radius = _wheel_values(s, "rolling_radius_m")
-    e = s.number("rolling_resistance_offset_m", _non_negative, nonneg)
-    if math.isfinite(e) and radius is not None and e >= min(radius.fl, radius.fr):
-        s.problem("rolling_resistance_offset_m", e, "must be smaller than the rolling radius")
-    c_f = s.number("roll_stiffness_front_nmprad", _positive, pos)
-    c_r = s.number("roll_stiffness_rear_nmprad", _positive, pos)
-    h_f = s.number("roll_centre_height_front_m")
-    h_r = s.number("roll_centre_height_rear_m")
-    h = s.number("cog_height_m", _positive, pos)
-    n_st = s.number("steering_ratio", _positive, pos)
-    max_steer = DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD  # optional: the plausibility limit
-    if s.has("max_steering_wheel_angle_rad"):
-        max_steer = s.number("max_steering_wheel_angle_rad", _positive, pos, required=False)
-    k_pitch: float | None = None  # optional: the online mass's pitch correction
-    if s.has("pitch_stiffness_nmprad"):
-        k_pitch = s.number("pitch_stiffness_nmprad", _positive, pos, required=False)
-        if all(math.isfinite(v) for v in (k_pitch, m, h)):
-            # a pitch gradient m h / (k - m g h) of at most 0.01 rad per m/s^2 (5.6 deg/g;
-            # passenger cars 1-3): k >= m h (100 + g)
-            k_min = m * h * (1.0 / MAX_PITCH_GRADIENT_RADPMPS2 + GRAVITY_MPS2)
-            if k_pitch < k_min:
-                s.problem("pitch_stiffness_nmprad", k_pitch,
-                          f"must be >= {k_min:.6g} Nm/rad (a pitch gradient of at most 5.6 "
-                          "deg/g; passenger cars 1-3 deg/g): a value in Nm/deg?")
-
-    # h': height of the CoG above the roll axis, which joins the two roll centres.
-    axis_at_cog = math.nan
-    if math.isfinite(lf) and math.isfinite(wheelbase) and math.isfinite(h_f) and math.isfinite(h_r):
-        axis_at_cog = h_f + (h_r - h_f) * lf / wheelbase  # roll axis height under the CoG [m]
-    if s.has("cog_above_roll_axis_m"):
-        h_prime = s.number("cog_above_roll_axis_m", _positive,
-                           "must be > 0 (the CoG must be above the roll axis)", required=False)
-    else:
-        h_prime = h - axis_at_cog
-        if math.isfinite(h_prime) and h_prime <= 0.0:
-            s.problem("cog_height_m", h,
-                      f"must be above the roll axis (roll axis at the CoG: {axis_at_cog:.4g} m)")
-            h_prime = math.nan
-    for key, hc in (("roll_centre_height_front_m", h_f), ("roll_centre_height_rear_m", h_r)):
-        if math.isfinite(hc) and math.isfinite(h) and hc >= h:
-            s.problem(key, hc, f"must be below cog_height_m ({h:g})")
-    if all(math.isfinite(v) for v in (c_f, c_r, m, h_prime)):
-        gravity_moment = m * GRAVITY_MPS2 * h_prime  # m g h' [Nm/rad]
-        if c_f + c_r <= gravity_moment:
-            s.problem("roll_stiffness_front_nmprad", c_f,
-                      f"roll_stiffness_front + rear must exceed m*g*h' ({gravity_moment:.6g} "
-                      "Nm/rad), else the body has no static roll equilibrium")
-
-    roll_inertia, roll_damping = _roll_dynamics(s, c_f, c_r, m, h_prime, s_f, s_r)
-    _check_magnitudes(s, radius)
-    drive = _drive(s)
-    rear_iw: float | None = None  # eq. 4 on the rear wheels needs their inertia
-    if s.has("rear_wheel_inertia_kgm2") or (drive is not None and drive.rear_driven):
-        rear_iw = s.number("rear_wheel_inertia_kgm2", _positive,
-                           pos + " (Iw of one rear wheel with its share of the driveline; "
-                           "required for a driven rear axle: eq. 4 on wheels 3, 4)")
-    brakes = _brake_gains(s) if s.has("brakes") else None
-    s.finish()
-    if problems or radius is None or drive is None:
-        raise ConfigError(problems)
-    return VehicleParams(
-        name=name, mass_kg=m, yaw_inertia_kgm2=iz, cog_to_front_axle_m=lf,
-        wheelbase_m=wheelbase, track_front_m=s_f, track_rear_m=s_r, drag_area_m2=cda,
-        air_density_kgpm3=rho, wheel_inertia_kgm2=iw, rolling_radius_m=radius,
-        rolling_resistance_offset_m=e, roll_stiffness_front_nmprad=c_f,
-        roll_stiffness_rear_nmprad=c_r, roll_centre_height_front_m=h_f,
-        roll_centre_height_rear_m=h_r, cog_height_m=h, cog_above_roll_axis_m=h_prime,
-        steering_ratio=n_st, drive=drive, max_steering_wheel_angle_rad=max_steer,
-        pitch_stiffness_nmprad=k_pitch,
-        brakes=brakes, roll_inertia_kgm2=roll_inertia, roll_damping_nmsprad=roll_damping,
-        rear_wheel_inertia_kgm2=rear_iw,
-    )
-
-
 ROLL_DAMPING_RATIO_RANGE = (0.05, 2.0)
 """The roll mode's damping ratio d / (2 sqrt((c_f + c_r - m g h') Ixx)) a vehicle file may
 give (passenger cars 0.2-0.6): outside, a value in the wrong unit (Nm s/deg) or not the
 sum of front and rear."""
-
-
-def _roll_dynamics(s: Section, c_f: float, c_r: float, m: float, h_prime: float,
-                   s_f: float, s_r: float) -> tuple[float | None, float | None]:
-    """The optional ``roll_inertia_kgm2`` and ``roll_damping_nmsprad`` (the dynamic roll
-    model of the ``kalman`` method and of the simulator)."""
-    inertia: float | None = None
-    damping: float | None = None
-    if s.has("roll_inertia_kgm2"):
-        inertia = s.number("roll_inertia_kgm2", lambda v: 1.0 <= v <= 1e6,
-                           "must be in [1, 1e6] kg m^2 (sedans 450-650)", required=False)
-    if s.has("roll_damping_nmsprad"):
-        damping = s.number("roll_damping_nmsprad", _positive, "must be > 0", required=False)
-    if damping is None or not math.isfinite(damping):
-        return inertia, damping
-    if not all(math.isfinite(v) for v in (c_f, c_r, m, h_prime, s_f, s_r)):
-        return inertia, damping
-    c_net = c_f + c_r - m * GRAVITY_MPS2 * h_prime
-    if c_net <= 0.0:
-        return inertia, damping
-    ixx = inertia if inertia is not None and math.isfinite(inertia) else (
-        roll_inertia_estimate_kgm2(m, h_prime, 0.5 * (s_f + s_r)))
-    ratio = damping / (2.0 * math.sqrt(c_net * ixx))
-    lo, hi = ROLL_DAMPING_RATIO_RANGE
-    if not lo <= ratio <= hi:
-        s.problem("roll_damping_nmsprad", damping,
-                  f"gives a roll damping ratio of {ratio:.3g} (must be in [{lo:g}, {hi:g}]; "
-                  f"passenger cars 0.2-0.6): the sum of front and rear, in Nm s/rad?")
-    return inertia, damping
-
-
 PLAUSIBLE_MAXIMA: dict[str, tuple[float, str]] = {
     "mass_kg": (100_000.0, "kg (a mass in g or lb?)"),
     "wheelbase_m": (10.0, "m (a length in mm or cm?)"),
@@ -568,17 +146,128 @@ PLAUSIBLE_MAXIMA: dict[str, tuple[float, str]] = {
     "cog_height_m": (5.0, "m (a length in mm or cm?)"),
     "rolling_radius_m": (2.0, "m (a radius in mm or cm, or the diameter?)"),
 }
-"""Upper bounds of road vehicles, far beyond any car: a value above is in the wrong unit."""
+"""Upper bounds of road vehicles, far beyond any car: a value above is in the wrong unit
+(checked in this order, by the vehicle's rule ``plausible_magnitudes``)."""
+BRAKE_GAIN_MIN_NMPBAR = 1.0
+"""Below this a brake gain is in the wrong unit (Nm/kPa: 100x too small); a small car's rear
+drum brake has about 10 Nm/bar."""
+BRAKE_GAIN_MAX_NMPBAR = 5000.0
+"""Above this a brake gain is in the wrong unit or not per wheel and bar: a heavy truck's air
+disc brake has about 2000 Nm/bar, a passenger car's 15-60."""
+WHEELS = ("fl", "fr", "rl", "rr")
 
 
-def _check_magnitudes(s: Section, radius: WheelValues | None) -> None:
+def _read_wheel_values(s: Section, key: Key, values: Values) -> WheelValues | None:
+    """A positive value for all wheels, or a mapping with one per wheel (fl, fr, rl, rr)."""
+    name = key.name
+    if isinstance(s.data.get(name), dict):
+        sub = s.section(name)
+        if sub is None:
+            return None
+        per_wheel = [sub.number(k.name, k.test, k.rule) for k in key.nested.keys]
+        sub.finish()
+        if not finite(*per_wheel):
+            return None
+        return WheelValues(*per_wheel)
+    value = s.number(name, key.test, key.rule)
+    if not math.isfinite(value):
+        return None
+    return WheelValues(value, value, value, value)
+
+
+def _cog_within_wheelbase(s: Section, v: Values) -> None:
+    lf, wheelbase = v["cog_to_front_axle_m"], v["wheelbase_m"]
+    if finite(lf, wheelbase) and lf >= wheelbase:
+        s.problem("cog_to_front_axle_m", lf, f"must be < wheelbase_m ({wheelbase:g})")
+
+
+def _offset_within_radius(s: Section, v: Values) -> None:
+    e, radius = v["rolling_resistance_offset_m"], v["rolling_radius_m"]
+    if math.isfinite(e) and radius is not None and e >= min(radius.fl, radius.fr):
+        s.problem("rolling_resistance_offset_m", e, "must be smaller than the rolling radius")
+
+
+def _pitch_gradient(s: Section, v: Values) -> None:
+    k_pitch, m, h = v["pitch_stiffness_nmprad"], v["mass_kg"], v["cog_height_m"]
+    if k_pitch is None or not finite(k_pitch, m, h):
+        return
+    # a pitch gradient m h / (k - m g h) of at most 0.01 rad per m/s^2 (5.6 deg/g;
+    # passenger cars 1-3): k >= m h (100 + g)
+    k_min = m * h * (1.0 / MAX_PITCH_GRADIENT_RADPMPS2 + GRAVITY_MPS2)
+    if k_pitch < k_min:
+        s.problem("pitch_stiffness_nmprad", k_pitch,
+                  f"must be >= {k_min:.6g} Nm/rad (a pitch gradient of at most 5.6 "
+                  "deg/g; passenger cars 1-3 deg/g): a value in Nm/deg?")
+
+
+def _cog_above_roll_axis(s: Section, v: Values) -> None:
+    """h' given, or derived: the CoG's height above the roll axis (which joins the two roll
+    centres) under the CoG."""
+    if v["cog_above_roll_axis_m"] is not None:
+        return
+    lf, wheelbase = v["cog_to_front_axle_m"], v["wheelbase_m"]
+    h_f, h_r, h = v["roll_centre_height_front_m"], v["roll_centre_height_rear_m"], v["cog_height_m"]
+    axis_at_cog = math.nan
+    if finite(lf, wheelbase, h_f, h_r):
+        axis_at_cog = h_f + (h_r - h_f) * lf / wheelbase  # roll axis height under the CoG [m]
+    h_prime = h - axis_at_cog
+    if math.isfinite(h_prime) and h_prime <= 0.0:
+        s.problem("cog_height_m", h,
+                  f"must be above the roll axis (roll axis at the CoG: {axis_at_cog:.4g} m)")
+        h_prime = math.nan
+    v["cog_above_roll_axis_m"] = h_prime
+
+
+def _roll_centres_below_cog(s: Section, v: Values) -> None:
+    h = v["cog_height_m"]
+    for key in ("roll_centre_height_front_m", "roll_centre_height_rear_m"):
+        hc = v[key]
+        if finite(hc, h) and hc >= h:
+            s.problem(key, hc, f"must be below cog_height_m ({h:g})")
+
+
+def _roll_stiffness_holds_body(s: Section, v: Values) -> None:
+    c_f, c_r = v["roll_stiffness_front_nmprad"], v["roll_stiffness_rear_nmprad"]
+    m, h_prime = v["mass_kg"], v["cog_above_roll_axis_m"]
+    if finite(c_f, c_r, m, h_prime):
+        gravity_moment = m * GRAVITY_MPS2 * h_prime  # m g h' [Nm/rad]
+        if c_f + c_r <= gravity_moment:
+            s.problem("roll_stiffness_front_nmprad", c_f,
+                      f"roll_stiffness_front + rear must exceed m*g*h' ({gravity_moment:.6g} "
+                      "Nm/rad), else the body has no static roll equilibrium")
+
+
+def _roll_damping_ratio(s: Section, v: Values) -> None:
+    damping, inertia = v["roll_damping_nmsprad"], v["roll_inertia_kgm2"]
+    if damping is None or not math.isfinite(damping):
+        return
+    c_f, c_r = v["roll_stiffness_front_nmprad"], v["roll_stiffness_rear_nmprad"]
+    m, h_prime = v["mass_kg"], v["cog_above_roll_axis_m"]
+    s_f, s_r = v["track_front_m"], v["track_rear_m"]
+    if not finite(c_f, c_r, m, h_prime, s_f, s_r):
+        return
+    c_net = c_f + c_r - m * GRAVITY_MPS2 * h_prime
+    if c_net <= 0.0:
+        return
+    ixx = inertia if inertia is not None and math.isfinite(inertia) else (
+        roll_inertia_estimate_kgm2(m, h_prime, 0.5 * (s_f + s_r)))
+    ratio = damping / (2.0 * math.sqrt(c_net * ixx))
+    lo, hi = ROLL_DAMPING_RATIO_RANGE
+    if not lo <= ratio <= hi:
+        s.problem("roll_damping_nmsprad", damping,
+                  f"gives a roll damping ratio of {ratio:.3g} (must be in [{lo:g}, {hi:g}]; "
+                  f"passenger cars 0.2-0.6): the sum of front and rear, in Nm s/rad?")
+
+
+def _plausible_magnitudes(s: Section, v: Values) -> None:
     """Values in the wrong unit (mm for m, g for kg): beyond :data:`PLAUSIBLE_MAXIMA`."""
+    radius: WheelValues | None = v["rolling_radius_m"]
     for name, (limit, unit) in PLAUSIBLE_MAXIMA.items():
         raw = s.data.get(name)
         if name == "rolling_radius_m":
             if radius is None:
                 continue
-            values = ([(f"{name}.{w}", getattr(radius, w)) for w in ("fl", "fr", "rl", "rr")]
+            values = ([(f"{name}.{w}", getattr(radius, w)) for w in WHEELS]
                       if isinstance(raw, dict) else [(name, radius.fl)])
         elif isinstance(raw, int | float) and not isinstance(raw, bool):
             values = [(name, float(raw))]
@@ -586,114 +275,258 @@ def _check_magnitudes(s: Section, radius: WheelValues | None) -> None:
             continue
         for key, value in values:
             if math.isfinite(value) and value > limit:
-                s.problems.append(ConfigProblem(s.file, key, _show(value),
+                s.problems.append(ConfigProblem(s.file, key, show(value),
                                                 f"must be <= {limit:g} {unit}"))
                 break
 
 
-def _wheel_values(s: Section, name: str) -> WheelValues | None:
-    """A positive value for all wheels, or a mapping with one per wheel (fl, fr, rl, rr)."""
-    if isinstance(s.data.get(name), dict):
-        sub = s.section(name)
-        if sub is None:
-            return None
-        values = [sub.number(w, _positive, "must be > 0") for w in ("fl", "fr", "rl", "rr")]
-        sub.finish()
-        if not all(math.isfinite(v) for v in values):
-            return None
-        return WheelValues(*values)
-    value = s.number(name, _positive, "must be > 0 (or a mapping fl/fr/rl/rr)")
-    if not math.isfinite(value):
-        return None
-    return WheelValues(value, value, value, value)
+_SHARE_RULE = "must be in [0, 1] (the front axle's share of the drive torque)"
+_FIXED_SHARE = {"front_wheel_drive": 1.0, "rear_wheel_drive": 0.0}
+
+ENGINE = Schema("engine", "The engine torque source: wheel torque = engine torque x the "
+                "engaged gear's ratio x the axle's share x the split.", (
+    Key("gear_ratios", "numbers", "total ratio engine -> driven wheels (gearbox x final "
+        "drive) per gear, gear 1 first", test=_positive, rule=POS),
+    Key("split_left", "number", "the share of an axle's torque on its left wheel (0.5: open "
+        "differential)", test=_in(0.0, 1.0), rule="must be in [0, 1]"),
+    Key("front_share", "number", "the centre differential's share of the engine's torque on "
+        "the front axle", default=None, default_doc="1 front-, 0 rear-wheel drive",
+        when="only for all_wheel_drive, and required then", test=_in(0.0, 1.0, True, True),
+        rule="must be in (0, 1): the centre differential's share of the engine's torque on "
+             "the front axle"),
+))
+
+DRIVE = Schema("drive", "The drive: which axles are driven, where their torque comes from "
+               "and how much it leads the other signals.", (
+    Key("layout", "choice", "the driven axles (eq. 4 runs on their wheels; the other axle's "
+        "force comes from the longitudinal balance, eq. 5)", choices=DRIVE_LAYOUTS),
+    Key("torque_source", "choice", "measured: one torque per driven wheel; axle: one per "
+        "driven axle (split by split_left); engine: the engine's torque x the engaged gear's "
+        "ratio", choices=TORQUE_SOURCES),
+    Key("torque_delay_s", "number", "how much the torque signal leads the other signals (the "
+        "estimator delays it by this); a whole number of sample times", unit="s",
+        test=_in(0.0, 1.0), rule="must be in [0, 1] s"),
+    Key("engine", "section", "the engine's gear ratios and split", schema=ENGINE,
+        when="only with torque_source: engine, and required then", default=None),
+    Key("split_left", "number", "the left wheel's share of an axle torque (0.5: open "
+        "differential)", default=0.5, when="only with torque_source: axle (an engine's split "
+        "is engine.split_left)", test=_in(0.0, 1.0),
+        rule="must be in [0, 1] (the left wheel's share of an axle torque; 0.5: open "
+             "differential)"),
+    Key("front_share", "number", "the front axle's share of the drive torque the degraded "
+        "mode (no torque signal) assumes", default=0.5,
+        default_doc="1 front-, 0 rear-wheel drive, 0.5 all-wheel drive",
+        when="only for all_wheel_drive without an engine (an engine's is "
+             "engine.front_share)", test=_in(0.0, 1.0, True, True),
+        rule=_SHARE_RULE[:-1] + " the degraded mode assumes without a torque signal)"),
+))
 
 
-BRAKE_GAIN_MIN_NMPBAR = 1.0
-"""Below this a brake gain is in the wrong unit (Nm/kPa: 100x too small); a small car's rear
-drum brake has about 10 Nm/bar."""
-BRAKE_GAIN_MAX_NMPBAR = 5000.0
-"""Above this a brake gain is in the wrong unit or not per wheel and bar: a heavy truck's air
-disc brake has about 2000 Nm/bar, a passenger car's 15-60."""
-
-
-def _brake_gains(s: Section) -> BrakeGains | None:
-    """The optional ``brakes:`` section: brake torque per wheel per bar, front and rear."""
-    b = s.section("brakes", required=False)
-    if b is None:
-        return None
-    lo, hi = BRAKE_GAIN_MIN_NMPBAR, BRAKE_GAIN_MAX_NMPBAR
-    rule = (f"must be in [{lo:g}, {hi:g}] Nm/bar per wheel (a gain per kPa or MPa, or of "
-            "the whole axle?)")
-    gains = [b.number(key, lambda v: lo <= v <= hi, rule)
-             for key in ("gain_front_nmpbar", "gain_rear_nmpbar")]
-    b.finish()
-    if not all(math.isfinite(g) for g in gains):
-        return None
-    return BrakeGains(gain_front_nmpbar=gains[0], gain_rear_nmpbar=gains[1])
-
-
-def _drive(s: Section) -> DriveLayout | None:
+def _read_drive(s: Section, key: Key, values: Values) -> DriveLayout | None:
     """The ``drive:`` section: the layout, one torque source for the driven axles, the
     delay, and the source's own keys (``engine:``; ``split_left`` of an axle torque;
-    ``front_share`` of an all-wheel-drive car). Each key only where it means something."""
-    d = s.section("drive")
+    ``front_share`` of an all-wheel-drive car). Each key only where it means something
+    (the keys' ``when``)."""
+    d = s.section(key.name)
     if d is None:
         return None
-    layout = d.text("layout", DRIVE_LAYOUTS)
-    source = d.text("torque_source", TORQUE_SOURCES)
-    delay = d.number("torque_delay_s", lambda v: 0.0 <= v <= 1.0, "must be in [0, 1] s")
-    share_rule = "must be in [0, 1] (the front axle's share of the drive torque)"
+    k = DRIVE.by_name
+    layout = d.text("layout", k["layout"].choices)
+    source = d.text("torque_source", k["torque_source"].choices)
+    dk = k["torque_delay_s"]
+    delay = d.number(dk.name, dk.test, dk.rule)
     engine: EngineDrive | None = None
     if source == "engine":
         e = d.section("engine")
         if e is not None:
-            ratios = e.numbers("gear_ratios", None, _positive, "must be > 0")
-            split = e.number("split_left", lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]")
-            share = {"front_wheel_drive": 1.0, "rear_wheel_drive": 0.0}.get(layout, math.nan)
+            ek = ENGINE.by_name
+            ratios = e.numbers("gear_ratios", None, _positive, ek["gear_ratios"].rule)
+            sk = ek["split_left"]
+            split = e.number(sk.name, sk.test, sk.rule)
+            share = _FIXED_SHARE.get(layout, math.nan)
+            fk = ek["front_share"]
             if layout == "all_wheel_drive":
-                share = e.number("front_share", lambda v: 0.0 < v < 1.0,
-                                 "must be in (0, 1): the centre differential's share of the "
-                                 "engine's torque on the front axle")
-            elif e.has("front_share"):
-                e.problem("front_share", e.data["front_share"], "only for all_wheel_drive")
+                share = e.number(fk.name, fk.test, fk.rule)
+            elif e.has(fk.name):
+                e.problem(fk.name, e.data[fk.name], "only for all_wheel_drive")
             e.finish()
-            if ratios and all(math.isfinite(r) for r in ratios) and math.isfinite(split) \
-                    and math.isfinite(share):
+            if ratios and finite(*ratios, split, share):
                 engine = EngineDrive(gear_ratios=ratios, split_left=split, front_share=share)
     elif d.has("engine"):
         d.section("engine", required=False)
         d.problem("engine", d.data["engine"], "only allowed with torque_source: engine")
-    split_left = 0.5
-    if d.has("split_left"):
+    sk = k["split_left"]
+    split_left = float(sk.default)  # type: ignore[arg-type]
+    if d.has(sk.name):
         if source == "axle":
-            split_left = d.number("split_left", lambda v: 0.0 <= v <= 1.0,
-                                  "must be in [0, 1] (the left wheel's share of an axle "
-                                  "torque; 0.5: open differential)")
+            split_left = d.number(sk.name, sk.test, sk.rule)
         else:
-            d.used.add("split_left")
-            d.problem("split_left", d.data["split_left"], "only with torque_source: axle "
+            d.used.add(sk.name)
+            d.problem(sk.name, d.data[sk.name], "only with torque_source: axle "
                       "(an engine's split is engine.split_left)")
-    front_share = {"front_wheel_drive": 1.0, "rear_wheel_drive": 0.0}.get(layout, 0.5)
+    fk = k["front_share"]
+    front_share = _FIXED_SHARE.get(layout, float(fk.default))  # type: ignore[arg-type]
     if engine is not None:
         front_share = engine.front_share
-    if d.has("front_share"):
+    if d.has(fk.name):
         if layout == "all_wheel_drive" and source != "engine":
-            front_share = d.number("front_share", lambda v: 0.0 < v < 1.0,
-                                   share_rule[:-1] + " the degraded mode assumes without a "
-                                   "torque signal)")
+            front_share = d.number(fk.name, fk.test, fk.rule)
         else:
-            d.used.add("front_share")
-            d.problem("front_share", d.data["front_share"], "only for all_wheel_drive "
+            d.used.add(fk.name)
+            d.problem(fk.name, d.data[fk.name], "only for all_wheel_drive "
                       "without an engine (an engine's is engine.front_share)")
     d.finish()
     if not layout or not source or not math.isfinite(delay):
         return None
     if source == "engine" and engine is None:
         return None
-    if not (math.isfinite(split_left) and math.isfinite(front_share)):
+    if not finite(split_left, front_share):
         return None
     return DriveLayout(layout=layout, torque_source=source, torque_delay_s=delay, engine=engine,
                        split_left=split_left, front_share=front_share)
+
+
+def _read_rear_wheel_inertia(s: Section, key: Key, values: Values) -> float | None:
+    """Eq. 4 on the rear wheels needs their inertia: required for a driven rear axle."""
+    drive: DriveLayout | None = values["drive"]
+    if s.has(key.name) or (drive is not None and drive.rear_driven):
+        return s.number(key.name, key.test, key.rule)
+    return None
+
+
+def _build_brake_gains(v: Values) -> BrakeGains | None:
+    gains = (v["gain_front_nmpbar"], v["gain_rear_nmpbar"])
+    if not finite(*gains):
+        return None
+    return BrakeGains(gain_front_nmpbar=gains[0], gain_rear_nmpbar=gains[1])
+
+
+_BRAKE_GAIN_RULE = (f"must be in [{BRAKE_GAIN_MIN_NMPBAR:g}, {BRAKE_GAIN_MAX_NMPBAR:g}] Nm/bar "
+                    "per wheel (a gain per kPa or MPa, or of the whole axle?)")
+BRAKE_GAINS = Schema("brakes", "The friction brakes: brake torque per wheel per bar of the "
+                     "brake pressure on the bus. Without it braking makes Fx1, Fx2 and the "
+                     "planar estimates invalid, as in the paper.", (
+    Key("gain_front_nmpbar", "number", "brake torque of one front wheel per bar",
+        unit="Nm/bar", test=_in(BRAKE_GAIN_MIN_NMPBAR, BRAKE_GAIN_MAX_NMPBAR),
+        rule=_BRAKE_GAIN_RULE),
+    Key("gain_rear_nmpbar", "number", "brake torque of one rear wheel per bar",
+        unit="Nm/bar", test=_in(BRAKE_GAIN_MIN_NMPBAR, BRAKE_GAIN_MAX_NMPBAR),
+        rule=_BRAKE_GAIN_RULE),
+), build=_build_brake_gains)
+
+
+def _build_vehicle(v: Values) -> VehicleParams | None:
+    if v["rolling_radius_m"] is None or v["drive"] is None:
+        return None
+    return VehicleParams(
+        name=v["name"], mass_kg=v["mass_kg"], yaw_inertia_kgm2=v["yaw_inertia_kgm2"],
+        cog_to_front_axle_m=v["cog_to_front_axle_m"], wheelbase_m=v["wheelbase_m"],
+        track_front_m=v["track_front_m"], track_rear_m=v["track_rear_m"],
+        drag_area_m2=v["drag_area_m2"], air_density_kgpm3=v["air_density_kgpm3"],
+        wheel_inertia_kgm2=v["wheel_inertia_kgm2"], rolling_radius_m=v["rolling_radius_m"],
+        rolling_resistance_offset_m=v["rolling_resistance_offset_m"],
+        roll_stiffness_front_nmprad=v["roll_stiffness_front_nmprad"],
+        roll_stiffness_rear_nmprad=v["roll_stiffness_rear_nmprad"],
+        roll_centre_height_front_m=v["roll_centre_height_front_m"],
+        roll_centre_height_rear_m=v["roll_centre_height_rear_m"],
+        cog_height_m=v["cog_height_m"], cog_above_roll_axis_m=v["cog_above_roll_axis_m"],
+        steering_ratio=v["steering_ratio"], drive=v["drive"],
+        max_steering_wheel_angle_rad=v["max_steering_wheel_angle_rad"],
+        pitch_stiffness_nmprad=v["pitch_stiffness_nmprad"], brakes=v["brakes"],
+        roll_inertia_kgm2=v["roll_inertia_kgm2"],
+        roll_damping_nmsprad=v["roll_damping_nmsprad"],
+        rear_wheel_inertia_kgm2=v["rear_wheel_inertia_kgm2"],
+    )
+
+
+_PER_WHEEL = Schema("rolling_radius_m", "One rolling radius per wheel.", tuple(
+    Key(w, "number", f"Re of the {name} wheel", unit="m", test=_positive, rule=POS)
+    for w, name in zip(WHEELS, ("front left", "front right", "rear left", "rear right"),
+                       strict=True)))
+
+VEHICLE = Schema("", "The vehicle file: Table 1 of the paper plus the drive. SI units, "
+                 "ISO 8855 axes; no default for a physical value.", (
+    Key("name", "text", "the vehicle's name (in logs and summaries)"),
+    _pos("mass_kg", "kg", "m, the vehicle's mass with its usual load",
+         maximum=PLAUSIBLE_MAXIMA["mass_kg"]),
+    _pos("yaw_inertia_kgm2", "kg m^2", "Iz, the yaw moment of inertia"),
+    _pos("wheelbase_m", "m", "L", maximum=PLAUSIBLE_MAXIMA["wheelbase_m"]),
+    _pos("cog_to_front_axle_m", "m", "lf, CoG to front axle"),
+    _pos("track_front_m", "m", "s_f", maximum=PLAUSIBLE_MAXIMA["track_front_m"]),
+    _pos("track_rear_m", "m", "s_r", maximum=PLAUSIBLE_MAXIMA["track_rear_m"]),
+    _nonneg("drag_area_m2", "m^2", "CdA: drag coefficient x frontal area"),
+    _pos("air_density_kgpm3", "kg/m^3", "the air's density (1.225 at ISA sea level)"),
+    _pos("wheel_inertia_kgm2", "kg m^2", "Iw of one front wheel with its share of the "
+         "driveline"),
+    Key("rolling_radius_m", "number", "Re, the effective rolling radius: one value for every "
+        "wheel, or a mapping fl/fr/rl/rr", unit="m", test=_positive,
+        rule="must be > 0 (or a mapping fl/fr/rl/rr)", schema=_PER_WHEEL,
+        maximum=PLAUSIBLE_MAXIMA["rolling_radius_m"], read=_read_wheel_values),
+    _nonneg("rolling_resistance_offset_m", "m", "e, the normal force's offset ahead of the "
+            "wheel centre (the rolling resistance's arm)"),
+    _pos("roll_stiffness_front_nmprad", "Nm/rad", "c_f, front roll stiffness"),
+    _pos("roll_stiffness_rear_nmprad", "Nm/rad", "c_r, rear roll stiffness"),
+    Key("roll_centre_height_front_m", "number", "front roll centre height", unit="m"),
+    Key("roll_centre_height_rear_m", "number", "rear roll centre height", unit="m"),
+    _pos("cog_height_m", "m", "h, the CoG's height", maximum=PLAUSIBLE_MAXIMA["cog_height_m"]),
+    _pos("steering_ratio", "", "n_st: steering-wheel angle / road-wheel angle"),
+    _pos("max_steering_wheel_angle_rad", "rad", "the plausibility limit of |steering-wheel "
+         "angle| (full lock plus the sensor's offset): beyond it the steering input counts as "
+         "missing", default=DEFAULT_MAX_STEERING_WHEEL_ANGLE_RAD, default_doc="4 pi"),
+    _pos("pitch_stiffness_nmprad", "Nm/rad", "k, the body's pitch stiffness front and rear "
+         "together: the online mass removes the pitch's gravity from ax with it", default=None,
+         default_doc="none: not corrected"),
+    Key("cog_above_roll_axis_m", "number", "h', the CoG's height above the roll axis",
+        unit="m", default=None, default_doc="derived: h minus the roll axis (joining the roll "
+        "centres) under the CoG", test=_positive,
+        rule="must be > 0 (the CoG must be above the roll axis)"),
+    Key("roll_inertia_kgm2", "number", "Ixx of the sprung body about the roll axis (the "
+        "kalman method's dynamic roll)", unit="kg m^2", default=None,
+        default_doc="none: m ((s / 4)^2 + h'^2)", test=_in(1.0, 1e6),
+        rule="must be in [1, 1e6] kg m^2 (sedans 450-650)"),
+    _pos("roll_damping_nmsprad", "Nm s/rad", "d, the roll damping of the dampers front and "
+         "rear together (the dynamic roll model)", default=None,
+         default_doc="none: steady-state roll"),
+    Key("drive", "section", "the drive layout, torque source and delay", schema=DRIVE,
+        read=_read_drive),
+    _pos("rear_wheel_inertia_kgm2", "kg m^2", "Iw of one rear wheel with its share of the "
+         "driveline", default=None, when="required for a driven rear axle (rear_wheel_drive, "
+         "all_wheel_drive): eq. 4 on wheels 3, 4",
+         rule=POS + " (Iw of one rear wheel with its share of the driveline; required for a "
+                    "driven rear axle: eq. 4 on wheels 3, 4)", read=_read_rear_wheel_inertia),
+    Key("brakes", "section", "the friction brakes' gains", schema=BRAKE_GAINS, default=None,
+        default_doc="none: braking invalidates eq. 4"),
+), rules=(
+    Rule("cog_within_wheelbase", "lf < L (cog_to_front_axle_m < wheelbase_m)",
+         _cog_within_wheelbase, after="cog_to_front_axle_m"),
+    Rule("offset_within_radius", "e < Re of the front wheels", _offset_within_radius,
+         after="rolling_resistance_offset_m"),
+    Rule("pitch_gradient", "a pitch gradient m h / (k - m g h) of at most "
+         f"{MAX_PITCH_GRADIENT_RADPMPS2:g} rad per m/s^2 (5.6 deg/g): k >= m h (100 + g); "
+         "less is a value in Nm/deg", _pitch_gradient, after="pitch_stiffness_nmprad"),
+    Rule("cog_above_roll_axis", "h' derived when not given: h minus the roll axis height "
+         "under the CoG, which must be > 0", _cog_above_roll_axis, after="cog_above_roll_axis_m"),
+    Rule("roll_centres_below_cog", "each roll centre below the CoG (< cog_height_m)",
+         _roll_centres_below_cog, after="cog_above_roll_axis_m"),
+    Rule("roll_stiffness_holds_body", "c_f + c_r > m g h' (else no static roll equilibrium)",
+         _roll_stiffness_holds_body, after="cog_above_roll_axis_m"),
+    Rule("roll_damping_ratio", "the roll mode's damping ratio d / (2 sqrt((c_f + c_r - m g "
+         f"h') Ixx)) in [{ROLL_DAMPING_RATIO_RANGE[0]:g}, {ROLL_DAMPING_RATIO_RANGE[1]:g}] "
+         "(passenger cars 0.2-0.6)", _roll_damping_ratio, after="roll_damping_nmsprad"),
+    Rule("plausible_magnitudes", "no value beyond a road vehicle's (a unit mistake): "
+         + "; ".join(f"{k} <= {lim:g} {unit}" for k, (lim, unit) in PLAUSIBLE_MAXIMA.items()),
+         _plausible_magnitudes, after="roll_damping_nmsprad"),
+), build=_build_vehicle)
+"""The vehicle file's schema."""
+
+
+def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
+    """Validate a vehicle mapping; raises :class:`ConfigError` listing every problem."""
+    problems: list[ConfigProblem] = []
+    vehicle = read(Section(file, data, "", problems), VEHICLE)
+    if problems or not isinstance(vehicle, VehicleParams):
+        raise ConfigError(problems)
+    return vehicle
 
 
 # --------------------------------------------------------------------------------------
@@ -701,85 +534,186 @@ def _drive(s: Section) -> DriveLayout | None:
 # --------------------------------------------------------------------------------------
 
 
-def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
-    """Validate a tuning mapping; raises :class:`ConfigError` listing every problem."""
-    problems: list[ConfigProblem] = []
-    s = Section(file, data, "", problems)
-    rate = s.number("sample_rate_hz", lambda v: 1.0 <= v <= 10000.0, "must be in [1, 10000] Hz")
-    warmup = s.number("warmup_s", _non_negative, "must be >= 0")
-    wheel = _rls(s, "wheel_force_rls", 1, 1)
-    straight = _rls(s, "straight_rls", 1, 1)
-    combined = _rls(s, "combined_rls", 3, 3)
-    modes = _modes(s)
-    mass = _online_mass(s) if s.has("online_mass") else MassTuning()
-    brakes = _brake_tuning(s) if s.has("brakes") else BrakeTuning()
-    radius = _rolling_radius(s) if s.has("rolling_radius") else RollingRadiusTuning()
-    confidence = _confidence(s) if s.has("confidence") else ConfidenceTuning()
-    method = s.text("method", METHODS) if s.has("method") else "rls"
-    kalman = _kalman(s) if s.has("kalman") else KalmanTuning()
-    s.finish()
-    if (problems or wheel is None or straight is None or combined is None or modes is None
-            or mass is None or brakes is None or radius is None or confidence is None
-            or kalman is None):
-        raise ConfigError(problems)
-    return TuningParams(sample_rate_hz=rate, warmup_s=warmup, wheel_force_rls=wheel,
-                        straight_rls=straight, combined_rls=combined, modes=modes,
-                        online_mass=mass, brakes=brakes, rolling_radius=radius,
-                        confidence=confidence, method=method, kalman=kalman)
+def _trace_bounds_ordered(s: Section, v: Values) -> None:
+    tmin, tmax = v["covariance_trace_min"], v["covariance_trace_max"]
+    if finite(tmin, tmax) and tmin >= tmax:
+        s.problem("covariance_trace_min", tmin, f"must be < covariance_trace_max ({tmax:g})")
 
 
-def _online_mass(s: Section) -> MassTuning | None:
-    """The optional ``online_mass`` section (estimator/mass.py)."""
-    m = s.section("online_mass")
-    if m is None:
+def _initial_covariance_within_bounds(s: Section, v: Values) -> None:
+    std0, tmin, tmax = v["initial_std"], v["covariance_trace_min"], v["covariance_trace_max"]
+    if std0 and finite(*std0, tmax):
+        trace0 = sum(x * x for x in std0)
+        if trace0 > tmax:
+            s.problem("initial_std", list(std0),
+                      f"sum of squares ({trace0:g}) must be <= covariance_trace_max ({tmax:g})")
+        elif math.isfinite(tmin) and trace0 < tmin:
+            s.problem("initial_std", list(std0),
+                      f"sum of squares ({trace0:g}) must be >= covariance_trace_min ({tmin:g})")
+
+
+def _rls_schema(name: str, rows: int, doc: str) -> Schema:
+    def build(v: Values) -> RlsTuning | None:
+        weights, std0 = v["row_weights"], v["initial_std"]
+        lam, tmin, tmax = v["forgetting_factor"], v["covariance_trace_min"], \
+            v["covariance_trace_max"]
+        if len(weights) != rows or len(std0) != rows or not finite(lam, tmin, tmax, *weights,
+                                                                     *std0):
+            return None
+        return RlsTuning(forgetting_factor=lam, row_weights=weights, initial_std=std0,
+                         covariance_trace_min=tmin, covariance_trace_max=tmax)
+
+    return Schema(name, doc, (
+        Key("forgetting_factor", "number", "lambda: the memory is about 1 / (1 - lambda) "
+            "samples", test=_in(0.0, 1.0, lo_open=True), rule=UNIT_INTERVAL),
+        Key("row_weights", "numbers", f"the weight of each of the {rows} measurement rows, "
+            "1 / sigma^2 of its noise", test=_positive, rule=POS, length=rows),
+        Key("initial_std", "numbers", f"the initial standard deviation of each of the {rows} "
+            "parameters: P0 = diag(initial_std^2)", test=_positive, rule=POS, length=rows),
+        _pos("covariance_trace_min", "", "lower bound of trace(P): P is scaled up to it"),
+        _pos("covariance_trace_max", "", "upper bound of trace(P): P is scaled down to it (no "
+             "wind-up without excitation)"),
+    ), rules=(
+        Rule("trace_bounds_ordered", "covariance_trace_min < covariance_trace_max",
+             _trace_bounds_ordered, after="covariance_trace_max"),
+        Rule("initial_covariance_within_bounds", "covariance_trace_min <= sum of initial_std^2 "
+             "<= covariance_trace_max", _initial_covariance_within_bounds,
+             after="covariance_trace_max"),
+    ), build=build)
+
+
+def _build_modes(v: Values) -> ModeTuning | None:
+    values = tuple(v[k.name] for k in MODES.keys)
+    return ModeTuning(*values) if finite(*values) else None
+
+
+MODES = Schema("modes", "Switching between the straight-driving and the combined "
+               "estimator.", (
+    _nonneg("steer_threshold_rad", "rad", "|steering-wheel angle| above this counts as "
+            "steering"),
+    _nonneg("ay_threshold_mps2", "m/s^2", "|roll-corrected ay| above this counts as lateral "
+            "excitation (banked roads)"),
+    _nonneg("straight_hold_s", "s", "excitation absent this long: straight driving"),
+    _nonneg("combined_hold_s", "s", "excitation present this long: combined"),
+    _nonneg("overlap_s", "s", "both estimators run this long after a switch; the output "
+            "blends linearly"),
+), build=_build_modes)
+
+
+def _build_online_mass(v: Values) -> MassTuning | None:
+    load_x = v["load_from_front_axle_m"]
+    numbers = [v[k.name] for k in ONLINE_MASS.keys[1:-1]]
+    if v["enabled"] is None or not finite(*numbers, 0.0 if load_x is None else load_x):
         return None
-    enabled = m.flag("enabled")
-    pos, nonneg = "must be > 0", "must be >= 0"
-    lam = m.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
-    row_std = m.number("row_std_n", lambda v: 1e-3 <= v <= 1e5, "must be in [0.001, 1e5] N")
-    std0 = m.number("initial_std_kg", lambda v: 1.0 <= v <= 1e5, "must be in [1, 1e5] kg")
-    v_min = m.number("min_speed_mps", _non_negative, nonneg)
-    a_min = m.number("min_accel_mps2", _positive, pos)
-    hold = m.number("shift_hold_s", _non_negative, nonneg)
-    n_min = m.number("min_updates", lambda v: v >= 1 and v == int(v), "must be a whole number >= 1")
-    frac = m.number("use_below_std_frac", lambda v: 0.0 < v < 1.0, "must be in (0, 1)")
-    bias = m.number("accel_bias_std_mps2", _non_negative, nonneg)
-    load_x: float | None = None
-    raw = m.get("load_from_front_axle_m", required=False)
-    if raw is not None:
-        load_x = m.number("load_from_front_axle_m", lambda v: -2.0 <= v <= 6.0,
-                          "must be in [-2, 6] m from the front axle, rearwards positive (a "
-                          "length in mm or cm?), or null (at the CoG)")
-    m.finish()
-    values = (lam, row_std, std0, v_min, a_min, hold, n_min, frac, bias,
-              0.0 if load_x is None else load_x)
-    if enabled is None or not all(math.isfinite(v) for v in values):
+    return MassTuning(enabled=v["enabled"], forgetting_factor=v["forgetting_factor"],
+                      row_std_n=v["row_std_n"], initial_std_kg=v["initial_std_kg"],
+                      min_speed_mps=v["min_speed_mps"], min_accel_mps2=v["min_accel_mps2"],
+                      shift_hold_s=v["shift_hold_s"], min_updates=int(v["min_updates"]),
+                      use_below_std_frac=v["use_below_std_frac"],
+                      accel_bias_std_mps2=v["accel_bias_std_mps2"], load_from_front_axle_m=load_x)
+
+
+ONLINE_MASS = Schema("online_mass", "The online mass (estimator/mass.py): a scalar RLS on "
+                     "the longitudinal balance. Every key is required when the section is "
+                     "there; without it the configured m, lf, Iz throughout.", (
+    Key("enabled", "flag", "estimate and use the mass"),
+    Key("forgetting_factor", "number", "per gated update (100 Hz while it updates)",
+        test=_in(0.0, 1.0, lo_open=True), rule=UNIT_INTERVAL),
+    Key("row_std_n", "number", "sigma of the balance's residual", unit="N",
+        test=_in(1e-3, 1e5), rule="must be in [0.001, 1e5] N"),
+    Key("initial_std_kg", "number", "the initial standard deviation of the mass", unit="kg",
+        test=_in(1.0, 1e5), rule="must be in [1, 1e5] kg"),
+    _nonneg("min_speed_mps", "m/s", "no update below this speed"),
+    _pos("min_accel_mps2", "m/s^2", "|f_x| below this is not excitation enough"),
+    _nonneg("shift_hold_s", "s", "no update this long after a gear change (engine torque "
+            "source)"),
+    Key("min_updates", "whole", "updates before the estimate may be used", test=_whole(1),
+        rule="must be a whole number >= 1"),
+    Key("use_below_std_frac", "number", "used once its standard deviation is below this "
+        "share of it", test=_in(0.0, 1.0, True, True), rule="must be in (0, 1)"),
+    _nonneg("accel_bias_std_mps2", "m/s^2", "the accelerometer's bias, 1 sigma (its data "
+            "sheet): the std's bias term"),
+    Key("load_from_front_axle_m", "number_or_null", "where a load the configuration does not "
+        "know sits, from the front axle, rearwards positive; null: at the configured CoG",
+        unit="m", default=None, default_doc="null", hinted=True, test=_in(-2.0, 6.0),
+        rule="must be in [-2, 6] m from the front axle, rearwards positive (a length in mm "
+             "or cm?), or null (at the CoG)"),
+), build=_build_online_mass)
+
+BRAKE_TUNING = Schema("brakes", "The switch of the brake model.", (
+    Key("use_pressure", "flag", "while braking, with the vehicle's brake gains and a valid "
+        "brake pressure, the brake torque enters eq. 4 and the outputs stay valid; false: "
+        "braking invalidates eq. 4, as in the paper"),
+), build=lambda v: None if v["use_pressure"] is None else BrakeTuning(v["use_pressure"]))
+
+
+def _build_rolling_radius(v: Values) -> RollingRadiusTuning | None:
+    names = [k.name for k in ROLLING_RADIUS.keys if k.kind in ("number", "whole")]
+    if v["enabled"] is None or v["front_from_rear"] is None or not finite(
+            *(v[n] for n in names)):
         return None
-    return MassTuning(enabled=enabled, forgetting_factor=lam, row_std_n=row_std,
-                      initial_std_kg=std0, min_speed_mps=v_min, min_accel_mps2=a_min,
-                      shift_hold_s=hold, min_updates=int(n_min), use_below_std_frac=frac,
-                      accel_bias_std_mps2=bias, load_from_front_axle_m=load_x)
+    numbers = {n: v[n] for n in names}
+    numbers["min_samples"] = int(numbers["min_samples"])
+    return RollingRadiusTuning(enabled=v["enabled"], front_from_rear=v["front_from_rear"],
+                               **numbers)
 
 
-def _brake_tuning(s: Section) -> BrakeTuning | None:
-    """The optional ``brakes:`` section: ``use_pressure``, the switch of the brake model."""
-    b = s.section("brakes", required=False)
-    if b is None:
-        return None
-    use = b.flag("use_pressure")
-    b.finish()
-    return None if use is None else BrakeTuning(use_pressure=use)
-
+ROLLING_RADIUS = Schema("rolling_radius", "The effective rolling radius per axle from the "
+                        "GNSS speed (estimator/rolling_radius.py). Every key is required when "
+                        "the section is there; without it the configured radii.", (
+    Key("enabled", "flag", "estimate and use Re"),
+    Key("front_from_rear", "flag", "until the front's own estimate qualifies, use the rear's "
+        "x the configured front/rear ratio"),
+    Key("forgetting_factor", "number", "lambda per accepted GNSS sample",
+        test=_in(0.0, 1.0, lo_open=True), rule=UNIT_INTERVAL),
+    Key("gnss_speed_std_mps", "number", "sigma of the GNSS speed", unit="m/s",
+        test=_in(1e-6, 100.0), rule="must be in [1e-6, 100] m/s"),
+    Key("wheel_speed_std_radps", "number", "sigma of one wheel's speed", unit="rad/s",
+        test=_in(1e-6, 100.0), rule="must be in [1e-6, 100] rad/s"),
+    _pos("min_speed_mps", "m/s", "GNSS speed below this: no sample",
+         rule=POS + " (no radius from a standing car)"),
+    _nonneg("max_steering_wheel_angle_rad", "rad", "straight: |steering-wheel angle| at most"),
+    _nonneg("max_yaw_rate_radps", "rad/s", "straight: |yaw rate| at most"),
+    _nonneg("max_ay_mps2", "m/s^2", "straight: |ay| at most"),
+    _nonneg("max_ax_mps2", "m/s^2", "|ax| at most (GNSS latency)"),
+    _nonneg("max_front_torque_nm", "Nm", "|T| of each front wheel at most this for a "
+            "front-axle sample (slip)"),
+    Key("max_deviation", "number", "a sample whose v / (Re_configured w) is further than this "
+        "from 1 is rejected", test=_in(0.0, 1.0, True, True), rule="must be in (0, 1)"),
+    _nonneg("hold_s", "s", "the gates must have held this long before a sample is taken"),
+    Key("min_samples", "whole", "an axle's estimate is used only after this many samples...",
+        test=_whole(2), rule="must be a whole number >= 2 (the residuals need one)"),
+    Key("use_std_max_m", "number", "... and once its standard deviation is at most this",
+        unit="m", test=_in(0.0, 0.05, lo_open=True), rule="must be in (0, 0.05] m"),
+), build=_build_rolling_radius)
 
 STRAIGHT_STD_GROUPS = ("fy_front", "fy_rear")
 """The confidence groups with a ``straight_std_n`` (the assumed FyF = FyR = 0)."""
+_SCALE = Key("std_scale", "number", "a > 0: multiplies the raw std", test=_in(1e-3, 1e3),
+             rule="must be in [0.001, 1000]")
+_FLOOR = Key("std_floor_n", "number", "b >= 0, added in quadrature: the error the raw std "
+             "does not see", unit="N", test=_in(0.0, 1e5), rule="must be in [0, 1e5] N")
+_STRAIGHT = Key("straight_std_n", "number", "the std of straight driving's assumed FyF = FyR "
+                "= 0, published as it is in straight mode", unit="N", test=_in(0.0, 1e5),
+                rule="must be in [0, 1e5] N")
 
 
-def _confidence(s: Section, straight_mode: bool = True) -> ConfidenceTuning | None:
+def _build_group(v: Values) -> StdCalibration:
+    return StdCalibration(v["std_scale"], v["std_floor_n"], v.get("straight_std_n"))
+
+
+GROUP = Schema("GROUP", "One output group's calibration: std_pub = sqrt((std_scale x "
+               "std_raw)^2 + std_floor_n^2).", (_SCALE, _FLOOR), build=_build_group)
+GROUP_STRAIGHT = Schema("GROUP", GROUP.doc + " FyF and FyR of the rls method also: "
+                        "straight_std_n.", (_SCALE, _FLOOR, _STRAIGHT), build=_build_group)
+
+
+def _read_confidence(s: Section, key: Key, values: Values) -> ConfidenceTuning | None:
     """The optional ``confidence:`` section: ``enabled`` (a boolean) and, required when it
-    is true, one mapping per output group with ``std_scale`` > 0, ``std_floor_n`` >= 0 and,
-    for fy_front and fy_rear of a method with a straight mode, ``straight_std_n`` >= 0."""
-    c = s.section("confidence", required=False)
+    is true, one mapping per output group (its schema's keys)."""
+    if not s.has(key.name):
+        return ConfidenceTuning()
+    c = s.section(key.name, required=False)
     if c is None:
         return None
     before = len(c.problems)
@@ -794,14 +728,7 @@ def _confidence(s: Section, straight_mode: bool = True) -> ConfidenceTuning | No
         g = c.section(name)
         if g is None:
             continue
-        scale = g.number("std_scale", lambda v: 1e-3 <= v <= 1e3, "must be in [0.001, 1000]")
-        floor = g.number("std_floor_n", lambda v: 0.0 <= v <= 1e5, "must be in [0, 1e5] N")
-        straight: float | None = None
-        if name in STRAIGHT_STD_GROUPS and straight_mode:
-            straight = g.number("straight_std_n", lambda v: 0.0 <= v <= 1e5,
-                                "must be in [0, 1e5] N")
-        g.finish()
-        groups[name] = StdCalibration(scale, floor, straight)
+        groups[name] = read(g, key.nested[name].nested)
     c.finish()
     if len(c.problems) > before or not isinstance(enabled, bool):
         return None
@@ -810,149 +737,144 @@ def _confidence(s: Section, straight_mode: bool = True) -> ConfidenceTuning | No
     return ConfidenceTuning(enabled=True, **groups)
 
 
-KALMAN_RULES: dict[str, tuple[Callable[[float], bool], str]] = {
-    "lateral_accel_noise_mps2": (lambda v: 1e-5 <= v <= 10.0, "must be in [1e-5, 10] m/s^2"),
-    "lateral_accel_psd_fast": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
-    "lateral_accel_psd_slow": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
-    "yaw_rate_noise_radps": (lambda v: 1e-6 <= v <= 1.0, "must be in [1e-6, 1] rad/s"),
-    "yaw_psd_fast": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
-    "yaw_psd_slow": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
-    "yaw_psd_model": (lambda v: 1e-6 <= v <= 1e8, "must be in [1e-6, 1e8]"),
-    "yaw_model_noise_nm": (lambda v: 1e-3 <= v <= 1e6, "must be in [0.001, 1e6] Nm"),
-    "yaw_model_forgetting_factor": (lambda v: 0.0 < v <= 1.0, "must be in (0, 1]"),
-    "yaw_model_min_speed_mps": (lambda v: 0.5 <= v <= 100.0, "must be in [0.5, 100] m/s"),
-    "yaw_model_min_updates": (lambda v: 1 <= v <= 1e7 and v == int(v),
-                              "must be a whole number in [1, 1e7]"),
-    "wheel_speed_noise_radps": (lambda v: 1e-6 <= v <= 10.0, "must be in [1e-6, 10] rad/s"),
-    "wheel_psd": (lambda v: 1e-6 <= v <= 1e10, "must be in [1e-6, 1e10]"),
-    "torque_noise_nm": (lambda v: 0.0 <= v <= 1e4, "must be in [0, 1e4] Nm"),
-    "torque_noise_fraction": (lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]"),
-    "torque_window_half_width": (lambda v: 0 <= v <= 50 and v == int(v),
-                                 "must be a whole number in [0, 50] samples"),
-    "steer_rate_full_radps": (lambda v: 1e-3 <= v <= 100.0, "must be in [0.001, 100] rad/s"),
-    "steer_angle_lowpass_s": (lambda v: 0.0 <= v <= 10.0, "must be in [0, 10] s"),
-    "steer_rate_lowpass_s": (lambda v: 0.0 <= v <= 10.0, "must be in [0, 10] s"),
-    "excitation_hold_s": (lambda v: 1e-3 <= v <= 100.0, "must be in [0.001, 100] s"),
-    "fx_rear_time_constant_s": (lambda v: 0.0 <= v <= 100.0, "must be in [0, 100] s"),
-}
-"""The rule of every number of the tuning's ``kalman:`` section (params.KalmanTuning)."""
+def _confidence_schema(straight: bool) -> Schema:
+    groups = tuple(
+        Key(name, "section", f"the calibration of {what}",
+            schema=GROUP_STRAIGHT if straight and name in STRAIGHT_STD_GROUPS else GROUP,
+            default=None, when="required when enabled is true", default_doc="raw std",
+            hinted=True)
+        for name, what in zip(CONFIDENCE_GROUPS, ("Fx1 and Fx2", "FyF", "FyR", "FxR"),
+                              strict=True))
+    return Schema("confidence", "The calibration of the published standard deviations, per "
+                  "output group (docs/validation.md \"Confidence\"); absent: the raw stds.", (
+        Key("enabled", "flag", "false: publish the raw stds (the groups may then be left out)"),
+        *groups))
 
 
-def _kalman(s: Section) -> KalmanTuning | None:
-    """The optional ``kalman:`` section: every key of :class:`KalmanTuning` (each optional,
-    its default where absent), ``predict_to_step`` a boolean, ``confidence`` as the
-    top-level section without the straight mode's ``straight_std_n``."""
-    k = s.section("kalman", required=False)
-    if k is None:
+CONFIDENCE = _confidence_schema(straight=True)
+CONFIDENCE_KALMAN = _confidence_schema(straight=False)
+
+_KALMAN_DEFAULTS = KalmanTuning()
+
+
+def _kalman_key(name: str, unit: str, lo: float, hi: float, rule: str, doc: str,
+                lo_open: bool = False, whole: bool = False) -> Key:
+    return Key(name, "whole" if whole else "number", doc, unit=unit,
+               default=getattr(_KALMAN_DEFAULTS, name),
+               test=_whole(lo, hi) if whole else _in(lo, hi, lo_open=lo_open), rule=rule)
+
+
+def _build_kalman(v: Values) -> KalmanTuning | None:
+    if v.failed():
         return None
-    before = len(k.problems)
-    values: dict[str, Any] = {}
-    for name, (rule, text) in KALMAN_RULES.items():
-        if k.has(name):
-            x = k.number(name, rule, text, required=False)
-            if math.isfinite(x):
-                values[name] = int(x) if name in ("yaw_model_min_updates",
-                                                  "torque_window_half_width") else x
-    if k.has("predict_to_step"):
-        flag = k.flag("predict_to_step")
-        if flag is not None:
-            values["predict_to_step"] = flag
-    if k.has("confidence"):
-        conf = _confidence(k, straight_mode=False)
-        if conf is not None:
-            values["confidence"] = conf
-    k.finish()
-    if len(k.problems) > before:
-        return None
-    return KalmanTuning(**values)
+    out = dict(v)
+    for name in ("yaw_model_min_updates", "torque_window_half_width"):
+        out[name] = int(out[name])
+    return KalmanTuning(**out)
 
 
-def _rls(s: Section, name: str, rows: int, params: int) -> RlsTuning | None:
-    r = s.section(name)
-    if r is None:
-        return None
-    lam = r.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
-    weights = r.numbers("row_weights", rows, _positive, "must be > 0")
-    std0 = r.numbers("initial_std", params, _positive, "must be > 0")
-    tmin = r.number("covariance_trace_min", _positive, "must be > 0")
-    tmax = r.number("covariance_trace_max", _positive, "must be > 0")
-    if math.isfinite(tmin) and math.isfinite(tmax) and tmin >= tmax:
-        r.problem("covariance_trace_min", tmin, f"must be < covariance_trace_max ({tmax:g})")
-    if std0 and all(math.isfinite(v) for v in std0) and math.isfinite(tmax):
-        trace0 = sum(v * v for v in std0)
-        if trace0 > tmax:
-            r.problem("initial_std", list(std0),
-                      f"sum of squares ({trace0:g}) must be <= covariance_trace_max ({tmax:g})")
-        elif math.isfinite(tmin) and trace0 < tmin:
-            r.problem("initial_std", list(std0),
-                      f"sum of squares ({trace0:g}) must be >= covariance_trace_min ({tmin:g})")
-    r.finish()
-    values: list[float] = [lam, tmin, tmax, *weights, *std0]
-    if len(weights) != rows or len(std0) != params or not all(math.isfinite(v) for v in values):
-        return None
-    return RlsTuning(forgetting_factor=lam, row_weights=weights, initial_std=std0,
-                     covariance_trace_min=tmin, covariance_trace_max=tmax)
+_PSD = "must be in [1e-6, 1e8]"
+KALMAN = Schema("kalman", "The kalman method's filters (estimator/kalman.py); every key "
+                "optional (absent: the default shown, the shipped tuning's). Noise levels are "
+                "1 sigma of one sample; each *_psd is the power spectral density of the white "
+                "noise driving the last state of a chain of integrators; *_fast applies while "
+                "the steering moves, *_slow while it does not.", (
+    _kalman_key("lateral_accel_noise_mps2", "m/s^2", 1e-5, 10.0, "must be in [1e-5, 10] m/s^2",
+                "white noise of the lateral accelerometer"),
+    _kalman_key("lateral_accel_psd_fast", "(m/s^4)^2 s", 1e-6, 1e8, _PSD,
+                "ay as an integrated random walk, steering"),
+    _kalman_key("lateral_accel_psd_slow", "(m/s^4)^2 s", 1e-6, 1e8, _PSD,
+                "the same, not steering"),
+    _kalman_key("yaw_rate_noise_radps", "rad/s", 1e-6, 1.0, "must be in [1e-6, 1] rad/s",
+                "white noise of the yaw-rate sensor"),
+    _kalman_key("yaw_psd_fast", "(rad/s^4)^2 s", 1e-6, 1e8, _PSD,
+                "the yaw rate as the triple integral of white noise, steering"),
+    _kalman_key("yaw_psd_slow", "(rad/s^4)^2 s", 1e-6, 1e8, _PSD,
+                "the same, before the tyre model is ready"),
+    _kalman_key("yaw_psd_model", "(rad/s^4)^2 s", 1e-6, 1e8, _PSD,
+                "the same, with the tyre model's yaw moment as a second measurement"),
+    _kalman_key("yaw_model_noise_nm", "Nm", 1e-3, 1e6, "must be in [0.001, 1e6] Nm",
+                "the tyre model's yaw moment: its noise and error, 1 sigma"),
+    _kalman_key("yaw_model_forgetting_factor", "", 0.0, 1.0, UNIT_INTERVAL,
+                "the model's regression, per step", lo_open=True),
+    _kalman_key("yaw_model_min_speed_mps", "m/s", 0.5, 100.0, "must be in [0.5, 100] m/s",
+                "below this the slip-angle difference is no measurement"),
+    _kalman_key("yaw_model_min_updates", "", 1, 1e7, "must be a whole number in [1, 1e7]",
+                "regression steps before the model's moment is used", whole=True),
+    _kalman_key("wheel_speed_noise_radps", "rad/s", 1e-6, 10.0, "must be in [1e-6, 10] rad/s",
+                "white noise of one ABS wheel speed"),
+    _kalman_key("wheel_psd", "(rad/s^4)^2 s", 1e-6, 1e10, "must be in [1e-6, 1e10]",
+                "the wheel speed as the triple integral of white noise"),
+    _kalman_key("torque_noise_nm", "Nm", 0.0, 1e4, "must be in [0, 1e4] Nm",
+                "a wheel torque sample's white noise, for the published std..."),
+    _kalman_key("torque_noise_fraction", "", 0.0, 1.0, "must be in [0, 1]",
+                "... plus this share of the torque"),
+    _kalman_key("torque_window_half_width", "samples", 0, 50,
+                "must be a whole number in [0, 50] samples", "the drive torque is averaged "
+                "over 2 n + 1 samples centred on the time it acts", whole=True),
+    _kalman_key("steer_rate_full_radps", "rad/s", 1e-3, 100.0,
+                "must be in [0.001, 100] rad/s", "steering-wheel rate at which the excitation "
+                "is 1 (the fast gains)"),
+    _kalman_key("steer_angle_lowpass_s", "s", 0.0, 10.0, "must be in [0, 10] s",
+                "the steering-wheel angle's low-pass time constant before its rate is taken"),
+    _kalman_key("steer_rate_lowpass_s", "s", 0.0, 10.0, "must be in [0, 10] s",
+                "... and |the rate|'s"),
+    _kalman_key("excitation_hold_s", "s", 1e-3, 100.0, "must be in [0.001, 100] s",
+                "the excitation falls back with this time constant after the steering stops"),
+    _kalman_key("fx_rear_time_constant_s", "s", 0.0, 100.0, "must be in [0, 100] s",
+                "FxR from the longitudinal balance, smoothed with this time constant"),
+    Key("predict_to_step", "flag", "extrapolate each estimate from its measurement's time to "
+        "the step's", default=_KALMAN_DEFAULTS.predict_to_step),
+    Key("confidence", "section", "this method's calibration of the published stds (as the "
+        "top-level confidence:, without straight_std_n)", schema=CONFIDENCE_KALMAN,
+        default=_KALMAN_DEFAULTS.confidence, default_doc="raw stds", read=_read_confidence),
+), build=_build_kalman)
 
 
-def _modes(s: Section) -> ModeTuning | None:
-    m = s.section("modes")
-    if m is None:
+def _build_tuning(v: Values) -> TuningParams | None:
+    sections = ("wheel_force_rls", "straight_rls", "combined_rls", "modes", "online_mass",
+                "brakes", "rolling_radius", "confidence", "kalman")
+    if v.failed() or any(v[name] is None for name in sections):
         return None
-    nonneg = "must be >= 0"
-    values = (
-        m.number("steer_threshold_rad", _non_negative, nonneg),
-        m.number("ay_threshold_mps2", _non_negative, nonneg),
-        m.number("straight_hold_s", _non_negative, nonneg),
-        m.number("combined_hold_s", _non_negative, nonneg),
-        m.number("overlap_s", _non_negative, nonneg),
-    )
-    m.finish()
-    if not all(math.isfinite(v) for v in values):
-        return None
-    return ModeTuning(*values)
+    return TuningParams(**v)
 
 
-def _flag(sec: Section, name: str) -> bool | None:
-    raw = sec.get(name)
-    if not isinstance(raw, bool):
-        if name in sec.data:
-            sec.problem(name, raw, "must be true or false")
-        return None
-    return raw
+TUNING = Schema("", "The tuning file: the estimator's sample rate, its RLS estimators, the "
+                "modes and the optional sections.", (
+    Key("sample_rate_hz", "number", "the estimator's rate", unit="Hz", test=_in(1.0, 1e4),
+        rule="must be in [1, 10000] Hz"),
+    _nonneg("warmup_s", "s", "an RLS estimate is flagged valid only after this long of updates "
+            "since its start"),
+    Key("wheel_force_rls", "section", "eq. 4, one per front wheel: y = T - Iw dw/dt - Fz e, "
+        "phi = Re", schema=_rls_schema("wheel_force_rls", 1, "One wheel's RLS (eq. 4).")),
+    Key("straight_rls", "section", "straight driving: Y1 = FxR",
+        schema=_rls_schema("straight_rls", 1, "The straight-driving RLS.")),
+    Key("combined_rls", "section", "combined: rows Y1, Y2, Y3; theta = [FyF, FyR, FxR]",
+        schema=_rls_schema("combined_rls", 3, "The combined RLS.")),
+    Key("modes", "section", "the switch between the two estimators", schema=MODES),
+    Key("online_mass", "section", "the online mass", schema=ONLINE_MASS,
+        default=MassTuning(), default_doc="off"),
+    Key("brakes", "section", "the brake model's switch", schema=BRAKE_TUNING,
+        default=BrakeTuning(), default_doc="use_pressure: true"),
+    Key("rolling_radius", "section", "the rolling radius from GNSS", schema=ROLLING_RADIUS,
+        default=RollingRadiusTuning(), default_doc="off"),
+    Key("confidence", "section", "the calibration of the published stds", schema=CONFIDENCE,
+        default=ConfidenceTuning(), default_doc="raw stds", read=_read_confidence),
+    Key("method", "choice", "the estimation method of the planar and front wheel forces: rls, "
+        "the paper's; kalman, the state-space filters", choices=METHODS, default="rls"),
+    Key("kalman", "section", "the kalman method's tuning", schema=KALMAN,
+        default=KalmanTuning(), default_doc="the defaults below"),
+), build=_build_tuning)
+"""The tuning file's schema."""
 
 
-def _rolling_radius(s: Section) -> RollingRadiusTuning | None:
-    """The optional ``rolling_radius`` section: every key required when it is there."""
-    r = s.section("rolling_radius")
-    if r is None:
-        return None
-    pos = "must be > 0"
-    nonneg = "must be >= 0"
-    enabled = _flag(r, "enabled")
-    front_from_rear = _flag(r, "front_from_rear")
-    lam = r.number("forgetting_factor", lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
-    values = (
-        r.number("gnss_speed_std_mps", lambda v: 1e-6 <= v <= 100.0, "must be in [1e-6, 100] m/s"),
-        r.number("wheel_speed_std_radps", lambda v: 1e-6 <= v <= 100.0,
-                 "must be in [1e-6, 100] rad/s"),
-        r.number("min_speed_mps", _positive, pos + " (no radius from a standing car)"),
-        r.number("max_steering_wheel_angle_rad", _non_negative, nonneg),
-        r.number("max_yaw_rate_radps", _non_negative, nonneg),
-        r.number("max_ay_mps2", _non_negative, nonneg),
-        r.number("max_ax_mps2", _non_negative, nonneg),
-        r.number("max_front_torque_nm", _non_negative, nonneg),
-        r.number("max_deviation", lambda v: 0.0 < v < 1.0, "must be in (0, 1)"),
-        r.number("hold_s", _non_negative, nonneg),
-    )
-    min_samples = r.number("min_samples", lambda v: v == int(v) and v >= 2,
-                           "must be a whole number >= 2 (the residuals need one)")
-    use_std = r.number("use_std_max_m", lambda v: 0.0 < v <= 0.05, "must be in (0, 0.05] m")
-    r.finish()
-    if enabled is None or front_from_rear is None or not all(
-            math.isfinite(v) for v in (lam, *values, min_samples, use_std)):
-        return None
-    return RollingRadiusTuning(enabled, lam, *values, min_samples=int(min_samples),
-                               use_std_max_m=use_std, front_from_rear=front_from_rear)
+def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
+    """Validate a tuning mapping; raises :class:`ConfigError` listing every problem."""
+    problems: list[ConfigProblem] = []
+    tuning = read(Section(file, data, "", problems), TUNING)
+    if problems or not isinstance(tuning, TuningParams):
+        raise ConfigError(problems)
+    return tuning
 
 
 # --------------------------------------------------------------------------------------
@@ -966,6 +888,60 @@ RESERVED_BUS_OPTIONS = frozenset({
     "interface", "bustype", "channel", "bitrate", "receive_own_messages", "can_filters",
     "ignore_config", "config_context", "context"})
 """Keyword arguments tireforce sets itself: not allowed among ``bus.options``."""
+
+
+_OPTIONS = Schema("options", "Further keyword arguments of the python-can interface, passed "
+                  "unchanged.", (
+    Key("NAME", "scalar", "an interface keyword argument (e.g. fd: true, data_bitrate: "
+        "2000000); not one tireforce sets: " + ", ".join(sorted(RESERVED_BUS_OPTIONS)),
+        rule="must be a keyword argument name; must be a string, number or boolean; must be "
+             "finite"),
+), extra_keys="the interface's keyword arguments")
+BUS = Schema("NAME", "One bus, as bus: of one bus.", (
+    Key("interface", "text", "a python-can interface: socketcan in a car, virtual or "
+        "udp_multicast on a bench", rule="not a python-can interface (one of: ...)"),
+    Key("channel", "text", "the interface's channel: can0, vcan0, a multicast group",
+        rule="must not be empty"),
+    Key("bitrate", "whole", "the nominal bit rate, passed only when given (SocketCAN takes "
+        "the link's)", unit="bit/s", default=None, default_doc="none: the interface's",
+        test=_whole(BITRATE_MIN_BPS, BITRATE_MAX_BPS),
+        rule=f"must be in [{BITRATE_MIN_BPS}, {BITRATE_MAX_BPS}] bit/s"),
+    Key("options", "mapping", "further keyword arguments of the interface", default=None,
+        default_doc="none", schema=_OPTIONS),
+))
+_BUSES = Schema("buses", "The buses by the profile's bus names (its buses:).", (
+    Key("NAME", "section", "one bus: interface, channel, bitrate, options as for one bus",
+        schema=BUS),
+), extra_keys="the profile's bus names")
+_ONE = "one bus (not with buses:)"
+BUS_SECTION = Schema("bus", "The live daemon's bus (tireforce run): one bus, or several by "
+                     "the profile's bus names.", (
+    Key("interface", "text", BUS["interface"].doc, rule=BUS["interface"].rule, when=_ONE),
+    Key("channel", "text", BUS["channel"].doc, rule=BUS["channel"].rule, when=_ONE),
+    Key("bitrate", "whole", BUS["bitrate"].doc, unit="bit/s", default=None,
+        default_doc="none: the interface's", test=BUS["bitrate"].test,
+        rule=BUS["bitrate"].rule, when=_ONE),
+    Key("options", "mapping", BUS["options"].doc, default=None, default_doc="none",
+        schema=_OPTIONS, when=_ONE),
+    Key("buses", "mapping", "several buses, by the profile's bus names", default=None,
+        default_doc="none: one bus", schema=_BUSES,
+        when="several buses: instead of interface, channel, bitrate, options"),
+    Key("estimates", "text", "the bus the estimate frames are sent on, one of buses:",
+        default=None, default_doc="the only bus", when="with buses:; required with more "
+        "than one", rule="must be one of bus.buses"),
+))
+TOP = Schema("", "The top-level file: what --config names. Paths are relative to it.", (
+    Key("vehicle", "path", "the vehicle file", rule="file not found"),
+    Key("tuning", "path", "the tuning file", rule="file not found"),
+    Key("profile", "path", "the signal profile (docs/profile.md)", default=None,
+        default_doc="none: no CAN input", hinted=True, rule="file not found"),
+    Key("estimates_dbc", "path", "the DBC of the estimate frames tireforce sends",
+        default=None, default_doc="none: no estimate frames", hinted=True,
+        rule="file not found"),
+    Key("bus", "section", "the live daemon's bus", schema=BUS_SECTION, default=None,
+        default_doc="none: --bus on the command line"),
+))
+"""The top-level file's schema (read by :func:`load_config`, :func:`parse_bus`)."""
 
 
 def parse_bus(s: Section) -> BusParams | None:
@@ -988,7 +964,7 @@ def parse_bus(s: Section) -> BusParams | None:
         if isinstance(raw, bool) or not isinstance(raw, int):
             s.problem("bitrate", raw, "must be a whole number of bit/s")
         elif not BITRATE_MIN_BPS <= raw <= BITRATE_MAX_BPS:
-            s.problem("bitrate", raw, f"must be in [{BITRATE_MIN_BPS}, {BITRATE_MAX_BPS}] bit/s")
+            s.problem("bitrate", raw, BUS["bitrate"].rule)
         else:
             bitrate = raw
     options: list[tuple[str, BusOption]] = []
@@ -1062,8 +1038,8 @@ def load_config(path: Path) -> TireforceConfig:
     problems: list[ConfigProblem] = []
     s = Section(str(path), data, "", problems)
     paths: dict[str, Path] = {}
-    for key in ("vehicle", "tuning", "profile", "estimates_dbc"):
-        if key in ("profile", "estimates_dbc") and not s.has(key):
+    for key in (k.name for k in TOP.keys if k.kind == "path"):
+        if not TOP[key].required and not s.has(key):
             s.used.add(key)
             continue
         name = s.text(key)
@@ -1116,7 +1092,7 @@ def check_combination(config: TireforceConfig) -> None:
     steps = delay / dt
     if abs(steps - round(steps)) > 1e-6:
         raise ConfigError([ConfigProblem(
-            str(config.vehicle_path), "drive.torque_delay_s", _show(delay),
+            str(config.vehicle_path), "drive.torque_delay_s", show(delay),
             f"must be a whole number of sample times ({dt:g} s at sample_rate_hz "
             f"{config.tuning.sample_rate_hz:g} in {config.tuning_path})")])
 
@@ -1147,7 +1123,7 @@ def check_frame_ids(config: TireforceConfig, profile: Any, estimates_db: Any) ->
             other = msg if mine is first else first
             problems.append(ConfigProblem(
                 str(profile.path), f"inputs.{used[mine.name]}.signal",
-                _show(f"{mine.name}.{profile.inputs[used[mine.name]].layout.name}"),
+                show(f"{mine.name}.{profile.inputs[used[mine.name]].layout.name}"),
                 f"message {mine.name} has the frame ID {key[0]:#x} of message {other.name} "
                 f"in {profile.dbc_path}: their frames cannot be told apart"))
     if config.estimates_dbc_path is not None:
@@ -1156,7 +1132,7 @@ def check_frame_ids(config: TireforceConfig, profile: Any, estimates_db: Any) ->
             if clash is not None:
                 problems.append(ConfigProblem(
                     str(config.path), "estimates_dbc",
-                    _show(os.path.relpath(config.estimates_dbc_path, config.path.parent)),
+                    show(os.path.relpath(config.estimates_dbc_path, config.path.parent)),
                     f"estimate message {msg.name} has the frame ID {msg.frame_id:#x} of the "
                     f"car's message {clash.name} in {profile.dbc_path}: they would collide "
                     "on the bus"))
@@ -1176,18 +1152,9 @@ class FrameIdClashFilter(logging.Filter):
 CANTOOLS_DATABASE_LOGGER = "cantools.database.can.database"
 
 
-_TOP_KEYS = frozenset({"vehicle", "tuning", "profile", "estimates_dbc", "bus"})
-_VEHICLE_KEYS = frozenset({
-    "name", "mass_kg", "yaw_inertia_kgm2", "wheelbase_m", "cog_to_front_axle_m",
-    "track_front_m", "track_rear_m", "drag_area_m2", "air_density_kgpm3", "wheel_inertia_kgm2",
-    "rolling_radius_m", "rolling_resistance_offset_m", "roll_stiffness_front_nmprad",
-    "roll_stiffness_rear_nmprad", "roll_centre_height_front_m", "roll_centre_height_rear_m",
-    "cog_height_m", "cog_above_roll_axis_m", "steering_ratio", "drive",
-    "max_steering_wheel_angle_rad", "pitch_stiffness_nmprad", "brakes", "roll_inertia_kgm2",
-    "roll_damping_nmsprad"})
-_TUNING_KEYS = frozenset({"sample_rate_hz", "warmup_s", "wheel_force_rls", "straight_rls",
-                          "combined_rls", "modes", "online_mass", "brakes", "rolling_radius",
-                          "confidence", "method", "kalman"})
+_TOP_KEYS = TOP.key_names()
+_VEHICLE_KEYS = VEHICLE.key_names()
+_TUNING_KEYS = TUNING.key_names()
 _PROFILE_KEYS = frozenset({"dbc", "dbc_strict", "log_channel", "messages", "inputs"})
 
 

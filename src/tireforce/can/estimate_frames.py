@@ -22,7 +22,7 @@ from tireforce.can.checksums import crc8_sae_j1850
 from tireforce.can.codegen import compiled
 from tireforce.can.dbcfile import DbcError, load_dbc
 from tireforce.can.signals import LayoutError
-from tireforce.config import ConfigError, ConfigProblem
+from tireforce.config_file import ConfigError, ConfigProblem
 from tireforce.estimator.outputs import EstimatorOutputs
 
 SOURCES: dict[str, dict[str, str]] = {

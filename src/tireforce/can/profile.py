@@ -58,7 +58,7 @@ from typing import Any
 from tireforce.can.checksums import ID_MODES, PRESETS, ChecksumSpec
 from tireforce.can.dbcfile import DbcError, load_dbc, message_is_fd
 from tireforce.can.signals import LayoutError, SignalLayout, compile_signal
-from tireforce.config import ConfigError, ConfigProblem, Section, read_yaml_mapping
+from tireforce.config_file import ConfigError, ConfigProblem, Section, read_yaml_mapping
 from tireforce.params import DriveLayout, VehicleParams
 
 log = logging.getLogger(__name__)
