@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import yaml
+from tireforce.config_file import read_yaml_mapping
 
 VEHICLES = ("midsize_fwd", "midsize_fwd_engine", "sedan_awd_electric", "hyundai_ioniq5_rwd",
             "toyota_rav4_2017")
@@ -43,9 +43,7 @@ def _edit(data: dict[str, Any], path: tuple[str, ...], value: object) -> dict[st
 
 
 def _load(path: Path) -> dict[str, Any]:
-    data = yaml.safe_load(path.read_text())
-    assert isinstance(data, dict)
-    return data
+    return read_yaml_mapping(path)  # YAML 1.2, as tireforce reads it (1.0e8 a number)
 
 
 def bases(repo: Path) -> Iterator[tuple[str, str, dict[str, Any]]]:

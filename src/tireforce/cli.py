@@ -216,9 +216,11 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         "reference", help="print a reference generated from the code (docs/profile.md)",
         description="Print the reference of a file kind, generated from the tables that "
                     "validate it: 'profile', the signal profile's inputs, units, keys and "
-                    "rules (docs/profile.md is this text).")
+                    "rules (docs/profile.md is this text); 'config', every key of the "
+                    "top-level, vehicle and tuning files with its unit, default and rule.")
     if command in (None, "reference"):
-        ref.add_argument("what", choices=["profile"], help="the file kind: profile")
+        ref.add_argument("what", choices=["profile", "config"],
+                         help="the file kind: profile, or config (top-level, vehicle, tuning)")
 
     for name, each in sub.choices.items():  # every command takes it after its name too
         each.add_argument("--log-level", choices=_LOG_LEVELS, default=argparse.SUPPRESS,
@@ -980,6 +982,11 @@ def _main(argv: list[str] | None) -> int:
         if args.command == "batch":
             return _cmd_batch(args)
         if args.command == "reference":
+            if args.what == "config":
+                from tireforce.config_reference import config_reference_markdown
+
+                sys.stdout.write(config_reference_markdown())
+                return EXIT_OK
             from tireforce.can.profile_reference import reference_text
 
             sys.stdout.write(reference_text())

@@ -491,7 +491,7 @@ VEHICLE = Schema("", "The vehicle file: Table 1 of the paper plus the drive. SI 
         read=_read_drive),
     _pos("rear_wheel_inertia_kgm2", "kg m^2", "Iw of one rear wheel with its share of the "
          "driveline", default=None, when="required for a driven rear axle (rear_wheel_drive, "
-         "all_wheel_drive): eq. 4 on wheels 3, 4",
+         "all_wheel_drive)",
          rule=POS + " (Iw of one rear wheel with its share of the driveline; required for a "
                     "driven rear axle: eq. 4 on wheels 3, 4)", read=_read_rear_wheel_inertia),
     Key("brakes", "section", "the friction brakes' gains", schema=BRAKE_GAINS, default=None,
@@ -913,7 +913,7 @@ _BUSES = Schema("buses", "The buses by the profile's bus names (its buses:).", (
     Key("NAME", "section", "one bus: interface, channel, bitrate, options as for one bus",
         schema=BUS),
 ), extra_keys="the profile's bus names")
-_ONE = "one bus (not with buses:)"
+_ONE = "one bus; not with buses:"
 BUS_SECTION = Schema("bus", "The live daemon's bus (tireforce run): one bus, or several by "
                      "the profile's bus names.", (
     Key("interface", "text", BUS["interface"].doc, rule=BUS["interface"].rule, when=_ONE),
