@@ -299,6 +299,7 @@ if variant == "main":
     import importlib.util
     spec = importlib.util.spec_from_file_location("config_main", main_file)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules["config_main"] = mod  # its dataclasses look it up
     spec.loader.exec_module(mod)
     def load():
         return mod.load_config(Path(config))
@@ -314,6 +315,7 @@ else:
     import importlib.util
     spec = importlib.util.spec_from_file_location("models", models)
     m = importlib.util.module_from_spec(spec)
+    sys.modules["models"] = m
     spec.loader.exec_module(m)
     def load():
         top = read_yaml_mapping(Path(config))
@@ -328,8 +330,7 @@ for _ in range(loads):
     a = time.perf_counter()
     load()
     times.append(time.perf_counter() - a)
-print(json.dumps({"import_ms": 1e3 * (t1 - t0), "first_ms": 0.0,
-                  "load_ms": 1e3 * statistics.median(times)}))
+print(json.dumps({"import_ms": 1e3 * (t1 - t0), "load_ms": 1e3 * statistics.median(times)}))
 '''
 
 

@@ -9,6 +9,11 @@ Three kinds of file:
 * the tuning file holds the estimator's sample rate, forgetting factors, row weights,
   mode thresholds and covariance bounds.
 
+Each kind's keys are a schema (:data:`TOP`, :data:`VEHICLE`, :data:`TUNING` and the
+mappings they nest: tables of :mod:`tireforce.config_schema`), which the reader walks and
+:mod:`tireforce.config_reference` documents: each key's unit, default, rule and meaning, the
+rules across keys by name, written once.
+
 Every problem found is a :class:`ConfigProblem` naming the file, the key (dotted path), the
 value and the rule it breaks; :class:`ConfigError` carries all problems of a load, each
 printed as one line. Nothing here has a default for a physical value: a missing key is an
@@ -66,6 +71,9 @@ from tireforce.params import (
 
 __all__ = [
     "GRAVITY_MPS2",
+    "TOP",
+    "TUNING",
+    "VEHICLE",
     "BrakeGains",
     "BrakeTuning",
     "BusParams",

@@ -185,6 +185,8 @@ def read_key(s: Section, key: Key, values: Values) -> Any:
         return s.text(key.name)
     if key.kind == "choice":
         return s.text(key.name, key.choices)
+    if key.kind != "section":  # a mapping of free names, a scalar of one: its own reader
+        raise TypeError(f"{key.name}: a {key.kind} key needs its read function")
     sub = s.section(key.name, required=key.required)
     if sub is None:
         return None

@@ -246,7 +246,7 @@ def vehicle_mapping(v: VehicleParams) -> dict[str, Any]:
                                    "split_left": engine["split_left"]}
                 if awd:
                     drive["engine"]["front_share"] = engine["front_share"]
-            # each key only where the file may have it (config._drive's rules)
+            # each key only where the file may have it (config.DRIVE's keys' when)
             if value.torque_source != "axle":
                 del drive["split_left"]
             if not awd or engine is not None:
