@@ -948,6 +948,16 @@ TOP = Schema("", "The top-level file: what --config names. Paths are relative to
         rule="file not found"),
     Key("bus", "section", "the live daemon's bus", schema=BUS_SECTION, default=None,
         default_doc="none: --bus on the command line"),
+), rules=(
+    Rule("file_of_its_kind", "vehicle and tuning each name a file of that kind (told by its "
+         "keys)", None, where="load_config"),
+    Rule("torque_delay_in_whole_samples", "the vehicle's drive.torque_delay_s is a whole "
+         "number of the tuning's sample times (1 / sample_rate_hz)", None,
+         where="check_combination"),
+    Rule("input_frame_ids_distinct", "no two messages of the profile's DBC with one frame ID "
+         "where an input comes from one of them", None, where="check_frame_ids"),
+    Rule("estimate_frame_ids_free", "no estimate message of estimates_dbc with the frame ID "
+         "of a message of the profile's DBC", None, where="check_frame_ids"),
 ))
 """The top-level file's schema (read by :func:`load_config`, :func:`parse_bus`)."""
 

@@ -77,8 +77,8 @@ def _rule(key: Key) -> str:
         value += " " + ", ".join(f"`{c}`" for c in key.choices)
     elif key.kind == "numbers" and key.length is not None:
         value = f"list of {key.length} number" + ("s" if key.length > 1 else "")
-    elif key.name == "rolling_radius_m":
-        value = "number, or a mapping fl/fr/rl/rr"
+    elif key.kind == "number" and key.schema is not None:  # a value, or one per name
+        value = "number, or a mapping " + "/".join(k.name for k in key.schema.keys)
     parts = [value]
     if key.rule:
         parts.append(key.rule)
@@ -104,7 +104,9 @@ def _section(title: str, path: str, schema: Schema, rows: list[tuple[str, Key]])
                    f"{_cell(_rule(key))} | {_cell(doc)} |")
     if schema.rules:
         out += ["", "Rules across keys" + (f" of `{path}`" if path else "") + ":", ""]
-        out += [f"- `{rule.name}`: {_cell(rule.doc)}" for rule in schema.rules]
+        out += [f"- `{rule.name}`: {_cell(rule.doc)}"
+                + (" (checked with the files it names)" if rule.where else "")
+                for rule in schema.rules]
     return [*out, ""]
 
 

@@ -99,12 +99,14 @@ class Key:
 class Rule:
     """A check across keys: ``check(section, values)`` records its problems on the section
     (and may set derived values); it runs right after the key ``after`` is read (an empty
-    ``after``: once every key is)."""
+    ``after``: once every key is). A rule across files has no ``check`` here: the function
+    ``where`` names checks it (it needs the files a top-level file names)."""
 
     name: str
     doc: str
-    check: Callable[[Section, Values], None]
+    check: Callable[[Section, Values], None] | None
     after: str = ""
+    where: str = ""
 
 
 @dataclass(frozen=True)
@@ -197,15 +199,16 @@ def read(s: Section, schema: Schema, outer: Values | None = None) -> Any:
     """Read the mapping ``s`` by ``schema``: every key, every rule at its place, the unknown
     keys; then its build (None where the values cannot make one)."""
     values = Values(s, outer)
-    after: dict[str, list[Rule]] = {}
+    after: dict[str, list[Callable[[Section, Values], None]]] = {}
     for rule in schema.rules:
-        after.setdefault(rule.after, []).append(rule)
+        if rule.check is not None:  # a rule across files is checked where it says
+            after.setdefault(rule.after, []).append(rule.check)
     for key in schema.keys:
         values[key.name] = read_key(s, key, values)
-        for rule in after.get(key.name, ()):
-            rule.check(s, values)
-    for rule in after.get("", ()):
-        rule.check(s, values)
+        for check in after.get(key.name, ()):
+            check(s, values)
+    for check in after.get("", ()):
+        check(s, values)
     s.finish()
     return values if schema.build is None else schema.build(values)
 
