@@ -92,3 +92,31 @@ def cases(repo: Path) -> Iterator[tuple[str, str, dict[str, Any]]]:
                                                    "front_share": 0.5})):
                         yield (f"{base}:drive={layout},{source},{key}", kind,
                                _edit(one, ("drive", key), value))
+
+
+BUS: dict[str, Any] = {"interface": "socketcan", "channel": "can0", "bitrate": 500000,
+                       "options": {"fd": True, "data_bitrate": 2000000}}
+BUSES: dict[str, Any] = {"buses": {"chassis": copy.deepcopy(BUS),
+                                   "vehicle": {"interface": "virtual", "channel": "v"}},
+                         "estimates": "chassis"}
+
+
+def bus_cases() -> Iterator[tuple[str, dict[str, Any]]]:
+    """(case name, a top-level file's ``bus:`` mapping): one bus and several, every key path
+    deleted, of every kind of value, misspelled; options that tireforce sets, that are no
+    names, that are no scalars."""
+    for base, data in (("bus", BUS), ("buses", BUSES)):
+        yield base, data
+        for path in _paths(data):
+            dotted = ".".join(path)
+            yield f"{base}:{dotted}=DELETE", _edit(data, path, DELETE)
+            for value in (*VALUES, "", "  ", "nope", 5, 10**9, 250000):
+                yield f"{base}:{dotted}={value!r}", _edit(data, path, value)
+            twin = (*path[:-1], path[-1] + "x")
+            yield f"{base}:{'.'.join(twin)}+", _edit(data, twin, 1.0)
+        yield f"{base}:buses.only", _edit(_edit(data, ("estimates",), "x"), ("buses",),
+                                          {"one": copy.deepcopy(BUS)})
+    for name in ("bitrate", "channel", "1x", "receive_own_messages", "fd"):
+        for value in (True, 1.5, float("nan"), {}, [1], "x"):
+            options = {**BUS["options"], name: value}
+            yield f"bus:options.{name}={value!r}", {**BUS, "options": options}

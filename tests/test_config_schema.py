@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 import yaml
 
-from config_mutations import cases
+from config_mutations import bus_cases, cases
 from conftest import REPO
 from tireforce.cli import main
 from tireforce.config import (
@@ -87,6 +87,14 @@ def _lines(parse: Any, error: type[Exception], data: dict[str, Any]) -> list[str
     return []
 
 
+def _outcome(parse: Any, error: type[Exception], data: dict[str, Any]) -> object:
+    """The lines of a broken mapping, the repr of what a good one made."""
+    try:
+        return repr(parse(data, "F"))
+    except error as exc:
+        return [str(p) for p in exc.problems]  # type: ignore[attr-defined]
+
+
 def test_the_error_lines_are_those_of_main(monkeypatch: pytest.MonkeyPatch) -> None:
     """Thousands of broken vehicle and tuning mappings (tests/config_mutations.py: every key
     deleted, of every wrong type and size, misspelled; every drive with every torque
@@ -97,8 +105,8 @@ def test_the_error_lines_are_those_of_main(monkeypatch: pytest.MonkeyPatch) -> N
     for name, kind, data in cases(REPO):
         new_parse = parse_vehicle if kind == "vehicle" else parse_tuning
         old_parse = old.parse_vehicle if kind == "vehicle" else old.parse_tuning
-        new = _lines(new_parse, ConfigError, copy.deepcopy(data))
-        was = _lines(old_parse, old.ConfigError, copy.deepcopy(data))
+        new = _outcome(new_parse, ConfigError, copy.deepcopy(data))
+        was = _outcome(old_parse, old.ConfigError, copy.deepcopy(data))
         n += 1
         if new != was:
             differ += 1
@@ -106,6 +114,26 @@ def test_the_error_lines_are_those_of_main(monkeypatch: pytest.MonkeyPatch) -> N
                 first.append(f"{name}:\n  main: {was}\n  now:  {new}")
     assert n > 5000
     assert differ == 0, "\n".join(first)
+
+
+def _bus(module: Any, data: dict[str, Any]) -> object:
+    problems: list[Any] = []
+    section = module.Section("F", copy.deepcopy(data), "bus.", problems)
+    made = (module.parse_buses(section) if "buses" in data else module.parse_bus(section))
+    return [str(p) for p in problems], repr(made)
+
+
+def test_the_bus_sections_lines_are_those_of_main(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The top-level file's bus: of one bus and of several, broken every way
+    (tests/config_mutations.py): the very lines and values of main's checks."""
+    from tireforce import config as new
+
+    old = _main_config(monkeypatch)
+    n = 0
+    for name, data in bus_cases():
+        assert _bus(new, data) == _bus(old, data), name
+        n += 1
+    assert n > 300
 
 
 # --------------------------------------------------------------------------------------

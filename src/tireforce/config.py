@@ -738,6 +738,9 @@ def _read_confidence(s: Section, key: Key, values: Values) -> ConfidenceTuning |
             continue
         groups[name] = read(g, key.nested[name].nested)
     c.finish()
+    # enabled: null records no problem (get() of a present key) but makes no calibration:
+    # the tuning then fails without a line, kalman.confidence takes the default (as the
+    # hand-written checks did; kept so that the lines stay the same)
     if len(c.problems) > before or not isinstance(enabled, bool):
         return None
     if not enabled:
@@ -778,6 +781,8 @@ def _build_kalman(v: Values) -> KalmanTuning | None:
     out = dict(v)
     for name in ("yaw_model_min_updates", "torque_window_half_width"):
         out[name] = int(out[name])
+    if out["confidence"] is None:  # (enabled: null, no problem recorded): as before, the
+        del out["confidence"]      # default; see _read_confidence
     return KalmanTuning(**out)
 
 
@@ -898,6 +903,67 @@ RESERVED_BUS_OPTIONS = frozenset({
 """Keyword arguments tireforce sets itself: not allowed among ``bus.options``."""
 
 
+def _read_interface(s: Section, key: Key, values: Values) -> str:
+    from can.interfaces import VALID_INTERFACES  # noqa: PLC0415 -- only with a bus section
+
+    interface = s.text(key.name)
+    if interface and interface not in VALID_INTERFACES:
+        s.problem(key.name, interface, "not a python-can interface (one of: "
+                  + ", ".join(sorted(VALID_INTERFACES)) + ")")
+    return interface
+
+
+def _read_channel(s: Section, key: Key, values: Values) -> str:
+    channel = s.text(key.name)
+    if s.has(key.name) and isinstance(s.data[key.name], str) and not channel.strip():
+        s.problem(key.name, channel, key.rule)
+    return channel
+
+
+def _read_bitrate(s: Section, key: Key, values: Values) -> int | None:
+    if not s.has(key.name):
+        return None
+    raw = s.get(key.name)
+    if isinstance(raw, bool) or not isinstance(raw, int):
+        s.problem(key.name, raw, "must be a whole number of bit/s")
+    elif key.test is not None and not key.test(raw):
+        s.problem(key.name, raw, key.rule)
+    else:
+        return raw
+    return None
+
+
+def _read_options(s: Section, key: Key, values: Values) -> tuple[tuple[str, BusOption], ...]:
+    """Interface keyword arguments: names, not one tireforce sets, scalar values."""
+    options: list[tuple[str, BusOption]] = []
+    if not s.has(key.name):
+        return ()
+    sub = s.section(key.name, required=False)
+    if sub is None:
+        return ()
+    for name, value in sub.data.items():
+        sub.used.add(name)
+        if not isinstance(name, str) or not name.isidentifier():
+            sub.problem(str(name), value, "must be a keyword argument name")
+        elif name in RESERVED_BUS_OPTIONS:
+            sub.problem(name, value, "set by tireforce (bus.interface, bus.channel, "
+                                     "bus.bitrate), not an option")
+        elif not isinstance(value, str | int | float | bool):
+            sub.problem(name, value, "must be a string, number or boolean")
+        elif isinstance(value, float) and not math.isfinite(value):
+            sub.problem(name, value, "must be finite")
+        else:
+            options.append((name, value))
+    return tuple(options)
+
+
+def _build_bus(v: Values) -> BusParams | None:
+    if v.failed():
+        return None
+    return BusParams(interface=v["interface"], channel=v["channel"], bitrate_bps=v["bitrate"],
+                     options=v["options"])
+
+
 _OPTIONS = Schema("options", "Further keyword arguments of the python-can interface, passed "
                   "unchanged.", (
     Key("NAME", "scalar", "an interface keyword argument (e.g. fd: true, data_bitrate: "
@@ -907,16 +973,18 @@ _OPTIONS = Schema("options", "Further keyword arguments of the python-can interf
 ), extra_keys="the interface's keyword arguments")
 BUS = Schema("NAME", "One bus, as bus: of one bus.", (
     Key("interface", "text", "a python-can interface: socketcan in a car, virtual or "
-        "udp_multicast on a bench", rule="not a python-can interface (one of: ...)"),
+        "udp_multicast on a bench", rule="not a python-can interface (one of: ...)",
+        read=_read_interface),
     Key("channel", "text", "the interface's channel: can0, vcan0, a multicast group",
-        rule="must not be empty"),
+        rule="must not be empty", read=_read_channel),
     Key("bitrate", "whole", "the nominal bit rate, passed only when given (SocketCAN takes "
         "the link's)", unit="bit/s", default=None, default_doc="none: the interface's",
         test=_whole(BITRATE_MIN_BPS, BITRATE_MAX_BPS),
-        rule=f"must be in [{BITRATE_MIN_BPS}, {BITRATE_MAX_BPS}] bit/s"),
-    Key("options", "mapping", "further keyword arguments of the interface", default=None,
-        default_doc="none", schema=_OPTIONS),
-))
+        rule=f"must be in [{BITRATE_MIN_BPS}, {BITRATE_MAX_BPS}] bit/s", read=_read_bitrate),
+    Key("options", "mapping", "further keyword arguments of the interface", default=(),
+        default_doc="none", schema=_OPTIONS, read=_read_options),
+), build=_build_bus)
+"""One bus (the top-level file's ``bus:`` of one bus, each of ``bus.buses``)."""
 _BUSES = Schema("buses", "The buses by the profile's bus names (its buses:).", (
     Key("NAME", "section", "one bus: interface, channel, bitrate, options as for one bus",
         schema=BUS),
@@ -929,7 +997,7 @@ BUS_SECTION = Schema("bus", "The live daemon's bus (tireforce run): one bus, or 
     Key("bitrate", "whole", BUS["bitrate"].doc, unit="bit/s", default=None,
         default_doc="none: the interface's", test=BUS["bitrate"].test,
         rule=BUS["bitrate"].rule, when=_ONE),
-    Key("options", "mapping", BUS["options"].doc, default=None, default_doc="none",
+    Key("options", "mapping", BUS["options"].doc, default=(), default_doc="none",
         schema=_OPTIONS, when=_ONE),
     Key("buses", "mapping", "several buses, by the profile's bus names", default=None,
         default_doc="none: one bus", schema=_BUSES,
@@ -963,50 +1031,11 @@ TOP = Schema("", "The top-level file: what --config names. Paths are relative to
 
 
 def parse_bus(s: Section) -> BusParams | None:
-    """The ``bus:`` mapping (``s``): interface, channel, optional bitrate [bit/s] and
-    options (interface keyword arguments, scalars). Problems go to ``s.problems``; None
-    when there are any."""
-    from can.interfaces import VALID_INTERFACES  # noqa: PLC0415 -- only with a bus section
-
-    before = len(s.problems)
-    interface = s.text("interface")
-    if interface and interface not in VALID_INTERFACES:
-        s.problem("interface", interface, "not a python-can interface (one of: "
-                  + ", ".join(sorted(VALID_INTERFACES)) + ")")
-    channel = s.text("channel")
-    if s.has("channel") and isinstance(s.data["channel"], str) and not channel.strip():
-        s.problem("channel", channel, "must not be empty")
-    bitrate: int | None = None
-    if s.has("bitrate"):
-        raw = s.get("bitrate")
-        if isinstance(raw, bool) or not isinstance(raw, int):
-            s.problem("bitrate", raw, "must be a whole number of bit/s")
-        elif not BITRATE_MIN_BPS <= raw <= BITRATE_MAX_BPS:
-            s.problem("bitrate", raw, BUS["bitrate"].rule)
-        else:
-            bitrate = raw
-    options: list[tuple[str, BusOption]] = []
-    if s.has("options"):
-        sub = s.section("options", required=False)
-        if sub is not None:
-            for key, value in sub.data.items():
-                sub.used.add(key)
-                if not isinstance(key, str) or not key.isidentifier():
-                    sub.problem(str(key), value, "must be a keyword argument name")
-                elif key in RESERVED_BUS_OPTIONS:
-                    sub.problem(key, value, "set by tireforce (bus.interface, bus.channel, "
-                                            "bus.bitrate), not an option")
-                elif not isinstance(value, str | int | float | bool):
-                    sub.problem(key, value, "must be a string, number or boolean")
-                elif isinstance(value, float) and not math.isfinite(value):
-                    sub.problem(key, value, "must be finite")
-                else:
-                    options.append((key, value))
-    s.finish()
-    if len(s.problems) > before:
-        return None
-    return BusParams(interface=interface, channel=channel, bitrate_bps=bitrate,
-                     options=tuple(options))
+    """The ``bus:`` mapping (``s``) by :data:`BUS`: interface, channel, optional bitrate
+    [bit/s] and options (interface keyword arguments, scalars). Problems go to
+    ``s.problems``; None when there are any."""
+    bus = read(s, BUS)
+    return bus if isinstance(bus, BusParams) else None
 
 
 def parse_buses(s: Section) -> tuple[list[tuple[str, BusParams]], str | None]:
