@@ -213,7 +213,8 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
         _args_batch(batch)
 
     ref = sub.add_parser(
-        "reference", help="print a reference generated from the code (docs/profile.md)",
+        "reference", help="print a reference generated from the code (docs/profile.md, "
+                          "the configuration's keys)",
         description="Print the reference of a file kind, generated from the tables that "
                     "validate it: 'profile', the signal profile's inputs, units, keys and "
                     "rules (docs/profile.md is this text); 'config', every key of the "

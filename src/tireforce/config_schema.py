@@ -15,7 +15,8 @@ kind, each rule at its place, then the unknown keys (with "did you mean"). A key
 reading cannot be said by its kind (a value or a mapping per wheel, a key that only exists
 for some other key's values) has a ``read`` function of its own, still taking its rule and
 unit from its entry; its conditions are in its ``when`` text for the reference.
-Standard library only: the tables are data, importing them costs nothing.
+No import of its own beyond the standard library and :mod:`tireforce.config_file`: the
+tables are data (about 4 ms of import, benchmarks/config_schema_choice.py).
 """
 
 from __future__ import annotations
