@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import dataclasses
 import inspect
 import itertools
 import re
@@ -23,9 +22,9 @@ from pathlib import Path
 
 import cantools
 
-from tireforce import config, params
 from tireforce.can.profile_reference import reference_text
 from tireforce.cli import EXIT_CODES, _parser
+from tireforce.config_reference import config_reference_markdown
 from tireforce.estimator import outputs
 from tireforce.replay import CSV_COLUMN_DOCS
 
@@ -72,71 +71,6 @@ def attribute_docs(module: types.ModuleType, owner: str | None = None) -> dict[s
 def profile_page() -> str:
     """Every profile input, unit, key and rule (:mod:`tireforce.can.profile_reference`)."""
     return reference_text()
-
-
-# --- config --------------------------------------------------------------------------------
-
-def config_page() -> str:
-    """The keys of the top-level, vehicle and tuning files: the key sets the validator
-    tells the file kinds apart by (:mod:`tireforce.config`), with the type, default and
-    docstring of the :mod:`tireforce.params` field each key fills, where it has one."""
-    out = _header("config", "Configuration keys",
-                  "src/tireforce/config.py's key sets and src/tireforce/params.py's dataclasses")
-    out += ["Every command that runs the estimator takes `--config FILE`, the top-level file, "
-            "which names the other files by paths relative to itself. `tireforce check-config "
-            "FILE...` checks them: one line per problem, `FILE: KEY: VALUE: RULE`. The rules of "
-            "each key are in [Configuration files](../explanation/configuration.md); the signal "
-            "profile's keys in [Signal profile](profile.md).", ""]
-    kinds: tuple[tuple[str, frozenset[str], type], ...] = (
-        ("Top-level file", config._TOP_KEYS, params.TireforceConfig),
-        ("Vehicle file", config._VEHICLE_KEYS, params.VehicleParams),
-        ("Tuning file", config._TUNING_KEYS, params.TuningParams),
-    )
-    aliases = {"vehicle": "vehicle_path", "tuning": "tuning_path", "profile": "profile_path",
-               "estimates_dbc": "estimates_dbc_path"}
-    for title, kind_keys, cls in kinds:
-        out += [f"## {title}", "", "| key | type | default | meaning |", "|---|---|---|---|"]
-        keys = set(kind_keys)  # they tell the kinds apart: not every key need be in them
-        if cls is not params.TireforceConfig:
-            keys |= {f.name for f in dataclasses.fields(cls)}
-        out += _field_rows(cls, sorted(keys), aliases, "")
-        out.append("")
-    out += ["Keys `a.b` are those of section `a:`; a section's type is the dataclass of "
-            "src/tireforce/params.py it fills.", ""]
-    return "\n".join(out)
-
-
-def _section(field: dataclasses.Field[object]) -> type | None:
-    """The dataclass of params that a field of a section type holds (``X | None`` too)."""
-    name = str(field.type).split(" | ")[0]
-    cls = getattr(params, name, None)
-    return cls if isinstance(cls, type) and dataclasses.is_dataclass(cls) else None
-
-
-def _field_rows(cls: type, keys: list[str], aliases: dict[str, str], prefix: str) -> list[str]:
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    docs = attribute_docs(params, cls.__name__)
-    rows = []
-    for key in keys:
-        field = fields.get(aliases.get(key, key))
-        if field is None:
-            rows.append(f"| `{prefix}{key}` | - | - | - |")
-            continue
-        if field.default is not dataclasses.MISSING:
-            default = "`None`" if field.default is None else (
-                "its section's defaults" if dataclasses.is_dataclass(field.default)
-                else f"`{field.default!r}`")
-        elif field.default_factory is not dataclasses.MISSING:
-            default = "its section's defaults"
-        else:
-            default = "required"
-        rows.append(f"| `{prefix}{key}` | `{_cell(field.type)}` | {default} | "
-                    f"{_cell(docs.get(field.name, ''))} |")
-        section = _section(field)
-        if section is not None and section is not params.WheelValues:
-            rows += _field_rows(section, [f.name for f in dataclasses.fields(section)], {},
-                                f"{prefix}{key}.")
-    return rows
 
 
 # --- cli -----------------------------------------------------------------------------------
@@ -316,7 +250,7 @@ def exit_codes_page() -> str:
 
 PAGES: dict[str, Callable[[], str]] = {
     "profile": profile_page,
-    "config": config_page,
+    "config": config_reference_markdown,
     "cli": cli_page,
     "csv": csv_page,
     "frames": frames_page,
