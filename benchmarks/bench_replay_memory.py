@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import gzip
-import resource
 import subprocess
 import sys
 import tempfile
@@ -24,16 +23,28 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config/tireforce.yaml"
 
 
+# The replay in a child that reports its own peak RSS as it ends: VmHWM of its own address
+# space, which exec starts afresh (RUSAGE_CHILDREN's ru_maxrss would also count the fork of
+# this benchmark before the exec, tens of MiB holding the drive it repeats).
+_CHILD = ("import sys\n"
+          "from tireforce.cli import main\n"
+          "try:\n"
+          "    rc = main(sys.argv[1:])\n"
+          "finally:\n"
+          "    hwm = open('/proc/self/status').read().split('VmHWM:')[1].split()[0]\n"
+          "    print('peak-rss-kib', hwm, file=sys.stderr)\n"
+          "sys.exit(rc)\n")
+
+
 def peak_rss_kb(log: Path) -> tuple[int, float, str]:
     """Peak RSS [KiB] of ``tireforce replay LOG``, its wall time and the summary's line."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     started = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "tireforce.cli", "replay", str(log),  # noqa: S603
+    proc = subprocess.run([sys.executable, "-c", _CHILD, "replay", str(log),  # noqa: S603
                            "--config", str(CONFIG)], capture_output=True, text=True,
                           check=True, cwd=REPO)
     seconds = time.perf_counter() - started
-    after = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return max(after, before), seconds, proc.stdout.splitlines()[0]
+    peak = [ln.split()[1] for ln in proc.stderr.splitlines() if ln.startswith("peak-rss-kib ")]
+    return int(peak[-1]), seconds, proc.stdout.splitlines()[0]
 
 
 def main() -> int:
@@ -59,7 +70,6 @@ def main() -> int:
                 written += len(chunk)
                 k += 1
         base_kb, _, _ = peak_rss_kb(small)
-        # RUSAGE_CHILDREN keeps the largest child's peak: the small run first, then the big
         big_kb, seconds, summary = peak_rss_kb(big)
         print(f"log: {written / 1e6:,.0f} MB of candump text ({k} drives)"
               + (f", {big.stat().st_size / 1e6:,.0f} MB gzip" if args.gzip else ""))
