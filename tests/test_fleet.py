@@ -41,11 +41,11 @@ DECIMALS = {"t": 6, "mass": 2, "std_mass": 2, "lf": 5, "std_lf": 5, "re_front": 
             "re_rear": 6, "std_re_front": 6, "std_re_rear": 6}
 """Decimals of the CSV's columns that are not forces (forces: 3; the bit fields: 0)."""
 
-FLEET_DOC = REPO / "docs" / "fleet.md"
+FLEET_DOC = REPO / "docs" / "how-to" / "fleet.md"
 
 
 def doc_blocks(language: str) -> list[str]:
-    """The ``language`` code blocks of docs/fleet.md, in order (the tests run the docs'
+    """The ``language`` code blocks of docs/how-to/fleet.md, in order (the tests run the docs'
     queries as they are written there)."""
     text = FLEET_DOC.read_text()
     return [block.split("\n```", 1)[0] for block in text.split(f"```{language}\n")[1:]]
