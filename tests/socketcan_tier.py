@@ -48,8 +48,10 @@ APT_PACKAGES = ("linux-image-amd64", "qemu-system-x86", "busybox-static", "file"
 PIP_PACKAGE = "virtme-ng>=1.42"
 BOOT_TIMEOUT_S = 5 * 60
 """From starting the VM to the guest's first line (measured: 15-30 s under software emulation)."""
-VM_TIMEOUT_S = 25 * 60
-"""The whole tier in the VM (measured: 2.5 minutes idle, 6 under load, software emulation)."""
+VM_TIMEOUT_S = 35 * 60
+"""The whole tier in the VM (measured: 7.5 minutes on a loaded machine under software emulation,
+the CPU benchmarks' 3 minutes of wall time included; a CI machine ran the host tiers 2.7x
+slower)."""
 
 
 def say(text: str) -> None:
