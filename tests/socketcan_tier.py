@@ -277,6 +277,17 @@ def make_drive() -> Path:
     return path
 
 
+def make_steady() -> Path:
+    """The steady circle the allocation count plays, simulated here."""
+    sys.path.insert(0, str(REPO / "src"))
+    from tireforce.config import load_config
+    from tireforce.sim import simulate, write_log
+
+    path = RESULTS / "steady_circle.log"
+    write_log(simulate("steady_circle", load_config(CONFIG)), path)
+    return path
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--mode", choices=("auto", "direct", "vm"), default="auto")
@@ -286,6 +297,7 @@ def main() -> int:
     RESULTS.mkdir(parents=True)
     started = time.monotonic()
     env = {**os.environ, "TIREFORCE_SOCKETCAN_LOG": str(make_drive()),
+           "TIREFORCE_SOCKETCAN_STEADY_LOG": str(make_steady()),
            "TIREFORCE_SOCKETCAN_OUT": str(RESULTS)}
     if args.mode == "direct" or (args.mode == "auto" and vcan_here()):
         status = run_directly(args.pytest_args, env)

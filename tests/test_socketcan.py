@@ -688,96 +688,80 @@ def test_the_fd_estimate_frames_on_vcan0_decode_alike_with_cantools_and_ours(
 
 # -- issue 16: the lean path's allocations and its CPU beside a python-can peer -------------
 
-ALLOC_SOURCE = REPO / "tests" / "tools" / "alloccount.c"
-ALLOC_FROM, ALLOC_TO = 150, 1150
-"""The steps counted (after warm-up: every path of the loop has run)."""
+ALLOC_FROM, ALLOC_TO = 400, 1400
+"""The steps counted: the steady circle after its turn-in (0-3 s), every path of the loop
+run (the host's test over a socket pair counts the same steps)."""
 EDGE_CALLS = 20
 """At most this many calls over the 1000 steps (0.02 a step; one call per step would be
-1000): the readings' own at the
-window's two ends (each reading makes five ints and a tuple, the tuple's free list decides
-about one; 3-5 calls on the host over a socket pair, for 300 steps and 1000 alike) and
-rare ones under the VM's emulation (13 and 28 calls in the runs here: 0.01-0.03 a step,
-not found yet; none on the host)."""
+1000)."""
 
 
-def _alloccount(tmp: Path) -> Any:
-    import importlib.util
-    import sysconfig
-
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler to build the allocator hook")
-    so = tmp / ("alloccount" + str(sysconfig.get_config_var("EXT_SUFFIX")))
-    subprocess.run([cc, "-shared", "-fPIC", "-O2", f"-I{sysconfig.get_paths()['include']}",
-                    f"-I{np.get_include()}", str(ALLOC_SOURCE), "-o", str(so)],
-                   check=True, capture_output=True, timeout=300)
-    spec = importlib.util.spec_from_file_location("alloccount", so)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture(scope="module")
+def steady_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The steady circle as a candump log (made by the tier's runner on the host, else here):
+    no manoeuvre, no mode switch, frames every step."""
+    given = os.environ.get("TIREFORCE_SOCKETCAN_STEADY_LOG")
+    if given:
+        return Path(given)
+    path = tmp_path_factory.mktemp("steady") / "steady_circle.log"
+    write_log(simulate("steady_circle", load_config(CONFIG)), path)
+    return path
 
 
+@pytest.mark.parametrize("feed", ["steady_circle", "steady_circle_shared_stamps",
+                                  "lane_change"])
 def test_the_raw_live_loop_makes_no_allocator_call_per_step(
-        drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
+        feed: str, steady_log: Path, drive_log: Path, monkeypatch: pytest.MonkeyPatch,
+        tmp_path_factory: pytest.TempPathFactory) -> None:
     """The daemon's raw SocketCAN loop in this process on vcan0 while canplayer loops the
-    drive (frames every step): every call into CPython's allocators counted by
+    steady circle (frames every step): every call into CPython's allocators counted by
     ``tests/tools/alloccount.c`` between steps ALLOC_FROM and ALLOC_TO (receive, decode,
     step, encode, send, the lag and latency samples; no file output, no statistics line
-    in the window) on the steady circle, less the hook's own readings: none but the
-    readings' own few at the window's ends and rare ones (EDGE_CALLS)."""
+    in the window), less the hook's own readings (``tests/raw_loop_counting.py``, as the
+    host's test over a socket pair, ``tests/test_raw_loop_alloc.py``);
+    ``tests/tools/allocwhere.c`` beside it records which steps made a call and where
+    from (``alloc_<feed>/result.txt``)."""
+    from raw_loop_counting import Window, build_hook
+    from tireforce.daemon import service
     from tireforce.daemon.notify import Notifier
     from tireforce.daemon.options import RunOptions
     from tireforce.daemon.service import Daemon
     from tireforce.params import BusParams
     from tireforce.replay import load_estimates_db, load_replay_profile
 
+    if feed.endswith("_shared_stamps"):  # as before 2026-12-21: one 0.0 in every slot
+        monkeypatch.setattr(service, "_held_stamps", lambda n: [0.0] * n)
     tmp = tmp_path_factory.mktemp("alloc")
-    hook = _alloccount(tmp)
-    steady = tmp / "steady_circle.log"  # steady state: no manoeuvre, no mode switch
-    write_log(simulate("steady_circle", load_config(CONFIG)), steady)
+    hook = build_hook("alloccount", tmp)
+    where = build_hook("allocwhere", tmp)
     config = load_config(CONFIG)
     options = RunOptions(bus=BusParams(interface="socketcan", channel=VCAN),
                          stats_interval_s=3600.0)
     daemon = Daemon(config, load_replay_profile(config), load_estimates_db(config), options,
                     Notifier(None))
     assert daemon.raw
-    counts = hook.counts
-    marks: list[Any] = [None, None, None]
-    step_no = [0.0]
-    fed_at = [0.0, 0.0]
-
-    def on_step(out: EstimatorOutputs) -> None:
-        n = step_no[0] + 1.0
-        step_no[0] = n
-        if n == ALLOC_FROM:
-            marks[0] = counts()
-            marks[1] = counts()
-            fed_at[0] = daemon.raw_reader.received if daemon.raw_reader else 0.0
-        elif n == ALLOC_TO:
-            marks[2] = counts()
-            fed_at[1] = daemon.raw_reader.received if daemon.raw_reader else 0.0
-            daemon.request_stop("counted")
-
-    daemon.on_step = on_step
-    player = subprocess.Popen([_tool("canplayer"), "-I", str(drive_log), "-l", "i",
-                               replay_channel_map(drive_log)])
+    window = Window(daemon, hook, ALLOC_FROM, ALLOC_TO, where)
+    daemon.on_step = window
+    log_path = steady_log if feed.startswith("steady_circle") else drive_log
+    player = subprocess.Popen([_tool("canplayer"), "-I", str(log_path), "-l", "i",
+                               replay_channel_map(log_path)])
     try:
         hook.install()
+        where.install()
         daemon.run()
     finally:
         player.terminate()
         player.wait(30)
-    assert marks[2] is not None, "the daemon did not reach the last counted step"
-    readings = sum(b - a for a, b in zip(marks[0][:3], marks[1][:3], strict=True))
-    calls = sum(b - a for a, b in zip(marks[1][:3], marks[2][:3], strict=True)) - readings
-    frames = fed_at[1] - fed_at[0]
+    assert window.done, "the daemon did not reach the last counted step"
+    calls = window.calls
     steps = ALLOC_TO - ALLOC_FROM
-    line = (f"raw loop on {VCAN}: {calls} allocator calls in {steps} steps "
-            f"({calls / steps:.2f} per step), {frames:.0f} frames received")
-    (bench_dir("alloc", tmp_path_factory) / "result.txt").write_text(line + "\n")
+    line = (f"raw loop on {VCAN} ({feed}): {calls} allocator calls in {steps} steps "
+            f"({calls / steps:.3f} per step), readings {window.readings}, "
+            f"{window.frames:.0f} frames received")
+    (bench_dir(f"alloc_{feed}", tmp_path_factory) / "result.txt").write_text(
+        line + "\n" + window.report() + "\n")
     print(line)
-    assert frames >= steps, "too few frames in the window to count the receive path"
+    assert window.frames >= steps, "too few frames in the window to count the receive path"
     assert calls <= EDGE_CALLS, f"{calls} allocator calls in {steps} steps"
 
 

@@ -97,6 +97,14 @@ CAN_ERR_RESTARTED = 0x100
 """Bit of an error frame's class: the controller restarted after bus-off."""
 
 
+def _held_stamps(n: int) -> list[float]:
+    """The stamps of the frames the raw loop holds for the next step, each slot its own
+    float from the start: slots sharing one 0.0 would each keep one more float alive for
+    good the first time a step holds that many frames (a late step, a burst), and such a
+    float is an allocator call once CPython's float free list has run dry."""
+    return [k + 0.5 for k in range(n)]
+
+
 class Daemon:
     """See the module docstring. ``opener`` replaces the bus of ``options`` (tests);
     ``on_frame`` and ``on_step`` see every frame fed and every step's outputs. ``clock_us``
@@ -469,7 +477,7 @@ class Daemon:
         batch = rawcan.BATCH
         held = [bytearray(rawcan.CANFD_MTU) for _ in range(batch)]
         held_n = [0] * batch
-        held_t = [0.0] * batch
+        held_t = _held_stamps(batch)
         nheld = 0
         dt = float(self.dt_us)
         late_us = float(self.schedule.late_us)
