@@ -130,16 +130,17 @@ class Window:
         lines = [f"{len(steps)} steps marked, {len(calls)} calls recorded "
                  f"({where.lost()} not recorded); blocks allocated {self.blocks[0]} -> "
                  f"{self.blocks[1]}"]
-        free = [f for _, _, _, f in steps]
+        free = [s[3] for s in steps]
         if free:
-            lines.append(f"float free list at the steps' ends: min {min(free)} max {max(free)}")
-        prev_calls, prev_ns, prev_x, _ = steps[0] if steps else (0, 0, 0.0, 0)
-        for k, (c, ns, x, f) in enumerate(steps[1:], start=1):
-            if c != prev_calls:
+            lines.append(f"float free list at the steps' ends: min {min(free)} max {max(free)}"
+                         f"; blocks in use {steps[0][4]} -> {steps[-1][4]}")
+        prev_calls, prev_ns, prev_x, _, prev_b = steps[0] if steps else (0, 0, 0.0, 0, 0)
+        for k, (c, ns, x, f, b) in enumerate(steps[1:], start=1):
+            if c != prev_calls or b != prev_b:
                 lines.append(f"step {self.first + k + 1:.0f}: {c - prev_calls} calls, "
-                             f"{(ns - prev_ns) / 1e6:.2f} ms since the last, "
-                             f"{x - prev_x:.0f} frames, float free list {f} at its end")
-            prev_calls, prev_ns, prev_x = c, ns, x
+                             f"{b - prev_b:+d} blocks, {(ns - prev_ns) / 1e6:.2f} ms since the "
+                             f"last, {x - prev_x:.0f} frames, float free list {f} at its end")
+            prev_calls, prev_ns, prev_x, prev_b = c, ns, x, b
         for mark, dom, size, main, py, cframes, floats_free, _ in calls:
             lines.append(f"  step {self.first + mark + 1:.0f} dom {dom} size {size} main {main} "
                          f"float free list {floats_free}: "

@@ -7,8 +7,8 @@
                and the float x (the caller's: e.g. frames received so far); returns None
      stop()    the window closes
      counts()  (raw, mem, obj, 0, 0) as alloccount's counts()
-     steps()   [(calls, monotonic_ns, x, floats_free), ...] per mark (after the window;
-               floats_free: the float free list's length then)
+     steps()   [(calls, monotonic_ns, x, floats_free, blocks), ...] per mark (after the
+               window; the float free list's length then, pymalloc's blocks in use)
      calls()   [(mark_index, domain, size, thread_is_main, python_frames, c_frames,
                  floats_free, address), ...]
                each call in the window: the Python frames (file, function, line) innermost
@@ -40,7 +40,7 @@ typedef struct {
     PyCodeObject *code[PYFRAMES]; int lasti[PYFRAMES];
     void *c[CFRAMES]; int nc;
 } Rec;
-typedef struct { unsigned long long calls; long long ns; double x; int floats_free; } Slot;
+typedef struct { unsigned long long calls; long long ns; double x; int floats_free; Py_ssize_t blocks; } Slot;
 
 static unsigned long long cnt[3];
 static PyMemAllocatorEx orig[3];
@@ -110,6 +110,7 @@ static PyObject *mark(PyObject *self, PyObject *x) {
         s->x = PyFloat_Check(x) ? PyFloat_AS_DOUBLE(x) : -1.0;
         PyThreadState *ts = PyGILState_GetThisThreadState();
         s->floats_free = ts ? ts->interp->float_state.numfree : -1;
+        s->blocks = _Py_GetAllocatedBlocks();
     }
     Py_RETURN_NONE;
 }
@@ -117,7 +118,7 @@ static PyObject *stop(PyObject *self, PyObject *args) { active = 0; Py_RETURN_NO
 static PyObject *steps(PyObject *self, PyObject *args) {
     PyObject *out = PyList_New(0);
     for (size_t i = 0; out && i < nslots; i++) {
-        PyObject *t = Py_BuildValue("(KLdi)", slots[i].calls, slots[i].ns, slots[i].x, slots[i].floats_free);
+        PyObject *t = Py_BuildValue("(KLdin)", slots[i].calls, slots[i].ns, slots[i].x, slots[i].floats_free, slots[i].blocks);
         if (!t || PyList_Append(out, t) < 0) { Py_XDECREF(t); Py_DECREF(out); return NULL; }
         Py_DECREF(t);
     }
