@@ -37,8 +37,10 @@ from tireforce.params import BusParams
 from tireforce.replay import load_estimates_db, load_replay_profile
 from tireforce.sim import simulate
 
-FIRST, LAST = 400, 1400
-"""The steps counted (the tier's: after 1.5 s every path of the loop has run)."""
+FIRST, LAST = 1250, 2250
+"""The steps counted (the tier's): after the first statistics line (step 1201; the float
+free list refilled there) and before the second (2401), every path of the loop run."""
+STATS_INTERVAL_S = 12.0
 
 
 def passes(filters: list[Any], key: int) -> bool:
@@ -62,10 +64,11 @@ def structs_file(scenario: str, path: Path, filters: list[Any]) -> Path:
 
 
 def raw_daemon() -> Daemon:
-    """The daemon of the reference car as on vcan0 (its raw path), no statistics line."""
+    """The daemon of the reference car as on vcan0 (its raw path), a statistics line every
+    STATS_INTERVAL_S."""
     config = load_config(CONFIG)
     options = RunOptions(bus=BusParams(interface="socketcan", channel="pair"),
-                         stats_interval_s=3600.0)
+                         stats_interval_s=STATS_INTERVAL_S)
     daemon = Daemon(config, load_replay_profile(config), load_estimates_db(config), options,
                     Notifier(None))
     assert daemon.raw and daemon.raw_reader is not None

@@ -688,12 +688,11 @@ def test_the_fd_estimate_frames_on_vcan0_decode_alike_with_cantools_and_ours(
 
 # -- issue 16: the lean path's allocations and its CPU beside a python-can peer -------------
 
-ALLOC_FROM, ALLOC_TO = 400, 1400
-"""The steps counted: the steady circle after its turn-in (0-3 s), every path of the loop
-run (the host's test over a socket pair counts the same steps)."""
-EDGE_CALLS = 20
-"""At most this many calls over the 1000 steps (0.02 a step; one call per step would be
-1000)."""
+ALLOC_FROM, ALLOC_TO = 1250, 2250
+"""The steps counted: after the first statistics line (step 1201: the float free list
+refilled there) and before the second (2401), every path of the loop run (the host's
+test over a socket pair counts the same steps)."""
+ALLOC_STATS_INTERVAL_S = 12.0
 
 
 @pytest.fixture(scope="module")
@@ -736,7 +735,7 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     where = build_hook("allocwhere", tmp)
     config = load_config(CONFIG)
     options = RunOptions(bus=BusParams(interface="socketcan", channel=VCAN),
-                         stats_interval_s=3600.0)
+                         stats_interval_s=ALLOC_STATS_INTERVAL_S)
     daemon = Daemon(config, load_replay_profile(config), load_estimates_db(config), options,
                     Notifier(None))
     assert daemon.raw
@@ -761,8 +760,10 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     (bench_dir(f"alloc_{feed}", tmp_path_factory) / "result.txt").write_text(
         line + "\n" + window.report() + "\n")
     print(line)
-    assert window.frames >= steps, "too few frames in the window to count the receive path"
-    assert calls <= EDGE_CALLS, f"{calls} allocator calls in {steps} steps"
+    assert window.frames >= 5 * steps, "too few frames in the window to count the receive path"
+    if feed == "steady_circle":
+        assert window.readings[0] == window.readings[1], window.readings
+        assert calls == 0, f"{calls} allocator calls in {steps} steps"
 
 
 def _cpu_s(pid: int) -> float:

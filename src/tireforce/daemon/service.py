@@ -97,6 +97,24 @@ CAN_ERR_RESTARTED = 0x100
 """Bit of an error frame's class: the controller restarted after bus-off."""
 
 
+FLOAT_FREE_LIST = 100
+"""The floats CPython 3.11's free list keeps (``PyFloat_MAXFREELIST``)."""
+
+
+def refill_float_free_list() -> None:
+    """Fill CPython's float free list to the top: floats made and dropped at once.
+
+    The raw loop makes and drops a few hundred floats a step; a float made while the free
+    list is empty is an allocator call. The list holds what was dropped, so it tracks the
+    most floats alive at once so far: a step with one more alive than ever before (the
+    estimator's update on a step of a slightly different make-up) makes one call, a few
+    times in 1,000 steps. Filled, it has room for about 50 more than a step needs (the
+    SocketCAN tier, 2026-12-21); done at each statistics line, where the loop makes
+    objects anyway."""
+    reserve = [k + 0.5 for k in range(FLOAT_FREE_LIST)]
+    del reserve
+
+
 def _held_stamps(n: int) -> list[float]:
     """The stamps of the frames the raw loop holds for the next step, each slot its own
     float from the start: slots sharing one 0.0 would each keep one more float alive for
@@ -687,6 +705,7 @@ class Daemon:
                     stats_from = deadline
                     next_stats += stats_every_us * (
                         1.0 + max(0.0, (deadline - next_stats) // stats_every_us))
+                    refill_float_free_list()
                 if self._stop:
                     break
                 deadline += dt
