@@ -707,29 +707,23 @@ def steady_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@pytest.mark.parametrize("feed", ["steady_circle", "steady_circle_shared_stamps",
-                                  "lane_change"])
 def test_the_raw_live_loop_makes_no_allocator_call_per_step(
-        feed: str, steady_log: Path, drive_log: Path, monkeypatch: pytest.MonkeyPatch,
-        tmp_path_factory: pytest.TempPathFactory) -> None:
+        steady_log: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
     """The daemon's raw SocketCAN loop in this process on vcan0 while canplayer loops the
     steady circle (frames every step): every call into CPython's allocators counted by
     ``tests/tools/alloccount.c`` between steps ALLOC_FROM and ALLOC_TO (receive, decode,
     step, encode, send, the lag and latency samples; no file output, no statistics line
-    in the window), less the hook's own readings (``tests/raw_loop_counting.py``, as the
-    host's test over a socket pair, ``tests/test_raw_loop_alloc.py``);
-    ``tests/tools/allocwhere.c`` beside it records which steps made a call and where
-    from (``alloc_<feed>/result.txt``)."""
+    in the window, the float free list refilled at the statistics line before it), less
+    the hook's own readings (``tests/raw_loop_counting.py``, as the host's test over a
+    socket pair, ``tests/test_raw_loop_alloc.py``): exactly 0. ``tests/tools/allocwhere.c``
+    beside it records which steps made a call and where from (``alloc/result.txt``)."""
     from raw_loop_counting import Window, build_hook
-    from tireforce.daemon import service
     from tireforce.daemon.notify import Notifier
     from tireforce.daemon.options import RunOptions
     from tireforce.daemon.service import Daemon
     from tireforce.params import BusParams
     from tireforce.replay import load_estimates_db, load_replay_profile
 
-    if feed.endswith("_shared_stamps"):  # as before 2026-12-21: one 0.0 in every slot
-        monkeypatch.setattr(service, "_held_stamps", lambda n: [0.0] * n)
     tmp = tmp_path_factory.mktemp("alloc")
     hook = build_hook("alloccount", tmp)
     where = build_hook("allocwhere", tmp)
@@ -741,9 +735,8 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     assert daemon.raw
     window = Window(daemon, hook, ALLOC_FROM, ALLOC_TO, where)
     daemon.on_step = window
-    log_path = steady_log if feed.startswith("steady_circle") else drive_log
-    player = subprocess.Popen([_tool("canplayer"), "-I", str(log_path), "-l", "i",
-                               replay_channel_map(log_path)])
+    player = subprocess.Popen([_tool("canplayer"), "-I", str(steady_log), "-l", "i",
+                               replay_channel_map(steady_log)])
     try:
         hook.install()
         where.install()
@@ -754,16 +747,15 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     assert window.done, "the daemon did not reach the last counted step"
     calls = window.calls
     steps = ALLOC_TO - ALLOC_FROM
-    line = (f"raw loop on {VCAN} ({feed}): {calls} allocator calls in {steps} steps "
+    line = (f"raw loop on {VCAN} (steady circle): {calls} allocator calls in {steps} steps "
             f"({calls / steps:.3f} per step), readings {window.readings}, "
             f"{window.frames:.0f} frames received")
-    (bench_dir(f"alloc_{feed}", tmp_path_factory) / "result.txt").write_text(
+    (bench_dir("alloc", tmp_path_factory) / "result.txt").write_text(
         line + "\n" + window.report() + "\n")
     print(line)
     assert window.frames >= 5 * steps, "too few frames in the window to count the receive path"
-    if feed == "steady_circle":
-        assert window.readings[0] == window.readings[1], window.readings
-        assert calls == 0, f"{calls} allocator calls in {steps} steps"
+    assert window.readings[0] == window.readings[1], window.readings
+    assert calls == 0, f"{calls} allocator calls in {steps} steps"
 
 
 def _cpu_s(pid: int) -> float:

@@ -463,7 +463,8 @@ class Daemon:
         decoder's raw handlers (a later one is kept for the next step), step, send the
         estimate frames in one call. No thread, no object per frame or per step: the
         times, counts and lags are floats (an int over 255 is an object), every call takes
-        arguments made once (measured: 0 allocator calls per step, the SocketCAN tier).
+        arguments made once (measured: 0 allocator calls in 1,000 steps between statistics
+        lines, the SocketCAN tier and tests/test_raw_loop_alloc.py).
         The same step semantics as :meth:`_loop`: late and skipped deadlines, frames fed
         late restamped 1 us after the step before, faults, the watchdog, the statistics;
         ``--in-log`` and ``on_frame`` get LogFrames (made only for them)."""
