@@ -5,7 +5,7 @@ times, looped, like ``canplayer -I log -l i``, and reads and drops what the daem
 
 Usage: ``python tests/raw_feeder.py FD FRAMES_FILE``: FD the inherited socket; the file
 holds records of (``<d`` the frame's time [s], ``<H`` the struct's length, the struct)
-(:func:`write_frames`). Runs until SIGTERM.
+(:func:`write_frames`). Runs until SIGTERM or the daemon's end is closed.
 """
 
 from __future__ import annotations
@@ -60,4 +60,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except (ConnectionResetError, BrokenPipeError):  # the daemon closed its end: done
+        sys.exit(0)
