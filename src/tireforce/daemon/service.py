@@ -97,6 +97,32 @@ CAN_ERR_RESTARTED = 0x100
 """Bit of an error frame's class: the controller restarted after bus-off."""
 
 
+FLOAT_FREE_LIST = 100
+"""The floats CPython 3.11's free list keeps (``PyFloat_MAXFREELIST``)."""
+
+
+def refill_float_free_list() -> None:
+    """Fill CPython's float free list to the top: floats made and dropped at once.
+
+    The raw loop makes and drops a few hundred floats a step; a float made while the free
+    list is empty is an allocator call. The list holds what was dropped, so it tracks the
+    most floats alive at once so far: a step with one more alive than ever before (the
+    estimator's update on a step of a slightly different make-up) makes one call, a few
+    times in 1,000 steps. Filled, it has room for about 50 more than a step needs (the
+    SocketCAN tier, 2026-12-21); done at each statistics line, where the loop makes
+    objects anyway."""
+    reserve = [k + 0.5 for k in range(FLOAT_FREE_LIST)]
+    del reserve
+
+
+def _held_stamps(n: int) -> list[float]:
+    """The stamps of the frames the raw loop holds for the next step, each slot its own
+    float from the start: slots sharing one 0.0 would each keep one more float alive for
+    good the first time a step holds that many frames (a late step, a burst), and such a
+    float is an allocator call once CPython's float free list has run dry."""
+    return [k + 0.5 for k in range(n)]
+
+
 class Daemon:
     """See the module docstring. ``opener`` replaces the bus of ``options`` (tests);
     ``on_frame`` and ``on_step`` see every frame fed and every step's outputs. ``clock_us``
@@ -437,7 +463,8 @@ class Daemon:
         decoder's raw handlers (a later one is kept for the next step), step, send the
         estimate frames in one call. No thread, no object per frame or per step: the
         times, counts and lags are floats (an int over 255 is an object), every call takes
-        arguments made once (measured: 0 allocator calls per step, the SocketCAN tier).
+        arguments made once (measured: 0 allocator calls in 1,000 steps between statistics
+        lines, the SocketCAN tier and tests/test_raw_loop_alloc.py).
         The same step semantics as :meth:`_loop`: late and skipped deadlines, frames fed
         late restamped 1 us after the step before, faults, the watchdog, the statistics;
         ``--in-log`` and ``on_frame`` get LogFrames (made only for them)."""
@@ -469,7 +496,7 @@ class Daemon:
         batch = rawcan.BATCH
         held = [bytearray(rawcan.CANFD_MTU) for _ in range(batch)]
         held_n = [0] * batch
-        held_t = [0.0] * batch
+        held_t = _held_stamps(batch)
         nheld = 0
         dt = float(self.dt_us)
         late_us = float(self.schedule.late_us)
@@ -679,6 +706,7 @@ class Daemon:
                     stats_from = deadline
                     next_stats += stats_every_us * (
                         1.0 + max(0.0, (deadline - next_stats) // stats_every_us))
+                    refill_float_free_list()
                 if self._stop:
                     break
                 deadline += dt
