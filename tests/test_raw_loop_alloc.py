@@ -10,7 +10,11 @@ frames at their times, looped, and reads the daemon's frames.
 
 Counted with ``tests/tools/alloccount.c`` over 1,000 steps of steady state: exactly 0
 calls from the loop, the readings' own (two back to back at each end of the window)
-subtracted. The SocketCAN tier counts the same on vcan0 (``tests/test_socketcan.py``).
+subtracted. The hook counts every thread's calls, so the count runs in a process of its
+own, as the daemon does (a pytest process that has run the rest of the suite keeps other
+libraries' threads alive, which allocate while the window is open): the test re-runs
+itself in a fresh interpreter. The SocketCAN tier counts the same on vcan0
+(``tests/test_socketcan.py``).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import socket
 import struct
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -106,9 +111,24 @@ def run_over_pair(daemon: Daemon, frames_file: Path, hook: object,
     return window
 
 
+NAME = "test_the_raw_live_loop_makes_no_allocator_call_over_a_socket_pair"
+CHILD = "TIREFORCE_RAW_ALLOC_CHILD"
+"""Set in the fresh interpreter that does the counting."""
+
+
 @pytest.mark.skipif(not rawcan.LITTLE_ENDIAN, reason="the raw path is little-endian only")
 def test_the_raw_live_loop_makes_no_allocator_call_over_a_socket_pair(
         tmp_path: Path) -> None:
+    if os.environ.get(CHILD) != "1":
+        node = f"{Path(__file__).resolve()}::{NAME}"
+        proc = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-s", node],
+            env={**os.environ, CHILD: "1"}, cwd=REPO, capture_output=True, text=True,
+            timeout=600, check=False)
+        assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+        assert "1 passed" in proc.stdout, proc.stdout[-4000:]
+        return
+    assert threading.active_count() == 1, [t.name for t in threading.enumerate()]
     hook = build_hook("alloccount", tmp_path)
     daemon = raw_daemon()
     frames = structs_file("steady_circle", tmp_path / "steady.frames", daemon.filters)
