@@ -425,12 +425,7 @@ class FrameReader:
         queue = self.queue
         maxlen = self.queue_size
         now_us = self.clock_us()
-        offset_us = _wall_offset_us()
-        if abs(offset_us - self._offset_us) > CLOCK_STEP_US:
-            log.warning("the wall clock was stepped by %.3f s", (offset_us - self._offset_us)
-                        / 1e6)
-            self._offset_us = offset_us
-        offset_us = self._offset_us
+        offset_us = self._checked_offset_us()
         oldest_us = now_us - int(MAX_STAMP_AGE_S * 1e6)
         got = 0
         reads = 0
@@ -465,6 +460,17 @@ class FrameReader:
         self._reads = reads
         return got
 
+    def _checked_offset_us(self) -> int:
+        """The wall clock's offset from the monotonic one, by which kernel stamps (wall
+        time) move to the step clock; a step of the wall clock (NTP, an operator) beyond
+        CLOCK_STEP_US is logged and taken."""
+        offset_us = _wall_offset_us()
+        if abs(offset_us - self._offset_us) > CLOCK_STEP_US:
+            log.warning("the wall clock was stepped by %.3f s", (offset_us - self._offset_us)
+                        / 1e6)
+            self._offset_us = offset_us
+        return self._offset_us
+
     def _drain_udp(self, end: UdpEndpoint, limit: int) -> int:
         """:meth:`_drain` on python-can's udp_multicast socket itself: one non-blocking
         ``recvmsg`` per datagram, python-can's msgpack dict unpacked straight into the
@@ -485,12 +491,7 @@ class FrameReader:
         maxlen = self.queue_size
         channel = self.channel
         now_us = self.clock_us()
-        offset_us = _wall_offset_us()
-        if abs(offset_us - self._offset_us) > CLOCK_STEP_US:
-            log.warning("the wall clock was stepped by %.3f s", (offset_us - self._offset_us)
-                        / 1e6)
-            self._offset_us = offset_us
-        offset_us = self._offset_us
+        offset_us = self._checked_offset_us()
         oldest_us = now_us - int(MAX_STAMP_AGE_S * 1e6)
         got = 0
         reads = 0
