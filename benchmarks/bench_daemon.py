@@ -145,6 +145,7 @@ def main() -> int:
         log_path = Path(tmp) / f"{SCENARIO}.log"
         write_log(simulate(SCENARIO, config), log_path)
         cpu: dict[str, list[float]] = {"daemon": [], "peer": []}
+        steps: dict[str, list[int]] = {"daemon": [], "peer": []}
         for k in range(args.pairs):
             for who in ("daemon", "peer"):
                 out = Path(tmp) / f"cpu_{who}_{k}.json"
@@ -153,13 +154,16 @@ def main() -> int:
                                 str(log_path), "--out", str(out), "--seconds",
                                 str(args.seconds)], check=True, timeout=args.seconds + 180)
                 r = json.loads(out.read_text())
-                cpu[who].append(1e6 * r["cpu_s"] / (r["wall_s"] * 1e6 / DT_US))
+                cpu[who].append(1e6 * r["cpu_s"] / r["steps"])  # CPU per step run
+                steps[who].append(r["steps"])
         if args.pairs:
             d, p = statistics.median(cpu["daemon"]), statistics.median(cpu["peer"])
-            print(f"CPU per 10 ms step over udp_multicast, unloaded, {args.pairs} runs of "
+            print(f"CPU per step run over udp_multicast, unloaded, {args.pairs} runs of "
                   f"{args.seconds:g} s each: daemon {d:.0f} us "
-                  f"({', '.join(f'{x:.0f}' for x in cpu['daemon'])}), python-can + cantools "
-                  f"peer {p:.0f} us ({', '.join(f'{x:.0f}' for x in cpu['peer'])}): "
+                  f"({', '.join(f'{x:.0f}' for x in cpu['daemon'])}; steps "
+                  f"{', '.join(str(x) for x in steps['daemon'])}), python-can + cantools "
+                  f"peer {p:.0f} us ({', '.join(f'{x:.0f}' for x in cpu['peer'])}; steps "
+                  f"{', '.join(str(x) for x in steps['peer'])}): "
                   f"peer/daemon {p / d:.2f}x (target >= 1.5x)")
         if args.only_cpu:
             return 0

@@ -4,13 +4,25 @@ objects (the reference car's profile and estimates, a simulated drive's frames),
 real udp_multicast group (the host's loopback multicast) where the part is a bus call.
 
 Each part is timed in CPU time of this thread (``time.thread_time_ns``: a wake-up's cost is
-the CPU the woken thread spends, not the wall time it sleeps), median of ``--repeats``
-rounds of ``--n`` calls. The table gives the cost of one call and, with the counts of one
-10 ms step of the unloaded feed (6 input frames, 8 estimate frames, 8 echoes of them read
-back on udp_multicast, 2 reader-thread wake-ups and the step's own), its share of a step
-on python-can's generic path and on the daemon's current paths.
+the CPU the woken thread spends, not the wall time it sleeps; another thread's work, such as
+the sends that fill a socket for a timed receive, is not counted), two ways:
 
-Usage: ``.venv/bin/python benchmarks/profile_live.py [--n 2000] [--repeats 5]``.
+* **back to back**: ``--n`` calls in a row, median of ``--repeats`` rounds: the part's cost
+  with its code and data in the CPU's caches;
+* **once a step**: one call after each 10 ms sleep, ``--n-step`` calls (median of
+  ``--repeats``), as the live loop calls it: after 10 ms asleep the caches hold other
+  processes' data, and the same call costs several times more (on this machine's
+  virtual CPUs: 4-5x for the estimator's step). The loop's real cost is this column's.
+
+The table gives the cost of one call and the counts of one 10 ms step of the unloaded feed
+(6 input frames, 8 estimate frames, 8 echoes of them read back on udp_multicast, 2 reader-
+thread wake-ups and the step's own). ``--loop`` also runs the daemon's whole raw loop
+(``Daemon._loop_raw`` on :class:`~tireforce.daemon.rawcan.RawCan` over an ``AF_UNIX``
+socket pair fed by ``tests/raw_feeder.py``, as ``tests/test_raw_loop_alloc.py``) and prints
+its CPU per step beside the estimator's step alone once a step, in the same run.
+
+Usage: ``.venv/bin/python benchmarks/profile_live.py [--n 2000] [--n-step 300] [--repeats 5]
+[--loop]``.
 """
 
 from __future__ import annotations
@@ -41,14 +53,33 @@ FRAMES_PER_STEP = 6
 SENT_PER_STEP = 8
 
 
-def _cpu_us(fn: Callable[[], Any], n: int, repeats: int) -> float:
-    """Median CPU time of one call [us]."""
+def _cpu_us(fn: Callable[[], Any], n: int, repeats: int,
+            before: Callable[[], Any] | None = None, pause_s: float = 0.0) -> float:
+    """Median over ``repeats`` rounds of the CPU time of one call [us]: ``n`` calls back to
+    back, or, with ``before`` (untimed, before each call) or ``pause_s`` (a sleep before each
+    call), each call timed alone less an empty call's timing."""
+    clock = time.thread_time_ns
     times = []
     for _ in range(repeats):
-        t0 = time.thread_time_ns()
+        if before is None and not pause_s:
+            t0 = clock()
+            for _ in range(n):
+                fn()
+            times.append((clock() - t0) / n / 1000)
+            continue
+        total = empty = 0
         for _ in range(n):
+            if pause_s:
+                time.sleep(pause_s)
+            if before is not None:
+                before()
+            t0 = clock()
+            t1 = clock()
             fn()
-        times.append((time.thread_time_ns() - t0) / n / 1000)
+            t2 = clock()
+            empty += t1 - t0
+            total += t2 - t1
+        times.append((total - empty) / n / 1000)
     return statistics.median(times)
 
 
@@ -69,10 +100,83 @@ def _wakeup_us(n: int, repeats: int) -> float:
     return statistics.median(out)
 
 
+class _Sender:
+    """Another thread that sends ``count`` datagrams on request (its CPU not this thread's):
+    the frames a timed receive reads are waiting in the socket when it starts."""
+
+    def __init__(self, send: Callable[[], Any], count: int) -> None:
+        self.send, self.count = send, count
+        self.go, self.done = threading.Event(), threading.Event()
+        self.stop = False
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while True:
+            self.go.wait()
+            self.go.clear()
+            if self.stop:
+                return
+            for _ in range(self.count):
+                self.send()
+            self.done.set()
+
+    def __call__(self) -> None:  # the untimed "before" of a timed receive
+        self.done.clear()
+        self.go.set()
+        self.done.wait()
+        time.sleep(0.0005)  # the loopback delivers them (softirq) before the timed part
+
+    def close(self) -> None:
+        self.stop = True
+        self.go.set()
+        self.thread.join()
+
+
+def _raw_loop_us(steps: int) -> tuple[float, float]:
+    """The daemon's raw loop over a socket pair: its thread's CPU per step over ``steps``
+    steps after 300 of start-up, and the wall time per step."""
+    sys.path.insert(0, str(REPO / "tests"))
+    import test_raw_loop_alloc as pair  # noqa: PLC0415 - the tests' socket-pair harness
+
+    result: list[float] = []
+
+    class Window:  # the harness's counting window, timing instead of counting
+        def __init__(self, daemon: Any, first: int, last: int) -> None:
+            self.daemon, self.first, self.last = daemon, first, last
+            self.k, self.done, self.frames = 0, False, 0.0
+            self.t0 = self.w0 = 0.0
+
+        def __call__(self, out: Any) -> None:
+            self.k += 1
+            if self.k == self.first:
+                self.t0, self.w0 = time.thread_time(), time.monotonic()
+            elif self.k == self.last:
+                n = self.last - self.first
+                result.extend([(time.thread_time() - self.t0) / n * 1e6,
+                               (time.monotonic() - self.w0) / n * 1e6])
+                self.done = True
+                self.daemon.request_stop("measured")
+
+    import tempfile  # noqa: PLC0415
+
+    daemon = pair.raw_daemon()
+    with tempfile.TemporaryDirectory(prefix="tireforce-profile-live-") as tmp:
+        frames = pair.structs_file("steady_circle", Path(tmp) / "steady.frames",
+                                   daemon.filters)
+        pair.Window = lambda d, hook, first, last, where=None: Window(d, 300, 300 + steps)
+        pair.run_over_pair(daemon, frames, type("NoHook", (), {"install": lambda self: None})())
+    return result[0], result[1]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--n-step", type=int, default=300,
+                        help="calls timed once a step (each after a 10 ms sleep)")
+    parser.add_argument("--loop", action="store_true",
+                        help="also the daemon's raw loop over a socket pair")
     args = parser.parse_args()
     n, rep = args.n, args.repeats
     config = load_config(CONFIG)
@@ -146,15 +250,31 @@ def main() -> int:
             lag.clear()
             lat.clear()
 
-    rows += [("decode: `InputDecoder.feed` (LogFrame)", "frame", _cpu_us(feed, n, rep)),
-             ("decode: raw handler on the kernel struct", "frame", _cpu_us(feed_raw, n, rep)),
-             ("python-can `Message` -> LogFrame", "frame", _cpu_us(to_frame, n, rep)),
-             ("a step's ~6 frames decoded + estimator, fill, counters (no encoding)", "step",
-              _cpu_us(step_noenc, n, rep)),
-             ("encoding the 8 estimate frames", "step", _cpu_us(encode, n, rep)),
-             ("step logs: CSV line + out-log (8 frames)", "step", _cpu_us(step_logs, n, rep)),
-             ("statistics: lag + latency samples", "step", _cpu_us(stats, n, rep)),
-             ("thread wake-up (a 1 ms sleep's CPU)", "wake-up", _wakeup_us(n, rep))]
+    def per_step(fn: Callable[[], Any], count: int) -> Callable[[], Any]:
+        def calls() -> None:
+            for _ in range(count):
+                fn()
+        return calls
+
+    def timed(part: str, per: str, fn: Callable[[], Any], count: int = 1,
+              before: Callable[[], Any] | None = None) -> tuple[str, str, float, float]:
+        """Back to back, and once a step (a step's ``count`` calls after a 10 ms sleep)."""
+        together = per_step(fn, count)
+        hot = _cpu_us(together, n if before is None else args.n_step, rep, before) / count
+        cold = _cpu_us(together, args.n_step, rep, before, pause_s=0.01) / count
+        return part, per, hot, cold
+
+    rows += [timed("decode: `InputDecoder.feed` (LogFrame)", "frame", feed, FRAMES_PER_STEP),
+             timed("decode: raw handler on the kernel struct", "frame", feed_raw,
+                   FRAMES_PER_STEP),
+             timed("python-can `Message` -> LogFrame", "frame", to_frame, FRAMES_PER_STEP),
+             timed("a step's ~6 frames decoded + estimator, fill, counters (no encoding)",
+                   "step", step_noenc),
+             timed("encoding the 8 estimate frames", "step", encode),
+             timed("step logs: CSV line + out-log (8 frames)", "step", step_logs),
+             timed("statistics: lag + latency samples", "step", stats)]
+    wake = _wakeup_us(n, rep)
+    rows.append(("thread wake-up (a 1 ms sleep's CPU)", "wake-up", wake, wake))
 
     try:
         tx = open_bus("udp_multicast", GROUP)
@@ -168,64 +288,65 @@ def main() -> int:
         msg = messages[0]
         fixed = FixedFrames(pipeline.encoder.frames)
         end = udp_endpoint(tx)
-        assert end is not None
-
-        stop = threading.Event()
-
-        def sink(sock: Any) -> None:  # the datagrams sent, read away in another thread
-            sock.settimeout(0.1)
-            while not stop.is_set():
-                try:
-                    sock.recv(4096)
-                except OSError:
-                    continue
-
-        sinks = [threading.Thread(target=sink, args=(udp_endpoint(b).socket,), daemon=True)
-                 for b in (tx,)]  # type: ignore[union-attr]
-        for th in sinks:
-            th.start()
+        rx_end = udp_endpoint(rx)
+        assert end is not None and rx_end is not None
 
         def pc_send() -> None:
             tx.send(msg)
 
-        def pc_recv() -> None:  # 8 datagrams sent, then read by python-can
-            for _ in range(SENT_PER_STEP):
-                tx.send(msg)
-            for _ in range(SENT_PER_STEP):
-                rx.recv(0.1)
-
         def send_udp() -> None:
             fixed.send_udp(end, 0)
+
+        rows += [timed("udp: python-can `bus.send` (msgpack of a Message)", "frame", pc_send,
+                       SENT_PER_STEP),
+                 timed("udp: `FixedFrames.send_udp` (datagram packed once)", "frame",
+                       send_udp, SENT_PER_STEP)]
+        rx_sock = rx_end.socket
+        rx_sock.setblocking(False)
+        while True:  # what the sends above left in the receiver's socket
+            try:
+                rx_sock.recv(4096)
+            except OSError:
+                break
+        rx_sock.setblocking(True)
+        sender = _Sender(pc_send, SENT_PER_STEP)  # another thread: its CPU is not timed
+
+        def pc_recv() -> None:  # python-can reads the 8 waiting datagrams
+            for _ in range(SENT_PER_STEP):
+                rx.recv(0.1)
 
         reader = FrameReader(lambda: rx)
         reader.open()
         got: list[Any] = []
 
-        def direct_recv() -> None:  # 8 datagrams sent, then one drain
-            for _ in range(SENT_PER_STEP):
-                tx.send(msg)
+        def direct_recv() -> None:  # the daemon's drain of the 8 waiting datagrams
             reader._drain_udp(reader.udp, SENT_PER_STEP)  # type: ignore[arg-type]
             reader.take(1e12, got)
             got.clear()
 
-        send_us = _cpu_us(pc_send, n, rep)
-        send_udp_us = _cpu_us(send_udp, n, rep)
-        stop.set()
-        for th in sinks:
-            th.join()
-        udp_endpoint(tx).socket.settimeout(None)  # type: ignore[union-attr]
-        rows += [("udp: python-can `bus.send` (msgpack of a Message)", "frame", send_us),
-                 ("udp: `FixedFrames.send_udp` (datagram packed once)", "frame", send_udp_us),
-                 ("udp: python-can `bus.recv` (select, recvmsg, checked Message)", "frame",
-                  _cpu_us(pc_recv, n // 8, rep) / SENT_PER_STEP - send_us),
-                 ("udp: direct drain of 8 (recvmsg, msgpack -> LogFrame, queue)", "frame",
-                  _cpu_us(direct_recv, n // 8, rep) / SENT_PER_STEP - send_us)]
+        for part, fn in (("udp: python-can `bus.recv` (select, recvmsg, checked Message)",
+                          pc_recv),
+                         ("udp: direct drain of 8 (recvmsg, msgpack -> LogFrame, queue)",
+                          direct_recv)):
+            _, _, hot, cold = timed(part, "frame", fn, before=sender)
+            rows.append((part, "frame", hot / SENT_PER_STEP, cold / SENT_PER_STEP))
+        sender.close()
         tx.shutdown()
+        rx.shutdown()
     width = max(len(r[0]) for r in rows)
-    print(f"CPU per call, this thread, median of {rep} x {n} (python {sys.version.split()[0]})")
-    print(f"{'part':<{width}}  {'per':>8}  {'us':>8}")
-    for part, per, us in rows:
-        print(f"{part:<{width}}  {per:>8}  {us:8.2f}")
+    print(f"CPU per call [us], this thread, median of {rep} rounds (python "
+          f"{sys.version.split()[0]}): back to back ({n} calls) and once a step (a step's "
+          f"calls after a 10 ms sleep, {args.n_step} steps)")
+    print(f"{'part':<{width}}  {'per':>8}  {'b2b':>8}  {'a step':>8}")
+    for part, per, hot, cold in rows:
+        print(f"{part:<{width}}  {per:>8}  {hot:8.2f}  {cold:8.2f}")
+    if args.loop:
+        loop_us, wall_us = _raw_loop_us(args.n_step * 4)
+        alone = _cpu_us(per_step(step_noenc, 1), args.n_step, rep, pause_s=0.01)
+        print(f"the daemon's raw loop over a socket pair (steady circle, {args.n_step * 4} "
+              f"steps of {wall_us:.0f} us): {loop_us:.1f} us of CPU a step; the step alone "
+              f"once a step (decode, estimator, fill; no encoding) {alone:.1f} us: "
+              f"{loop_us / alone:.2f}x")
     return 0
 
 

@@ -31,6 +31,8 @@ from typing import Any
 GROUP = "239.74.163.2"
 """python-can's default IPv4 group (administratively scoped); hop limit 1."""
 ESTIMATE_IDS = (0x600, 0x601, 0x602, 0x603, 0x604, 0x605, 0x606, 0x607)
+STATUS_ID = 0x605
+"""TF_STATUS: the last frame of every step."""
 LOAD_IDS = tuple(range(0x300, 0x340))
 """The load generator's IDs: none of the profile's, none of the estimates'."""
 _stop = False
@@ -277,10 +279,17 @@ def cpu(args: argparse.Namespace) -> int:
     """The CPU of one live loop over the fed span (issue 16's comparison): ``--who daemon``
     (``tireforce run``, no file outputs) or ``peer`` (``benchmarks/live_peer.py``), started,
     given ``--warm-s`` to settle, fed the log at its real rate for ``--seconds``; its user +
-    system time from /proc/PID/stat over the feed, to ``--out`` as JSON."""
+    system time from /proc/PID/stat over the feed and the steps it ran then (its TF_STATUS
+    frames at a receiver of their own), to ``--out`` as JSON."""
     _network()
+    out = Path(args.out)
     me = [sys.executable, str(Path(__file__).resolve())]
     repo = Path(__file__).resolve().parent.parent
+    received = out.with_suffix(".received.txt")
+    ready = out.with_suffix(".rx.ready")
+    receiver = subprocess.Popen([*me, "receive", "--channel", GROUP, "--out", str(received),
+                                 "--ready", str(ready)])
+    _wait_for(ready, 20.0)
     if args.who == "daemon":
         cmd = [sys.executable, "-m", "tireforce.cli", "run", "--config", args.config,
                "--interface", "udp_multicast", "--channel", GROUP, "--stats-interval", "3600",
@@ -288,22 +297,27 @@ def cpu(args: argparse.Namespace) -> int:
     else:
         cmd = [sys.executable, str(repo / "benchmarks" / "live_peer.py"), "--config",
                args.config, "--interface", "udp_multicast", "--channel", GROUP, "--seconds",
-               "3600", "--out", str(Path(args.out).with_suffix(".peer.json"))]
+               "3600", "--out", str(out.with_suffix(".peer.json"))]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         time.sleep(args.warm_s)
-        cpu0, t0 = _cpu_s(proc.pid), time.monotonic()
+        cpu0, t0 = _cpu_s(proc.pid), mono_us()
         subprocess.run([*me, "feed", "--log", args.log, "--channel", GROUP, "--seconds",
-                        str(args.seconds), "--report", str(Path(args.out).with_suffix(
-                            ".feed.json"))], check=True, timeout=args.seconds + 60)
-        cpu1, t1 = _cpu_s(proc.pid), time.monotonic()
+                        str(args.seconds), "--report", str(out.with_suffix(".feed.json"))],
+                       check=True, timeout=args.seconds + 60)
+        cpu1, t1 = _cpu_s(proc.pid), mono_us()
     finally:
         proc.send_signal(signal.SIGTERM)
         try:
             proc.wait(timeout=20.0)
         except subprocess.TimeoutExpired:
             proc.kill()
-    Path(args.out).write_text(json.dumps({"cpu_s": cpu1 - cpu0, "wall_s": t1 - t0}))
+        receiver.send_signal(signal.SIGTERM)
+        receiver.wait(timeout=20.0)
+    steps = sum(1 for ln in received.read_text().splitlines()
+                if int(ln.split()[1]) == STATUS_ID and t0 <= int(ln.split()[0]) <= t1)
+    out.write_text(json.dumps({"cpu_s": cpu1 - cpu0, "wall_s": (t1 - t0) / 1e6,
+                               "steps": steps}))
     return 0
 
 

@@ -28,6 +28,7 @@ import re
 import shlex
 import shutil
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -758,24 +759,57 @@ def test_the_raw_live_loop_makes_no_allocator_call_per_step(
     assert calls == 0, f"{calls} allocator calls in {steps} steps"
 
 
-def _cpu_s(pid: int) -> float:
+def _cpu_s(pid: int) -> tuple[float, float]:
+    """A process's user and system CPU seconds so far (/proc/PID/stat)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    tick = os.sysconf("SC_CLK_TCK")
+    return int(fields[11]) / tick, int(fields[12]) / tick
 
 
-def _cpu_run(cmd: list[str], seconds: float, drive_log: Path, warm_s: float) -> tuple[float,
-                                                                                     float]:
-    """CPU seconds of ``cmd`` over ``seconds`` of the looped drive after ``warm_s`` (its
-    start-up, not counted), and the wall time measured."""
+CPU_SPAN_S = 20.0
+"""The measured span of each run."""
+CPU_SETTLE_S = 20.0
+"""From a loop's first TF_STATUS on the bus to the span (its start-up: imports took 15-30 s
+here under emulation, the first steps run each path's code for the first time)."""
+CPU_PAIRS = 2
+"""Daemon and peer runs, alternating (the emulated CPU's load varies from minute to minute)."""
+STATUS_ID = cantools.database.load_file(
+    str(load_config(CONFIG).estimates_dbc_path)).get_message_by_name("TF_STATUS").frame_id
+
+
+def _status_counter() -> subprocess.Popen[bytes]:
+    """candump of TF_STATUS (one a step, whoever sends it) to a pipe: a line per frame."""
+    return subprocess.Popen([_tool("candump"), f"{VCAN},{STATUS_ID:03X}:7FF"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+
+
+def _count_lines(proc: subprocess.Popen[bytes]) -> int:
+    proc.terminate()
+    out, _ = proc.communicate(timeout=30)
+    return out.count(b"\n")
+
+
+def _cpu_run(cmd: list[str], drive_log: Path) -> dict[str, float]:
+    """One live loop on the looped drive: its user and system CPU seconds over CPU_SPAN_S
+    after its start-up, the wall time, and the steps it ran in that span (its TF_STATUS
+    frames on the bus: a loop that falls behind its 100 Hz runs fewer steps than the wall
+    time has deadlines)."""
     player = subprocess.Popen([_tool("canplayer"), "-I", str(drive_log), "-l", "i",
                                replay_channel_map(drive_log)])
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:
-        time.sleep(warm_s)
-        c0, w0 = _cpu_s(proc.pid), time.monotonic()
-        time.sleep(seconds)
-        c1, w1 = _cpu_s(proc.pid), time.monotonic()
+        first = subprocess.run([_tool("candump"), "-n", "1", f"{VCAN},{STATUS_ID:03X}:7FF"],
+                               capture_output=True, timeout=300, check=True)
+        assert first.stdout, "no TF_STATUS frame from the loop"
+        time.sleep(CPU_SETTLE_S)
+        counter = _status_counter()
+        time.sleep(0.5)  # candump's socket is open before the span starts
+        (u0, s0), w0 = _cpu_s(proc.pid), time.monotonic()
+        time.sleep(CPU_SPAN_S)
+        (u1, s1), w1 = _cpu_s(proc.pid), time.monotonic()
+        steps = _count_lines(counter)
+        assert proc.poll() is None, f"{cmd[1:3]} ended during the span"
     finally:
         proc.send_signal(signal.SIGTERM)
         try:
@@ -784,31 +818,54 @@ def _cpu_run(cmd: list[str], seconds: float, drive_log: Path, warm_s: float) -> 
             proc.kill()
         player.terminate()
         player.wait(30)
-    return c1 - c0, w1 - w0
+    return {"user_s": u1 - u0, "sys_s": s1 - s0, "wall_s": w1 - w0, "steps": steps}
 
 
 def test_cpu_per_step_of_the_daemon_and_of_a_python_can_peer(
         drive_log: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
     """A benchmark (no timing asserted): the daemon (raw path) and the peer of
-    ``benchmarks/live_peer.py`` (python-can Notifier + cantools, the same estimator), one
-    after the other on the same looped drive, each's CPU from /proc/PID/stat over the same
-    span after its start-up; CPU per 10 ms step and the ratio printed."""
+    ``benchmarks/live_peer.py`` (python-can Notifier + cantools, the same estimator),
+    CPU_PAIRS times each, alternating, on the same looped drive, each's CPU from
+    /proc/PID/stat over the same span after its start-up, and the steps it ran in the span
+    (its TF_STATUS frames): CPU per step run (CPU seconds / steps), medians, the ratio
+    printed; and beside it CPU per 10 ms of wall time (what a loop that keeps its 100 Hz
+    would spend a step)."""
     out = tmp_path_factory.mktemp("cpu_peer")
-    span_s, warm_s = 20.0, 60.0
-    daemon_cpu, daemon_wall = _cpu_run(
-        [sys.executable, "-m", "tireforce.cli", "run", "--config", str(CONFIG), "--interface",
-         "socketcan", "--channel", VCAN, "--stats-interval", "3600", "--force"],
-        span_s, drive_log, warm_s)
-    peer_cpu, peer_wall = _cpu_run(
-        [sys.executable, str(REPO / "benchmarks" / "live_peer.py"), "--config", str(CONFIG),
-         "--interface", "socketcan", "--channel", VCAN, "--seconds", "600", "--out",
-         str(out / "peer.json")], span_s, drive_log, warm_s)
-    d_us = 1e6 * daemon_cpu / (daemon_wall * 100)
-    p_us = 1e6 * peer_cpu / (peer_wall * 100)
-    line = (f"CPU per 10 ms step on {VCAN} (emulated VM), {span_s:g} s each after "
-            f"{warm_s:g} s of start-up: daemon raw path {d_us:.0f} us ({daemon_cpu:.2f} s "
-            f"CPU in {daemon_wall:.1f} s), python-can + cantools peer {p_us:.0f} us "
-            f"({peer_cpu:.2f} s in {peer_wall:.1f} s): peer/daemon {p_us / d_us:.2f}x")
+    daemon_cmd = [sys.executable, "-m", "tireforce.cli", "run", "--config", str(CONFIG),
+                  "--interface", "socketcan", "--channel", VCAN, "--stats-interval", "3600",
+                  "--force"]
+    peer_cmd = [sys.executable, str(REPO / "benchmarks" / "live_peer.py"), "--config",
+                str(CONFIG), "--interface", "socketcan", "--channel", VCAN, "--seconds",
+                "600", "--out", str(out / "peer.json")]
+    runs: dict[str, list[dict[str, float]]] = {"daemon": [], "peer": []}
+    for _ in range(CPU_PAIRS):
+        runs["daemon"].append(_cpu_run(daemon_cmd, drive_log))
+        runs["peer"].append(_cpu_run(peer_cmd, drive_log))
+    for who, rs in runs.items():
+        for r in rs:
+            assert r["steps"] > 0, f"{who}: no step in the span"
+
+    def per_step_us(r: dict[str, float]) -> float:
+        return 1e6 * (r["user_s"] + r["sys_s"]) / r["steps"]
+
+    def per_10ms_us(r: dict[str, float]) -> float:
+        return 1e6 * (r["user_s"] + r["sys_s"]) / (r["wall_s"] * 100)
+
+    def describe(who: str) -> str:
+        rs = runs[who]
+        return (f"{statistics.median(per_step_us(r) for r in rs):,.0f} us a step run ("
+                + "; ".join(f"{per_step_us(r):,.0f} us: {r['user_s']:.2f} s user + "
+                            f"{r['sys_s']:.2f} s system, {r['steps']:.0f} steps in "
+                            f"{r['wall_s']:.1f} s" for r in rs) + ")")
+
+    d = statistics.median(per_step_us(r) for r in runs["daemon"])
+    p = statistics.median(per_step_us(r) for r in runs["peer"])
+    d10 = statistics.median(per_10ms_us(r) for r in runs["daemon"])
+    p10 = statistics.median(per_10ms_us(r) for r in runs["peer"])
+    line = (f"CPU per step on {VCAN} (emulated VM), {CPU_PAIRS} runs each of {CPU_SPAN_S:g} s "
+            f"after start-up, alternating: daemon raw path {describe('daemon')}; python-can + "
+            f"cantools peer {describe('peer')}: peer/daemon {p / d:.2f}x (target >= 4x). "
+            f"CPU per 10 ms of wall time: daemon {d10:,.0f} us, peer {p10:,.0f} us "
+            f"({p10 / d10:.2f}x)")
     (bench_dir("cpu", tmp_path_factory) / "result.txt").write_text(line + "\n")
     print(line)
-    assert daemon_cpu > 0 and peer_cpu > 0
