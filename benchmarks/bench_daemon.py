@@ -19,7 +19,9 @@ saturated 500 kbit/s bus). All times on the one monotonic clock of the machine:
 Then the baseline (issue 16): the daemon (no file outputs) and the peer of
 ``benchmarks/live_peer.py`` (the loop a user would write with python-can and cantools
 around the same estimator), each alone in a fresh namespace on the same unaligned feed
-(the profile's frames at their real rate, unloaded), CPU per step from /proc/PID/stat
+(the profile's frames at their real rate, unloaded), CPU per step run: the user + system
+time from /proc/PID/stat over the feed divided by the steps it ran then (its TF_STATUS
+frames at a receiver of their own: a loop that falls behind its 100 Hz runs fewer)
 (``--pairs`` runs of each, alternating): medians, and the ratio peer/daemon.
 
 ``--rt`` runs the daemon of the latency runs under SCHED_FIFO (``chrt -f 50``), as a unit's
@@ -154,6 +156,8 @@ def main() -> int:
                                 str(log_path), "--out", str(out), "--seconds",
                                 str(args.seconds)], check=True, timeout=args.seconds + 180)
                 r = json.loads(out.read_text())
+                if not 0 < r["steps"] <= r["wall_s"] * 1e6 / DT_US + 2:
+                    raise SystemExit(f"{who}: {r['steps']} steps counted in {r['wall_s']} s")
                 cpu[who].append(1e6 * r["cpu_s"] / r["steps"])  # CPU per step run
                 steps[who].append(r["steps"])
         if args.pairs:

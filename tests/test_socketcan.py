@@ -777,19 +777,22 @@ STATUS_ID = cantools.database.load_file(
     str(load_config(CONFIG).estimates_dbc_path)).get_message_by_name("TF_STATUS").frame_id
 
 
-def _status_counter() -> subprocess.Popen[bytes]:
-    """candump of TF_STATUS (one a step, whoever sends it) to a pipe: a line per frame."""
-    return subprocess.Popen([_tool("candump"), f"{VCAN},{STATUS_ID:03X}:7FF"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+def _status_counter(path: Path) -> subprocess.Popen[bytes]:
+    """candump of TF_STATUS (one a step, whoever sends it) to ``path``: a line per frame (a
+    file, not a pipe: a pipe nobody reads fills at 64 KiB, and candump waits)."""
+    with path.open("wb") as out:
+        return subprocess.Popen([_tool("candump"), f"{VCAN},{STATUS_ID:03X}:7FF"],
+                                stdout=out, stderr=subprocess.DEVNULL)
 
 
-def _count_lines(proc: subprocess.Popen[bytes]) -> int:
+def _count_lines(proc: subprocess.Popen[bytes], path: Path) -> int:
+    """The frames candump wrote, once it has ended (SIGTERM: it flushes and exits)."""
     proc.terminate()
-    out, _ = proc.communicate(timeout=30)
-    return out.count(b"\n")
+    proc.wait(30)
+    return path.read_bytes().count(b"\n")
 
 
-def _cpu_run(cmd: list[str], drive_log: Path) -> dict[str, float]:
+def _cpu_run(cmd: list[str], drive_log: Path, counted: Path) -> dict[str, float]:
     """One live loop on the looped drive: its user and system CPU seconds over CPU_SPAN_S
     after its start-up, the wall time, and the steps it ran in that span (its TF_STATUS
     frames on the bus: a loop that falls behind its 100 Hz runs fewer steps than the wall
@@ -803,12 +806,12 @@ def _cpu_run(cmd: list[str], drive_log: Path) -> dict[str, float]:
                                capture_output=True, timeout=300, check=True)
         assert first.stdout, "no TF_STATUS frame from the loop"
         time.sleep(CPU_SETTLE_S)
-        counter = _status_counter()
+        counter = _status_counter(counted)
         time.sleep(0.5)  # candump's socket is open before the span starts
         (u0, s0), w0 = _cpu_s(proc.pid), time.monotonic()
         time.sleep(CPU_SPAN_S)
         (u1, s1), w1 = _cpu_s(proc.pid), time.monotonic()
-        steps = _count_lines(counter)
+        steps = _count_lines(counter, counted)
         assert proc.poll() is None, f"{cmd[1:3]} ended during the span"
     finally:
         proc.send_signal(signal.SIGTERM)
@@ -838,12 +841,12 @@ def test_cpu_per_step_of_the_daemon_and_of_a_python_can_peer(
                 str(CONFIG), "--interface", "socketcan", "--channel", VCAN, "--seconds",
                 "600", "--out", str(out / "peer.json")]
     runs: dict[str, list[dict[str, float]]] = {"daemon": [], "peer": []}
-    for _ in range(CPU_PAIRS):
-        runs["daemon"].append(_cpu_run(daemon_cmd, drive_log))
-        runs["peer"].append(_cpu_run(peer_cmd, drive_log))
+    for k in range(CPU_PAIRS):
+        runs["daemon"].append(_cpu_run(daemon_cmd, drive_log, out / f"daemon_{k}.candump"))
+        runs["peer"].append(_cpu_run(peer_cmd, drive_log, out / f"peer_{k}.candump"))
     for who, rs in runs.items():
         for r in rs:
-            assert r["steps"] > 0, f"{who}: no step in the span"
+            assert 0 < r["steps"] <= r["wall_s"] * 100 + 2, (who, r)  # at most a step a 10 ms
 
     def per_step_us(r: dict[str, float]) -> float:
         return 1e6 * (r["user_s"] + r["sys_s"]) / r["steps"]
