@@ -778,18 +778,22 @@ STATUS_ID = cantools.database.load_file(
 
 
 def _status_counter(path: Path) -> subprocess.Popen[bytes]:
-    """candump of TF_STATUS (one a step, whoever sends it) to ``path``: a line per frame (a
-    file, not a pipe: a pipe nobody reads fills at 64 KiB, and candump waits)."""
+    """candump of TF_STATUS (one a step, whoever sends it) to ``path``, each frame with its
+    kernel stamp (wall clock): a file, not a pipe (a pipe nobody reads fills at 64 KiB, and
+    candump waits)."""
     with path.open("wb") as out:
-        return subprocess.Popen([_tool("candump"), f"{VCAN},{STATUS_ID:03X}:7FF"],
+        return subprocess.Popen([_tool("candump"), "-t", "a", f"{VCAN},{STATUS_ID:03X}:7FF"],
                                 stdout=out, stderr=subprocess.DEVNULL)
 
 
-def _count_lines(proc: subprocess.Popen[bytes], path: Path) -> int:
-    """The frames candump wrote, once it has ended (SIGTERM: it flushes and exits)."""
+def _count_frames(proc: subprocess.Popen[bytes], path: Path, start: float, end: float) -> int:
+    """The frames candump wrote with stamps in [start, end] (wall clock), once it has ended
+    (SIGTERM: it flushes and exits)."""
     proc.terminate()
     proc.wait(30)
-    return path.read_bytes().count(b"\n")
+    stamps = [float(line.split(b")", 1)[0].lstrip(b" (")) for line in
+              path.read_bytes().splitlines() if line.strip()]
+    return sum(1 for t in stamps if start <= t <= end)
 
 
 def _cpu_run(cmd: list[str], drive_log: Path, counted: Path) -> dict[str, float]:
@@ -808,10 +812,11 @@ def _cpu_run(cmd: list[str], drive_log: Path, counted: Path) -> dict[str, float]
         time.sleep(CPU_SETTLE_S)
         counter = _status_counter(counted)
         time.sleep(0.5)  # candump's socket is open before the span starts
-        (u0, s0), w0 = _cpu_s(proc.pid), time.monotonic()
+        (u0, s0), w0, r0 = _cpu_s(proc.pid), time.monotonic(), time.time()
         time.sleep(CPU_SPAN_S)
-        (u1, s1), w1 = _cpu_s(proc.pid), time.monotonic()
-        steps = _count_lines(counter, counted)
+        (u1, s1), w1, r1 = _cpu_s(proc.pid), time.monotonic(), time.time()
+        time.sleep(0.5)  # the span's last frames reach candump
+        steps = _count_frames(counter, counted, r0, r1)
         assert proc.poll() is None, f"{cmd[1:3]} ended during the span"
     finally:
         proc.send_signal(signal.SIGTERM)
