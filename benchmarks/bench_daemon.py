@@ -14,7 +14,9 @@ saturated 500 kbit/s bus). All times on the one monotonic clock of the machine:
   includes the LEAD_US the frames wait for their deadline;
 * step jitter: TF_STATUS received - the step's deadline, p99 of its deviation from the
   median (target <= 0.5 ms); and the p99 deviation of the period from 10 ms;
-* CPU: the daemon's user + system time over the fed span (target <= 3 % of one core).
+* CPU: the daemon's user + system time over the fed span (target <= 3 % of one core);
+* steal: the share of the machine's CPU time its hypervisor gave to others during the run
+  (/proc/stat): on a shared virtual machine the latency's tail follows it.
 
 Then the baseline (issue 16): the daemon (no file outputs) and the peer of
 ``benchmarks/live_peer.py`` (the loop a user would write with python-can and cantools
@@ -64,6 +66,18 @@ its deadline; a burst the feeder sent later (held up on this 2-core machine) bel
 next step and is counted instead."""
 DT_US = 10_000
 STATUS_ID = 0x605
+
+
+def _cpu_times() -> list[int]:
+    """The machine's CPU times so far (/proc/stat's ``cpu`` line, in ticks)."""
+    return [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+
+
+def _steal_percent(before: list[int], after: list[int]) -> float:
+    """The share of the CPUs' time the hypervisor gave to others between two readings (a
+    virtual machine's vCPUs not running: every wake-up then waits)."""
+    spent = [b - a for a, b in zip(before, after, strict=True)]
+    return 100.0 * spent[7] / max(1, sum(spent[:8]))
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -130,6 +144,9 @@ def main() -> int:
                         help="daemon/peer CPU runs of each (0: none)")
     parser.add_argument("--only-cpu", action="store_true",
                         help="only the daemon/peer CPU comparison")
+    parser.add_argument("--nice", type=int, default=0,
+                        help="the latency runs with the daemon at this nice value (as a unit's "
+                             "Nice=; default 0)")
     parser.add_argument("--rt", action="store_true",
                         help="the latency runs with the daemon under SCHED_FIFO 50 (chrt -f)")
     args = parser.parse_args()
@@ -181,8 +198,12 @@ def main() -> int:
                 cmd += ["--load-fps", str(load)]
             if args.rt:
                 cmd.append("--rt")
+            if args.nice:
+                cmd += ["--nice", str(args.nice)]
+            before = _cpu_times()
             subprocess.run(cmd, check=True, timeout=args.seconds + 120)  # noqa: S603
             results[name] = _measure(out, profile_ids)
+            results[name]["steal_percent"] = _steal_percent(before, _cpu_times())
     loaded, unloaded = results["loaded"], results["unloaded"]
     print(f"tireforce run at 100 Hz over udp_multicast in a network namespace, {args.seconds:g} s"
           f" of {SCENARIO} per run; inputs in bursts {LEAD_US} us before the deadlines")
@@ -198,6 +219,7 @@ def main() -> int:
         ("step jitter p99 [ms]", "jitter_p99_ms", "{:.3f}", "<= 0.5"),
         ("period jitter p99 [ms]", "period_jitter_p99_ms", "{:.3f}", ""),
         ("CPU [% of one core]", "cpu_percent", "{:.1f}", "<= 3"),
+        ("steal [% of the CPUs' time]", "steal_percent", "{:.1f}", ""),
     ]
     for label, key, fmt, target in lines:
         print(f"{label:34}{fmt.format(loaded[key]):>16}{fmt.format(unloaded[key]):>16}"

@@ -4,8 +4,8 @@ objects (the reference car's profile and estimates, a simulated drive's frames),
 real udp_multicast group (the host's loopback multicast) where the part is a bus call.
 
 Each part is timed in CPU time of this thread (``time.thread_time_ns``: a wake-up's cost is
-the CPU the woken thread spends, not the wall time it sleeps; another thread's work, such as
-the sends that fill a socket for a timed receive, is not counted), two ways:
+the CPU the woken thread spends, not the wall time it sleeps; what a timed call needs first,
+such as the datagrams a timed receive reads, is done untimed before it), two ways:
 
 * **back to back**: ``--n`` calls in a row, median of ``--repeats`` rounds: the part's cost
   with its code and data in the CPU's caches;
@@ -13,6 +13,9 @@ the sends that fill a socket for a timed receive, is not counted), two ways:
   ``--repeats``), as the live loop calls it: after 10 ms asleep the caches hold other
   processes' data, and the same call costs several times more (on this machine's
   virtual CPUs: 4-5x for the estimator's step). The loop's real cost is this column's.
+
+The three ways of sending a step's 8 frames on udp_multicast are timed in turns, call by
+call (the machine's speed drifts from second to second; apart, their order can flip).
 
 The table gives the cost of one call and the counts of one 10 ms step of the unloaded feed
 (6 input frames, 8 estimate frames, 8 echoes of them read back on udp_multicast, 2 reader-
@@ -28,6 +31,7 @@ Usage: ``.venv/bin/python benchmarks/profile_live.py [--n 2000] [--n-step 300] [
 from __future__ import annotations
 
 import argparse
+import select
 import statistics
 import sys
 import threading
@@ -83,6 +87,29 @@ def _cpu_us(fn: Callable[[], Any], n: int, repeats: int,
     return statistics.median(times)
 
 
+def _interleaved_us(fns: list[Callable[[], Any]], n: int, repeats: int,
+                    before: Callable[[], Any], pause_s: float = 0.0) -> list[float]:
+    """:func:`_cpu_us` of several ways of doing one thing, taken in turns call by call (so
+    that the machine's drift from second to second falls on each alike): each's median."""
+    clock = time.thread_time_ns
+    out: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        totals = [0] * len(fns)
+        for _ in range(n):
+            for k, fn in enumerate(fns):
+                if pause_s:
+                    time.sleep(pause_s)
+                before()
+                t0 = clock()
+                t1 = clock()
+                fn()
+                t2 = clock()
+                totals[k] += (t2 - t1) - (t1 - t0)
+        for k in range(len(fns)):
+            out[k].append(totals[k] / n / 1000)
+    return [statistics.median(v) for v in out]
+
+
 def _wakeup_us(n: int, repeats: int) -> float:
     """CPU of one wake-up of a sleeping thread (a sleep of 1 ms, its CPU less the loop's)."""
     out: list[float] = []
@@ -100,37 +127,16 @@ def _wakeup_us(n: int, repeats: int) -> float:
     return statistics.median(out)
 
 
-class _Sender:
-    """Another thread that sends ``count`` datagrams on request (its CPU not this thread's):
-    the frames a timed receive reads are waiting in the socket when it starts."""
-
-    def __init__(self, send: Callable[[], Any], count: int) -> None:
-        self.send, self.count = send, count
-        self.go, self.done = threading.Event(), threading.Event()
-        self.stop = False
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        while True:
-            self.go.wait()
-            self.go.clear()
-            if self.stop:
-                return
-            for _ in range(self.count):
-                self.send()
-            self.done.set()
-
-    def __call__(self) -> None:  # the untimed "before" of a timed receive
-        self.done.clear()
-        self.go.set()
-        self.done.wait()
-        time.sleep(0.0005)  # the loopback delivers them (softirq) before the timed part
-
-    def close(self) -> None:
-        self.stop = True
-        self.go.set()
-        self.thread.join()
+def _drain(sock: Any) -> None:
+    """Read away what a socket holds (the loopback's copies of a sender's datagrams count
+    against its send buffer until read)."""
+    sock.setblocking(False)
+    while True:
+        try:
+            sock.recv(4096)
+        except OSError:
+            break
+    sock.setblocking(True)
 
 
 def _raw_loop_us(steps: int) -> tuple[float, float]:
@@ -297,19 +303,28 @@ def main() -> int:
         def send_udp() -> None:
             fixed.send_udp(end, 0)
 
-        rows += [timed("udp: python-can `bus.send` (msgpack of a Message)", "frame", pc_send,
-                       SENT_PER_STEP),
-                 timed("udp: `FixedFrames.send_udp` (datagram packed once)", "frame",
-                       send_udp, SENT_PER_STEP)]
-        rx_sock = rx_end.socket
-        rx_sock.setblocking(False)
-        while True:  # what the sends above left in the receiver's socket
-            try:
-                rx_sock.recv(4096)
-            except OSError:
-                break
-        rx_sock.setblocking(True)
-        sender = _Sender(pc_send, SENT_PER_STEP)  # another thread: its CPU is not timed
+        def drained() -> None:  # untimed, before each timed step's calls
+            _drain(end.socket)
+            _drain(rx_end.socket)
+            select.select([], [end.socket], [], 0.1)  # room in the send buffer again
+
+        def sent() -> None:  # untimed: the 8 datagrams a timed receive reads
+            drained()
+            for _ in range(SENT_PER_STEP):
+                tx.send(msg)
+            _drain(end.socket)  # the sender's own copies
+
+        def send_all() -> None:  # the step's 8 frames in one sendmmsg
+            fixed.send_udp_all(end)
+
+        sends = [("udp: python-can `bus.send` (msgpack of a Message)", per_step(pc_send, 8)),
+                 ("udp: `FixedFrames.send_udp` (datagram packed once)", per_step(send_udp, 8)),
+                 ("udp: `FixedFrames.send_udp_all` (the 8 in one sendmmsg), per frame",
+                  send_all)]
+        hot = _interleaved_us([fn for _, fn in sends], args.n_step, rep, drained)
+        cold = _interleaved_us([fn for _, fn in sends], args.n_step, rep, drained, 0.01)
+        rows += [(part, "frame", h / SENT_PER_STEP, c / SENT_PER_STEP)
+                 for (part, _), h, c in zip(sends, hot, cold, strict=True)]
 
         def pc_recv() -> None:  # python-can reads the 8 waiting datagrams
             for _ in range(SENT_PER_STEP):
@@ -328,9 +343,8 @@ def main() -> int:
                           pc_recv),
                          ("udp: direct drain of 8 (recvmsg, msgpack -> LogFrame, queue)",
                           direct_recv)):
-            _, _, hot, cold = timed(part, "frame", fn, before=sender)
+            _, _, hot, cold = timed(part, "frame", fn, before=sent)
             rows.append((part, "frame", hot / SENT_PER_STEP, cold / SENT_PER_STEP))
-        sender.close()
         tx.shutdown()
         rx.shutdown()
     width = max(len(r[0]) for r in rows)

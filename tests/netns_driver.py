@@ -237,6 +237,8 @@ def run(args: argparse.Namespace) -> int:
                                    str(args.load_fps), "--report", str(out / "load.json")])
     with (out / "daemon.err").open("w") as err:
         rt = [shutil.which("chrt") or "chrt", "-f", "50"] if args.rt else []
+        if args.nice:
+            rt = [shutil.which("nice") or "nice", "-n", str(args.nice), *rt]
         daemon = subprocess.Popen(
             [*rt, sys.executable, "-m", "tireforce.cli", "run", "--config", args.config,
              "--interface", "udp_multicast", "--channel", GROUP, "--csv",
@@ -461,6 +463,7 @@ def main() -> int:
     r.add_argument("--align", action="store_true")
     r.add_argument("--lead-us", type=int, default=300)
     r.add_argument("--rt", action="store_true", help="the daemon under SCHED_FIFO 50 (chrt)")
+    r.add_argument("--nice", type=int, default=0, help="the daemon's nice value (nice -n)")
     f = sub.add_parser("feed")
     f.add_argument("--log", required=True)
     f.add_argument("--channel", required=True)

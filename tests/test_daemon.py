@@ -736,3 +736,40 @@ def test_another_sender_of_the_estimate_ids_is_counted_and_flagged(
     assert 1 <= len(flagged) <= 3
     warnings = [r for r in caplog.records if "did not send" in r.getMessage()]
     assert len(warnings) == 1
+
+
+def test_the_udp_batch_send_counts_what_went_and_what_did_not(
+        setup: tuple[TireforceConfig, Any, Any, SimResult],
+        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    """On udp_multicast a step's frames go in one ``sendmmsg`` (``FixedFrames.send_udp_all``):
+    a partial send (a full send buffer) counts the frames sent and the rest dropped and logs
+    the transmit failure; a send error drops them all; on any other bus each frame is sent."""
+    daemon = _daemon(setup, _channel())
+    fixed = daemon._frames
+    frames = daemon.pipeline.encoder.frames
+    n = len(frames)
+    bus = object()
+    daemon.reader.bus = bus  # type: ignore[assignment]
+    end = object()
+    monkeypatch.setattr(fixed, "udp_end", lambda b: end if b is bus else None)
+    results: list[Any] = [n, 3, can.CanOperationError("failed to send via socket", 1)]
+
+    def send_all(e: object) -> int:
+        assert e is end
+        r = results.pop(0)
+        if isinstance(r, Exception):
+            raise r
+        return int(r)
+
+    monkeypatch.setattr(fixed, "send_udp_all", send_all)
+    monkeypatch.setattr(fixed, "send", lambda *a: pytest.fail("sent frame by frame"))
+    c = daemon.counters
+    with caplog.at_level(logging.WARNING):
+        daemon._send(frames, 0)
+        assert (c.tx_frames, c.tx_dropped) == (n, 0)
+        daemon._send(frames, 10_000_000)
+        assert (c.tx_frames, c.tx_dropped) == (n + 3, n - 3)
+        daemon._send(frames, 20_000_000)
+        assert (c.tx_frames, c.tx_dropped) == (n + 3, 2 * n - 3)
+    assert not results
+    assert "Transmit buffer full" in caplog.text

@@ -304,6 +304,8 @@ class FixedFrames:
         self.udp: list[bytearray] = []
         """Each frame as python-can's udp_multicast datagram, made once (:meth:`send_udp`)."""
         self.udp_data_at: list[int] = []
+        self._udp_batch: rawcan.UdpBatch | None = None
+        self._udp_batch_end: UdpEndpoint | None = None
         for aid, buf in frames:
             fd = len(buf) > 8
             if len(buf) not in FD_LENGTHS or not 0 <= aid <= EXTENDED_ID_MASK:
@@ -323,7 +325,7 @@ class FixedFrames:
         if isinstance(bus, SocketcanBus) and isinstance(sock, socket.socket):
             self.send_raw(sock, i, timeout_s)
             return
-        end = self._udp_end if self._udp_bus is bus else self._udp_of(bus)
+        end = self.udp_end(bus)
         if end is not None:
             self.send_udp(end, i)
         else:
@@ -334,11 +336,13 @@ class FixedFrames:
         self._udp_end = udp_endpoint(bus)
         return self._udp_end
 
-    def send_udp(self, end: UdpEndpoint, i: int) -> None:
-        """Frame ``i`` as python-can's udp_multicast datagram (python-can's ``send`` packs
-        a dict of the message with msgpack every time): packed once with its buffer's
-        length, then only the data is copied in; never blocking (a full send buffer is
-        python-can's ``CanOperationError``)."""
+    def udp_end(self, bus: can.BusABC) -> UdpEndpoint | None:
+        """The bus's udp_multicast endpoint (:func:`udp_endpoint`), None for any other bus."""
+        return self._udp_end if self._udp_bus is bus else self._udp_of(bus)
+
+    def _datagrams(self) -> list[bytearray]:
+        """Each frame as python-can's udp_multicast datagram, packed once (its data copied
+        in before each send)."""
         if not self.udp:
             from can.interfaces.udp_multicast.utils import pack_message  # noqa: PLC0415
 
@@ -354,7 +358,14 @@ class FixedFrames:
                     raise ValueError(f"frame {k}: its data not found once in the datagram")
                 self.udp.append(packed)
                 self.udp_data_at.append(at)
-        packed = self.udp[i]
+        return self.udp
+
+    def send_udp(self, end: UdpEndpoint, i: int) -> None:
+        """Frame ``i`` as python-can's udp_multicast datagram (python-can's ``send`` packs
+        a new msgpack dict every time): the datagram is packed once, its data at a known
+        length, then only the data is copied in; never blocking (a full send buffer is
+        python-can's ``CanOperationError``)."""
+        packed = self._datagrams()[i]
         buf = self.data[i]
         at = self.udp_data_at[i]
         packed[at:at + len(buf)] = buf
@@ -362,6 +373,28 @@ class FixedFrames:
             end.socket.sendto(packed, socket.MSG_DONTWAIT, end.destination)
         except BlockingIOError as exc:
             raise can.CanOperationError("Transmit buffer full", exc.errno) from exc
+        except OSError as exc:
+            raise can.CanOperationError(f"failed to send via socket: {exc.strerror}",
+                                        exc.errno) from exc
+
+    def send_udp_all(self, end: UdpEndpoint) -> int:
+        """Every frame, in order, as :meth:`send_udp` makes it, in one ``sendmmsg`` (one
+        system call a step instead of one a frame); never blocking. Returns how many were
+        sent: fewer when the send buffer was full (the rest not sent).
+
+        :raises can.CanOperationError: a send error other than a full buffer."""
+        datagrams = self._datagrams()
+        batch = self._udp_batch
+        if batch is None or self._udp_batch_end is not end:
+            batch = self._udp_batch = rawcan.UdpBatch(end.socket, datagrams, end.destination)
+            self._udp_batch_end = end
+        data = self.data
+        at = self.udp_data_at
+        for i in range(len(datagrams)):
+            buf = data[i]
+            datagrams[i][at[i]:at[i] + len(buf)] = buf
+        try:
+            return batch.send()
         except OSError as exc:
             raise can.CanOperationError(f"failed to send via socket: {exc.strerror}",
                                         exc.errno) from exc

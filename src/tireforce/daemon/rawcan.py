@@ -87,6 +87,7 @@ class Layout:
     """Offsets and sizes of the C structs of the batch calls, native (``struct``'s ``@``
     alignment is the C compiler's)."""
 
+    msg_namelen: int
     msg_iov: int
     msg_iovlen: int
     msg_control: int
@@ -108,7 +109,8 @@ def _layout() -> Layout:
     # struct mmsghdr { struct msghdr hdr; unsigned int len; }
     msghdr = size("PIPNPNi0P")
     cmsghdr = size("Nii0N")  # CMSG_ALIGN: to size_t
-    return Layout(msg_iov=size("PI0P"), msg_iovlen=size("PIP"), msg_control=size("PIPN0P"),
+    return Layout(msg_namelen=size("P"), msg_iov=size("PI0P"), msg_iovlen=size("PIP"),
+                  msg_control=size("PIPN0P"),
                   msg_controllen=size("PIPNP"), msg_len=msghdr,
                   mmsghdr_size=size("PIPNPNi0P" + "I0P"), iovec_size=size("PN"),
                   cmsg_level=size("N"), cmsg_type=size("Ni"), cmsg_data=cmsghdr,
@@ -208,7 +210,9 @@ def drops(ctrl: bytes | bytearray) -> float:
 class _Vector:
     """An ``mmsghdr`` array over preallocated buffers, and the pointers the calls take."""
 
-    def __init__(self, buffers: list[bytearray], controls: list[bytearray] | None) -> None:
+    def __init__(self, buffers: list[bytearray], controls: list[bytearray] | None,
+                 name: bytes | None = None) -> None:
+        """``name``: every entry's destination (a ``sockaddr``; None: the socket's own)."""
         lay = LAYOUT
         n = len(buffers)
         self.n = n
@@ -216,6 +220,8 @@ class _Vector:
         self.iov = bytearray(n * lay.iovec_size)
         self.buffers = buffers
         self.controls = controls
+        self.name = bytearray(name or b"")
+        self._name_view = (ctypes.c_char * len(self.name)).from_buffer(self.name) if name else None
         self._views = [(ctypes.c_char * len(b)).from_buffer(b) for b in buffers]
         self._ctl_views = [(ctypes.c_char * len(c)).from_buffer(c) for c in controls or ()]
         self._mm_view = (ctypes.c_char * len(self.mm)).from_buffer(self.mm)
@@ -227,6 +233,9 @@ class _Vector:
             at = i * lay.mmsghdr_size
             struct.pack_into("P", self.mm, at + lay.msg_iov, iov_base + i * lay.iovec_size)
             struct.pack_into("N", self.mm, at + lay.msg_iovlen, 1)
+            if self._name_view is not None:
+                struct.pack_into("P", self.mm, at, ctypes.addressof(self._name_view))
+                struct.pack_into("I", self.mm, at + lay.msg_namelen, len(self.name))
             if controls is not None:
                 struct.pack_into("P", self.mm, at + lay.msg_control,
                                  ctypes.addressof(self._ctl_views[i]))
@@ -246,6 +255,53 @@ def _c() -> Any:
     if _libc is None:
         _libc = ctypes.CDLL(None, use_errno=True)
     return _libc
+
+
+def sockaddr(family: int, destination: Any) -> bytes:
+    """The C ``sockaddr_in`` (AF_INET: ``(host, port)``) or ``sockaddr_in6`` (AF_INET6:
+    ``(host, port[, flowinfo, scope_id])``) of a numeric address, as a ``sendmmsg`` entry's
+    ``msg_name``."""
+    if family == socket.AF_INET:
+        host, port = destination[:2]
+        return (struct.pack("=H", family) + struct.pack("!H", port)
+                + socket.inet_pton(socket.AF_INET, host) + bytes(8))
+    if family == socket.AF_INET6:
+        host, port = destination[:2]
+        flow, scope = [*destination[2:4], 0, 0][:2]
+        return (struct.pack("=H", family) + struct.pack("!HI", port, flow)
+                + socket.inet_pton(socket.AF_INET6, host) + struct.pack("=I", scope))
+    raise ValueError(f"address family {family}: not IPv4 or IPv6")
+
+
+class UdpBatch:
+    """Datagrams made once, sent to one destination in one ``sendmmsg`` call (the
+    udp_multicast bus's estimate frames: one system call a step instead of one a frame);
+    never blocking. The buffers' contents may change between calls, their sizes not."""
+
+    def __init__(self, sock: socket.socket, buffers: list[bytearray], destination: Any) -> None:
+        """``destination``: an address of the socket's family; None: its connected peer."""
+        self.sock = sock
+        self.fd = sock.fileno()
+        self.vector = _Vector(buffers, None, None if destination is None else sockaddr(
+            sock.family, destination))
+        libc = _c()
+        self._sendmmsg = libc.sendmmsg
+        self._get_errno = ctypes.get_errno
+
+    def send(self) -> int:
+        """Every datagram, in order, in one call; returns how many went (the rest: the
+        socket's send buffer was full).
+
+        :raises OSError: a send error other than a full buffer."""
+        vector = self.vector
+        n = vector.n
+        sent: int = self._sendmmsg(self.fd, vector.refs[0], n, MSG_DONTWAIT)
+        if sent < 0:
+            code = self._get_errno()
+            if code in (errno.EAGAIN, errno.ENOBUFS):
+                return 0
+            raise OSError(code, os.strerror(code))
+        return sent
 
 
 class RawCan:

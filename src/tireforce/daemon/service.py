@@ -809,7 +809,23 @@ class Daemon:
             if bus is None:
                 counters.tx_dropped += len(frames)
                 return
-            send = self._frames.send
+            fixed = self._frames
+            end = fixed.udp_end(bus) if len(frames) == len(fixed.data) else None
+            if end is not None:  # udp_multicast: every frame in one sendmmsg
+                try:
+                    sent = fixed.send_udp_all(end)
+                except can.CanError as exc:
+                    counters.tx_dropped += len(frames)
+                    self._tx_failed(exc, now_us)
+                    if bus_gone(exc):
+                        reader.report_fault(bus, exc)
+                    return
+                counters.tx_frames += sent
+                if sent < len(frames):
+                    counters.tx_dropped += len(frames) - sent
+                    self._tx_failed(can.CanOperationError("Transmit buffer full"), now_us)
+                return
+            send = fixed.send
             timeout = self.options.send_timeout_s
             for i in range(len(frames)):
                 try:
