@@ -49,8 +49,8 @@ PIP_PACKAGE = "virtme-ng>=1.42"
 BOOT_TIMEOUT_S = 5 * 60
 """From starting the VM to the guest's first line (measured: 15-30 s under software emulation)."""
 VM_TIMEOUT_S = 35 * 60
-"""The whole tier in the VM (measured: 7.5 minutes on a loaded machine under software emulation,
-the CPU benchmarks' 3 minutes of wall time included; a CI machine ran the host tiers 2.7x
+"""The whole tier in the VM (measured: 7.4-7.9 minutes under software emulation, the CPU
+benchmark's 4 runs of about 65 s each included; a CI machine ran the host tiers 2.7x
 slower)."""
 
 
