@@ -61,36 +61,25 @@ def _cpu_us(fn: Callable[[], Any], n: int, repeats: int,
             before: Callable[[], Any] | None = None, pause_s: float = 0.0) -> float:
     """Median over ``repeats`` rounds of the CPU time of one call [us]: ``n`` calls back to
     back, or, with ``before`` (untimed, before each call) or ``pause_s`` (a sleep before each
-    call), each call timed alone less an empty call's timing."""
+    call), each call timed alone (:func:`_interleaved_us` of the one call)."""
+    if before is not None or pause_s:
+        return _interleaved_us([fn], n, repeats, before, pause_s)[0]
     clock = time.thread_time_ns
     times = []
     for _ in range(repeats):
-        if before is None and not pause_s:
-            t0 = clock()
-            for _ in range(n):
-                fn()
-            times.append((clock() - t0) / n / 1000)
-            continue
-        total = empty = 0
+        t0 = clock()
         for _ in range(n):
-            if pause_s:
-                time.sleep(pause_s)
-            if before is not None:
-                before()
-            t0 = clock()
-            t1 = clock()
             fn()
-            t2 = clock()
-            empty += t1 - t0
-            total += t2 - t1
-        times.append((total - empty) / n / 1000)
+        times.append((clock() - t0) / n / 1000)
     return statistics.median(times)
 
 
 def _interleaved_us(fns: list[Callable[[], Any]], n: int, repeats: int,
-                    before: Callable[[], Any], pause_s: float = 0.0) -> list[float]:
-    """:func:`_cpu_us` of several ways of doing one thing, taken in turns call by call (so
-    that the machine's drift from second to second falls on each alike): each's median."""
+                    before: Callable[[], Any] | None, pause_s: float = 0.0) -> list[float]:
+    """The CPU time of one call of each of ``fns`` [us], each call timed alone less an empty
+    call's timing, after ``pause_s`` asleep and ``before()`` (untimed); the calls taken in
+    turns (so that the machine's drift from second to second falls on each alike): each's
+    median over ``repeats`` rounds of ``n``."""
     clock = time.thread_time_ns
     out: list[list[float]] = [[] for _ in fns]
     for _ in range(repeats):
@@ -99,7 +88,8 @@ def _interleaved_us(fns: list[Callable[[], Any]], n: int, repeats: int,
             for k, fn in enumerate(fns):
                 if pause_s:
                     time.sleep(pause_s)
-                before()
+                if before is not None:
+                    before()
                 t0 = clock()
                 t1 = clock()
                 fn()

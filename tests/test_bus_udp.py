@@ -13,7 +13,7 @@ import time
 import can
 import pytest
 
-from tireforce.bus import FixedFrames, open_bus, udp_endpoint
+from tireforce.bus import FixedFrames, open_bus
 from tireforce.daemon import rawcan
 from tireforce.daemon.reader import FrameReader
 from tireforce.logs.frames import FLAG_BRS, FLAG_EXTENDED, FLAG_FD
@@ -38,28 +38,10 @@ def _received(bus: can.BusABC, n: int, timeout_s: float = 2.0) -> list[can.Messa
     return out
 
 
-def test_send_udp_is_what_python_can_receives() -> None:
-    frames = [(0x600, bytearray(8)), (0x605, bytearray(8)), (0x610, bytearray(64)),
-              (0x18DAF110, bytearray(8))]
-    fixed = FixedFrames(frames)
-    with _bus() as tx, _bus() as rx:
-        end = udp_endpoint(tx)
-        assert end is not None
-        if not _probe(tx, rx):
-            pytest.skip("multicast does not loop back on this host")
-        for step in range(3):
-            for k, (_, buf) in enumerate(frames):
-                buf[:] = bytes((step * 31 + k * 7 + j) % 256 for j in range(len(buf)))
-                fixed.send_udp(end, k)
-            got = _received(rx, len(frames))
-            assert [(m.arbitration_id, bytes(m.data), m.is_extended_id, m.is_fd,
-                     m.bitrate_switch) for m in got] == [
-                (aid, bytes(buf), aid > 0x7FF, len(buf) > 8, len(buf) > 8)
-                for aid, buf in frames]
-
-
 @pytest.mark.parametrize("batched", [False, True], ids=["sendto", "sendmmsg"])
-def test_send_udp_all_is_what_python_can_receives_in_one_call(batched: bool) -> None:
+def test_send_udp_and_send_udp_all_are_what_python_can_receives(batched: bool) -> None:
+    """One ``sendto`` a frame (``send_udp``) or a step's frames in one ``sendmmsg``
+    (``send_udp_all``): python-can receives the frames, in order, with their data and flags."""
     frames = [(0x600, bytearray(8)), (0x605, bytearray(8)), (0x610, bytearray(64)),
               (0x18DAF110, bytearray(8))]
     fixed = FixedFrames(frames)

@@ -31,7 +31,7 @@ import math
 import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from tireforce.config_file import (
     ConfigError,
@@ -529,13 +529,22 @@ VEHICLE = Schema("", "The vehicle file: Table 1 of the paper plus the drive. SI 
 """The vehicle file's schema."""
 
 
+_T = TypeVar("_T")
+
+
+def _parse_file(data: Mapping[str, Any], file: str, schema: Schema, kind: type[_T]) -> _T:
+    """A whole file's mapping read by its schema into ``kind``; raises :class:`ConfigError`
+    listing every problem."""
+    problems: list[ConfigProblem] = []
+    value = read(Section(file, data, "", problems), schema)
+    if problems or not isinstance(value, kind):
+        raise ConfigError(problems)
+    return value
+
+
 def parse_vehicle(data: Mapping[str, Any], file: str) -> VehicleParams:
     """Validate a vehicle mapping; raises :class:`ConfigError` listing every problem."""
-    problems: list[ConfigProblem] = []
-    vehicle = read(Section(file, data, "", problems), VEHICLE)
-    if problems or not isinstance(vehicle, VehicleParams):
-        raise ConfigError(problems)
-    return vehicle
+    return _parse_file(data, file, VEHICLE, VehicleParams)
 
 
 # --------------------------------------------------------------------------------------
@@ -879,11 +888,7 @@ TUNING = Schema("", "The tuning file: the estimator's sample rate, its RLS estim
 
 def parse_tuning(data: Mapping[str, Any], file: str) -> TuningParams:
     """Validate a tuning mapping; raises :class:`ConfigError` listing every problem."""
-    problems: list[ConfigProblem] = []
-    tuning = read(Section(file, data, "", problems), TUNING)
-    if problems or not isinstance(tuning, TuningParams):
-        raise ConfigError(problems)
-    return tuning
+    return _parse_file(data, file, TUNING, TuningParams)
 
 
 # --------------------------------------------------------------------------------------
